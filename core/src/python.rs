@@ -1,0 +1,265 @@
+//! PyO3 bindings: numpy arrays in, numpy arrays out. Every entry point validates
+//! shapes and values and raises ValueError with a useful message instead of panicking.
+
+use std::sync::Arc;
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+
+use crate::lights::{LightKind, LightSet, PointLight, Spot};
+use crate::reference::ReferenceIntegrator;
+use crate::shading::{ShadingParams, ShadingPoint};
+use crate::vec3::Vec3;
+use crate::wavefront::Integrator as IntegratorTrait;
+
+fn check_rows(name: &str, a: &PyReadonlyArray2<f32>, n: usize, cols: usize) -> PyResult<()> {
+    let s = a.shape();
+    if s[0] != n || s[1] != cols {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape ({n}, {cols}), got ({}, {})",
+            s[0], s[1]
+        )));
+    }
+    Ok(())
+}
+
+fn check_len<T: numpy::Element>(name: &str, a: &PyReadonlyArray1<T>, n: usize) -> PyResult<()> {
+    if a.len() != n {
+        return Err(PyValueError::new_err(format!("{name} must have length {n}, got {}", a.len())));
+    }
+    Ok(())
+}
+
+fn rows(a: &PyReadonlyArray2<f32>) -> PyResult<Vec<Vec3>> {
+    let s = a.as_slice().map_err(|_| PyValueError::new_err("arrays must be C-contiguous float32"))?;
+    Ok(s.chunks_exact(3).map(Vec3::from_slice).collect())
+}
+
+/// The point lights of one render.
+#[pyclass(module = "lightcuts_core", frozen)]
+pub struct Lights {
+    pub(crate) inner: Arc<LightSet>,
+}
+
+#[pymethods]
+impl Lights {
+    /// kind: uint8 (0 omni, 1 oriented, 2 directional); position: (n,3) position or unit
+    /// direction towards a directional light; normal: (n,3) emission normal or spot axis;
+    /// intensity: (n,3) W/sr (irradiance W/m^2 for directional); spot_cos_half and
+    /// spot_smooth_inv: Cycles' spot cone (-2 and 1 for no cone); cast_shadow: bool.
+    #[new]
+    #[pyo3(signature = (kind, position, normal, intensity, spot_cos_half, spot_smooth_inv, cast_shadow))]
+    fn new(
+        kind: PyReadonlyArray1<u8>,
+        position: PyReadonlyArray2<f32>,
+        normal: PyReadonlyArray2<f32>,
+        intensity: PyReadonlyArray2<f32>,
+        spot_cos_half: PyReadonlyArray1<f32>,
+        spot_smooth_inv: PyReadonlyArray1<f32>,
+        cast_shadow: PyReadonlyArray1<bool>,
+    ) -> PyResult<Self> {
+        let n = kind.len();
+        check_rows("position", &position, n, 3)?;
+        check_rows("normal", &normal, n, 3)?;
+        check_rows("intensity", &intensity, n, 3)?;
+        check_len("spot_cos_half", &spot_cos_half, n)?;
+        check_len("spot_smooth_inv", &spot_smooth_inv, n)?;
+        check_len("cast_shadow", &cast_shadow, n)?;
+        let kinds = kind.as_slice()?;
+        let pos = rows(&position)?;
+        let nrm = rows(&normal)?;
+        let inten = rows(&intensity)?;
+        let sc = spot_cos_half.as_slice()?;
+        let ss = spot_smooth_inv.as_slice()?;
+        let cs = cast_shadow.as_slice()?;
+        let mut lights = Vec::with_capacity(n);
+        for i in 0..n {
+            let k = LightKind::from_u8(kinds[i])
+                .ok_or_else(|| PyValueError::new_err(format!("light {i}: unknown kind {}", kinds[i])))?;
+            let it = inten[i];
+            if !it.is_finite() || it.x < 0.0 || it.y < 0.0 || it.z < 0.0 {
+                return Err(PyValueError::new_err(format!(
+                    "light {i}: intensity must be finite and non-negative, got {:?}",
+                    it.to_array()
+                )));
+            }
+            if !pos[i].is_finite() || !nrm[i].is_finite() {
+                return Err(PyValueError::new_err(format!("light {i}: position and normal must be finite")));
+            }
+            let (p, nn) = match k {
+                LightKind::Directional => {
+                    let d = pos[i].normalized();
+                    if d == Vec3::ZERO {
+                        return Err(PyValueError::new_err(format!("light {i}: directional light with zero direction")));
+                    }
+                    (d, nrm[i].normalized())
+                }
+                _ => (pos[i], nrm[i].normalized()),
+            };
+            if (k == LightKind::Oriented || sc[i] > -1.5) && nn == Vec3::ZERO {
+                return Err(PyValueError::new_err(format!("light {i}: oriented or spot light needs a non-zero normal")));
+            }
+            if !sc[i].is_finite() || ss[i].is_nan() || ss[i] <= 0.0 {
+                return Err(PyValueError::new_err(format!("light {i}: invalid spot cone")));
+            }
+            lights.push(PointLight {
+                kind: k,
+                position: p,
+                normal: nn,
+                intensity: it.to_array(),
+                spot: Spot { cos_half: sc[i], smooth_inv: ss[i] },
+                cast_shadow: cs[i],
+            });
+        }
+        Ok(Lights { inner: Arc::new(LightSet { lights }) })
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    /// Number of lights of a kind (0 omni, 1 oriented, 2 directional).
+    fn count(&self, kind: u8) -> PyResult<usize> {
+        let k = LightKind::from_u8(kind).ok_or_else(|| PyValueError::new_err("unknown kind"))?;
+        Ok(self.inner.count(k))
+    }
+}
+
+pub(crate) fn shading_points(
+    position: &PyReadonlyArray2<f32>,
+    normal: &PyReadonlyArray2<f32>,
+    geom_normal: &PyReadonlyArray2<f32>,
+    albedo: &PyReadonlyArray2<f32>,
+) -> PyResult<Vec<ShadingPoint>> {
+    let n = position.shape()[0];
+    check_rows("position", position, n, 3)?;
+    check_rows("normal", normal, n, 3)?;
+    check_rows("geom_normal", geom_normal, n, 3)?;
+    check_rows("albedo", albedo, n, 3)?;
+    let (p, nn, ng, a) = (rows(position)?, rows(normal)?, rows(geom_normal)?, rows(albedo)?);
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        if !p[i].is_finite() || !nn[i].is_finite() || !ng[i].is_finite() || !a[i].is_finite() {
+            return Err(PyValueError::new_err(format!("shading point {i} has a non-finite value")));
+        }
+        let mut g = ng[i].normalized();
+        let s = nn[i].normalized();
+        if g == Vec3::ZERO {
+            g = s;
+        }
+        out.push(ShadingPoint {
+            position: p[i],
+            normal: if s == Vec3::ZERO { g } else { s },
+            geom_normal: g,
+            albedo: [a[i].x.max(0.0), a[i].y.max(0.0), a[i].z.max(0.0)],
+        });
+    }
+    Ok(out)
+}
+
+pub(crate) fn params(min_distance: f32, ray_epsilon: f32, far: f32) -> PyResult<ShadingParams> {
+    if !(min_distance > 0.0 && min_distance.is_finite()) {
+        return Err(PyValueError::new_err("min_distance must be positive and finite"));
+    }
+    if !(ray_epsilon >= 0.0 && ray_epsilon.is_finite()) || !(far > 0.0) {
+        return Err(PyValueError::new_err("ray_epsilon must be >= 0 and far > 0"));
+    }
+    Ok(ShadingParams { min_distance, ray_epsilon, far })
+}
+
+/// A wavefront integrator: `next_rays` hands out shadow rays, `set_visibility` takes
+/// the answers, `result` gives the per-point passes.
+#[pyclass(module = "lightcuts_core")]
+pub struct Integrator {
+    inner: Box<dyn IntegratorTrait + Send + Sync>,
+    /// Rays handed out and not yet answered.
+    in_flight: usize,
+}
+
+#[pymethods]
+impl Integrator {
+    /// The exact sum over every light with one shadow ray each.
+    #[staticmethod]
+    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, min_distance=1e-4, ray_epsilon=1e-5, far=1e7))]
+    #[allow(clippy::too_many_arguments)]
+    fn reference(
+        lights: &Lights,
+        position: PyReadonlyArray2<f32>,
+        normal: PyReadonlyArray2<f32>,
+        geom_normal: PyReadonlyArray2<f32>,
+        albedo: PyReadonlyArray2<f32>,
+        min_distance: f32,
+        ray_epsilon: f32,
+        far: f32,
+    ) -> PyResult<Self> {
+        let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
+        let p = params(min_distance, ray_epsilon, far)?;
+        Ok(Integrator { inner: Box::new(ReferenceIntegrator::new(lights.inner.clone(), pts, p)), in_flight: 0 })
+    }
+
+    // LIGHTCUTS-CONSTRUCTOR: the lightcut integrator's constructor goes here.
+
+    /// The next batch `(origins (n,3), directions (n,3), tfar (n,))` as float32, or
+    /// None when finished. The GIL is released while the core works.
+    fn next_rays<'py>(
+        &mut self,
+        py: Python<'py>,
+        max_rays: usize,
+    ) -> PyResult<Option<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)>> {
+        if self.in_flight > 0 {
+            return Err(PyRuntimeError::new_err("set_visibility must answer the previous batch first"));
+        }
+        let inner = &mut self.inner;
+        let batch = py.detach(|| inner.next_rays(max_rays.max(1)));
+        let Some(b) = batch else { return Ok(None) };
+        let n = b.len();
+        self.in_flight = n;
+        let o = PyArray1::from_vec(py, b.origins).reshape([n, 3])?;
+        let d = PyArray1::from_vec(py, b.directions).reshape([n, 3])?;
+        let t = PyArray1::from_vec(py, b.tfar);
+        Ok(Some((o, d, t)))
+    }
+
+    /// One flag per ray of the last batch: True = unoccluded.
+    fn set_visibility(&mut self, py: Python<'_>, unoccluded: PyReadonlyArray1<bool>) -> PyResult<()> {
+        let v = unoccluded.as_slice()?.to_vec();
+        let inner = &mut self.inner;
+        py.detach(|| inner.set_visibility(&v)).map_err(PyValueError::new_err)?;
+        self.in_flight = 0;
+        Ok(())
+    }
+
+    fn progress(&self) -> f64 {
+        self.inner.progress()
+    }
+
+    /// `(radiance (n,3) float32, shadow_rays (n,) uint32, lights_evaluated (n,) uint32, cut_size (n,) uint32)`.
+    fn result<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray1<u32>>,
+        Bound<'py, PyArray1<u32>>,
+        Bound<'py, PyArray1<u32>>,
+    )> {
+        let e = self.inner.estimate();
+        let n = e.radiance.len();
+        let flat: Vec<f32> = e.radiance.iter().flat_map(|c| c.iter().copied()).collect();
+        Ok((
+            PyArray1::from_vec(py, flat).reshape([n, 3])?,
+            PyArray1::from_slice(py, &e.shadow_rays),
+            PyArray1::from_slice(py, &e.lights_evaluated),
+            PyArray1::from_slice(py, &e.cut_size),
+        ))
+    }
+}
+
+#[pymodule]
+fn lightcuts_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Lights>()?;
+    m.add_class::<Integrator>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,19 @@
+"""Lightcuts render engine for Blender (Walter et al., SIGGRAPH 2005).
+
+Registered as an extension; the native core `lightcuts_core` and embreex come as
+bundled wheels (see blender_manifest.toml)."""
+import bpy
+
+from . import engine, properties, ui
+
+
+def register():
+    properties.register()
+    bpy.utils.register_class(engine.LightcutsRenderEngine)
+    ui.register()
+
+
+def unregister():
+    ui.unregister()
+    bpy.utils.unregister_class(engine.LightcutsRenderEngine)
+    properties.unregister()

@@ -1,0 +1,172 @@
+"""The RenderEngine: reads Blender, calls export/ and the pipeline, writes passes back."""
+import json
+import time
+
+import bpy
+import numpy as np
+
+from . import passes as passes_mod
+from .export.camera import camera_rays, render_region
+from .export.lights import export_lights
+from .export.mesh import export_meshes
+from .pipeline import Cancelled, Renderer, SceneArrays, Settings
+
+#: Statistics of the last finished render (also printed and stored in the EXR metadata).
+LAST_STATS = {}
+
+
+def _tiles(region, size):
+    x0, y0, w, h = region
+    for ty in range(y0, y0 + h, size):
+        for tx in range(x0, x0 + w, size):
+            yield tx, ty, min(size, x0 + w - tx), min(size, y0 + h - ty)
+
+
+def _world_is_black(world):
+    if world is None:
+        return True
+    if world.node_tree is None or not getattr(world, "use_nodes", True):
+        return max(world.color[:3]) <= 0.0
+    out = next((n for n in world.node_tree.nodes if n.bl_idname == 'ShaderNodeOutputWorld' and n.is_active_output), None)
+    if out is None or not out.inputs['Surface'].is_linked:
+        return True
+    node = out.inputs['Surface'].links[0].from_node
+    if node.bl_idname == 'ShaderNodeBackground':
+        c, s = node.inputs['Color'], node.inputs['Strength']
+        return (not c.is_linked and not s.is_linked) and (max(c.default_value[:3]) <= 0.0 or s.default_value <= 0.0)
+    return False
+
+
+class LightcutsRenderEngine(bpy.types.RenderEngine):
+    bl_idname = "LIGHTCUTS"
+    bl_label = "Lightcuts"
+    bl_use_preview = False
+    bl_use_postprocess = True
+    bl_use_shading_nodes_custom = False
+
+    def update_render_passes(self, scene=None, renderlayer=None):
+        for name, (ch, chanid, typ) in passes_mod.enabled_passes(renderlayer).items():
+            self.register_pass(scene, renderlayer, name, ch, chanid, typ)
+
+    def _report_all(self, level, messages):
+        for m in messages:
+            self.report({level}, "Lightcuts: " + m)
+            print(f"Lightcuts {level.lower()}: {m}")
+
+    def render(self, depsgraph):
+        global LAST_STATS
+        scene = depsgraph.scene
+        view_layer = depsgraph.view_layer
+        s = scene.lightcuts
+        if scene.camera is None:
+            self.report({'ERROR'}, "Lightcuts: the scene has no active camera")
+            return
+        if scene.camera.type != 'CAMERA' or scene.camera.data.type not in {'PERSP', 'ORTHO'}:
+            self.report({'ERROR'}, "Lightcuts: the active camera must be a Perspective or Orthographic camera")
+            return
+        t_start = time.perf_counter()
+        size_x, size_y = self.resolution_x, self.resolution_y
+        region = render_region(scene, size_x, size_y)
+        wanted = passes_mod.enabled_passes(view_layer)
+        for name, (ch, chanid, _typ) in wanted.items():
+            if name != "Combined":
+                self.add_pass(name, ch, chanid, layer=view_layer.name)
+
+        self.update_stats("Lightcuts", "Exporting scene")
+        t0 = time.perf_counter()
+        mesh = export_meshes(depsgraph)
+        lights = export_lights(depsgraph, s, seed=s.seed)
+        t_export = time.perf_counter() - t0
+        warnings = list(mesh.warnings) + list(lights.warnings)
+        if not _world_is_black(scene.world):
+            warnings.append("world lighting is not simulated yet: the world contributes nothing")
+        self._report_all('WARNING', warnings)
+        if mesh.triangle_count == 0:
+            self._report_all('WARNING', ["nothing to render: no visible geometry"])
+        if len(lights) == 0:
+            self._report_all('WARNING', ["the scene has no lights: the image is black"])
+
+        settings = Settings(integrator=s.integrator, error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
+                            seed=s.seed, threads=s.threads)
+        self.update_stats("Lightcuts", "Building ray tracing scene")
+        try:
+            renderer = Renderer(SceneArrays(mesh, lights, scene.render.film_transparent), settings)
+        except (ValueError, RuntimeError) as e:
+            self.report({'ERROR'}, f"Lightcuts: {e}")
+            return
+        tiles = list(_tiles(region, s.tile_size))
+        spp = max(1, s.samples)
+        done = 0
+        cancelled = False
+        t_render0 = time.perf_counter()
+        try:
+            for i, (tx, ty, tw, th) in enumerate(tiles):
+                if self.test_break():
+                    cancelled = True
+                    break
+                cam = camera_rays(scene, scene.camera, size_x, size_y, (tx, ty, tw, th), spp=spp, seed=s.seed)
+                base = i / len(tiles)
+
+                def progress(f, base=base):
+                    self.update_progress(base + f / len(tiles))
+
+                def stop():
+                    return self.test_break()
+
+                el = max(time.perf_counter() - t_render0, 1e-9)
+                self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {len(lights)} point lights | "
+                                  f"{renderer.stats.shadow_rays / el / 1e6:.2f} M shadow rays/s")
+                try:
+                    tile = renderer.render(cam, tw * th, spp, should_stop=stop, on_progress=progress)
+                except Cancelled:
+                    cancelled = True
+                    break
+                self._write_tile(tx - region[0], ty - region[1], tw, th, view_layer.name, wanted, tile)
+                done += 1
+        finally:
+            renderer.close()
+        t_total = time.perf_counter() - t_start
+        st = renderer.stats
+        npix = region[2] * region[3]
+        LAST_STATS = {
+            "integrator": s.integrator,
+            "resolution": [size_x, size_y],
+            "region": list(region),
+            "samples_per_pixel": spp,
+            "point_lights": len(lights),
+            "lights_by_type": {k: {"sources": v[0], "points": v[1]} for k, v in lights.counts.items()},
+            "triangles": int(mesh.triangle_count),
+            "export_seconds": t_export,
+            "render_seconds": t_total,
+            "shadow_rays": st.shadow_rays,
+            "shadow_rays_per_pixel": st.shadow_rays / max(npix, 1),
+            "trace_seconds": st.trace_seconds,
+            "core_seconds": st.core_seconds,
+            "shadow_rays_per_second": st.shadow_rays / max(st.trace_seconds, 1e-9),
+            "tiles_done": done,
+            "tiles": len(tiles),
+            "cancelled": cancelled,
+            "warnings": warnings,
+        }
+        print("Lightcuts stats: " + json.dumps(LAST_STATS))
+        if cancelled:
+            self.report({'INFO'}, f"Lightcuts: cancelled after {done}/{len(tiles)} tiles")
+        self.update_stats("Lightcuts", f"Done in {t_total:.2f} s | {st.shadow_rays / max(npix, 1):.1f} shadow rays/pixel")
+
+    def _write_tile(self, x, y, w, h, layer_name, wanted, tile):
+        result = self.begin_result(x, y, w, h, layer=layer_name)
+        try:
+            layer = result.layers[0]
+            arrays = passes_mod.pass_arrays(tile)
+            for name in wanted:
+                p = layer.passes.find_by_name(name, "") if hasattr(layer.passes, "find_by_name") else layer.passes[name]
+                if p is None:
+                    continue
+                data = np.ascontiguousarray(arrays[name], dtype=np.float32)
+                p.rect.foreach_set(data.ravel())
+            try:
+                result.stamp_data_add_field("Lightcuts", f"{len(wanted)} passes")
+            except (AttributeError, RuntimeError):
+                pass
+        finally:
+            self.end_result(result)

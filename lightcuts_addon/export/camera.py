@@ -1,0 +1,94 @@
+"""Camera rays for the render region, from Blender's camera conventions.
+
+`Camera.view_frame(scene=...)` already applies sensor fit, shift, resolution
+aspect and pixel aspect, so pixel centres are interpolated on that frame.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class CameraExport:
+    origins: np.ndarray  # (n, 3) float32, already moved to the near clip plane
+    directions: np.ndarray  # (n, 3) float32, unit
+    tfar: np.ndarray  # (n,) float32, distance to the far clip plane along the ray
+    pixel: np.ndarray  # (n,) int64 pixel index inside the region (row-major, bottom row first)
+    view_z: np.ndarray  # (n,) float32, cos between ray and view axis (for planar depth)
+    forward: np.ndarray  # (3,) camera view axis in world space
+
+
+def render_region(scene, size_x, size_y):
+    """Pixel rectangle (x0, y0, width, height) that Blender asks the engine for."""
+    r = scene.render
+    if r.use_border:
+        x0 = int(r.border_min_x * size_x)
+        x1 = int(r.border_max_x * size_x)
+        y0 = int(r.border_min_y * size_y)
+        y1 = int(r.border_max_y * size_y)
+        if x1 > x0 and y1 > y0:
+            return x0, y0, x1 - x0, y1 - y0
+    return 0, 0, size_x, size_y
+
+
+def stratified_offsets(spp, seed):
+    """`spp` sub-pixel positions in [0,1)^2: jittered strata of a sqrt grid, deterministic.
+
+    spp == 1 gives the pixel centre (point sampling, comparable with Cycles at
+    filter_width ~ 0)."""
+    if spp <= 1:
+        return np.array([[0.5, 0.5]])
+    nx = int(np.ceil(np.sqrt(spp)))
+    ny = int(np.ceil(spp / nx))
+    rng = np.random.default_rng(seed)
+    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))
+    cells = np.stack([ix.ravel(), iy.ravel()], 1)[:spp]
+    jitter = rng.random((spp, 2))
+    return (cells + jitter) / np.array([nx, ny])
+
+
+def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
+    """Eye rays for every sample of every pixel in `region` (pixels in Blender's order)."""
+    cam = camera_obj.data
+    m = np.array(camera_obj.matrix_world, dtype=np.float64)
+    rot = m[:3, :3]
+    # Strip scale from the camera transform: Blender ignores it for rays.
+    rot = rot / np.linalg.norm(rot, axis=0, keepdims=True)
+    eye = m[:3, 3]
+    frame = np.array([tuple(v) for v in cam.view_frame(scene=scene)], dtype=np.float64)
+    tr, br, bl, tl = frame
+    x0, y0, w, h = region
+    offs = stratified_offsets(spp, seed)
+    px, py = np.meshgrid(np.arange(x0, x0 + w), np.arange(y0, y0 + h))
+    px = px.ravel().astype(np.float64)
+    py = py.ravel().astype(np.float64)
+    u = ((px[:, None] + offs[None, :, 0]) / size_x).ravel()
+    v = ((py[:, None] + offs[None, :, 1]) / size_y).ravel()
+    local = bl[None, :] + u[:, None] * (br - bl)[None, :] + v[:, None] * (tl - bl)[None, :]
+    forward = -rot[:, 2]
+    near, far = cam.clip_start, cam.clip_end
+    if cam.type == 'ORTHO':
+        org_local = np.column_stack([local[:, 0], local[:, 1], np.zeros(len(local))])
+        origins = org_local @ rot.T + eye + forward * near
+        dirs = np.broadcast_to(forward, origins.shape).copy()
+        zcos = np.ones(len(origins))
+        tfar = np.full(len(origins), far - near)
+    elif cam.type == 'PERSP':
+        d = local @ rot.T
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        zcos = d @ forward
+        # Cycles clips on planes: the near distance along the ray is near / cos.
+        origins = eye + d * (near / zcos)[:, None]
+        dirs = d
+        tfar = (far - near) / zcos
+    else:
+        raise ValueError(f"camera type {cam.type!r} is not supported (use Perspective or Orthographic)")
+    pixel = np.repeat(np.arange(w * h), len(offs))
+    return CameraExport(
+        origins=np.ascontiguousarray(origins, dtype=np.float32),
+        directions=np.ascontiguousarray(dirs, dtype=np.float32),
+        tfar=np.ascontiguousarray(tfar, dtype=np.float32),
+        pixel=pixel,
+        view_z=zcos.astype(np.float32),
+        forward=forward,
+    )

@@ -1,0 +1,193 @@
+"""Blender lights -> point lights (arrays for `lightcuts_core.Lights`).
+
+Units follow Cycles (checked by tests/test_cycles_lights.py against Cycles renders):
+point/spot intensity P/(4 pi) W/sr; area radiance P/(pi A) (P/pi when "normalize" is
+off); sun irradiance = strength W/m^2; colour, temperature and 2^exposure multiply.
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+OMNI, ORIENTED, DIRECTIONAL = 0, 1, 2
+NO_SPOT_COS, NO_SPOT_SMOOTH = -2.0, 1.0
+
+
+@dataclass
+class LightExport:
+    kind: np.ndarray  # (n,) uint8
+    position: np.ndarray  # (n,3) float32; unit direction towards the light when directional
+    normal: np.ndarray  # (n,3) float32; emission normal / spot axis
+    intensity: np.ndarray  # (n,3) float32
+    spot_cos_half: np.ndarray  # (n,) float32
+    spot_smooth_inv: np.ndarray  # (n,) float32
+    cast_shadow: np.ndarray  # (n,) bool
+    counts: dict = field(default_factory=dict)  # Blender light type -> (sources, points)
+    warnings: list = field(default_factory=list)
+
+    def __len__(self):
+        return len(self.kind)
+
+
+class _Builder:
+    def __init__(self):
+        self.cols = {k: [] for k in ("kind", "position", "normal", "intensity", "spot_cos", "spot_smooth", "shadow")}
+        self.counts = {}
+        self.warnings = []
+
+    def add(self, kind, position, normal, intensity, spot_cos, spot_smooth, shadow):
+        n = len(position)
+        c = self.cols
+        c["kind"].append(np.full(n, kind, np.uint8))
+        c["position"].append(np.asarray(position, np.float64).reshape(n, 3))
+        c["normal"].append(np.broadcast_to(np.asarray(normal, np.float64), (n, 3)))
+        c["intensity"].append(np.broadcast_to(np.asarray(intensity, np.float64), (n, 3)))
+        c["spot_cos"].append(np.full(n, spot_cos))
+        c["spot_smooth"].append(np.full(n, spot_smooth))
+        c["shadow"].append(np.full(n, bool(shadow)))
+
+    def count(self, ltype, points):
+        s, p = self.counts.get(ltype, (0, 0))
+        self.counts[ltype] = (s + 1, p + points)
+
+    def finish(self):
+        c = self.cols
+        if not c["kind"]:
+            z = np.zeros((0, 3), np.float32)
+            return LightExport(np.zeros(0, np.uint8), z, z.copy(), z.copy(), np.zeros(0, np.float32),
+                               np.zeros(0, np.float32), np.zeros(0, bool), self.counts, self.warnings)
+        f32 = lambda k: np.ascontiguousarray(np.concatenate(c[k]), dtype=np.float32)  # noqa: E731
+        return LightExport(
+            kind=np.concatenate(c["kind"]),
+            position=f32("position"),
+            normal=f32("normal"),
+            intensity=f32("intensity"),
+            spot_cos_half=f32("spot_cos"),
+            spot_smooth_inv=f32("spot_smooth"),
+            cast_shadow=np.concatenate(c["shadow"]),
+            counts=self.counts,
+            warnings=self.warnings,
+        )
+
+
+def light_color(light):
+    """Colour x temperature x 2^exposure (linear RGB)."""
+    rgb = np.array(light.color[:3], np.float64)
+    if getattr(light, "use_temperature", False):
+        rgb = rgb * np.array(light.temperature_color[:3], np.float64)
+    return rgb * (2.0 ** light.exposure)
+
+
+def fibonacci_sphere(n):
+    """n well-spread unit vectors (deterministic)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def stratified_square(n, rng):
+    """n jittered samples in [0,1)^2 on a near-square grid of strata."""
+    nx = max(1, int(round(math.sqrt(n))))
+    ny = int(math.ceil(n / nx))
+    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))
+    cells = np.column_stack([ix.ravel(), iy.ravel()])[:n]
+    return (cells + rng.random((n, 2))) / np.array([nx, ny])
+
+
+def concentric_disk(uv):
+    """Shirley-Chiu concentric map of [0,1)^2 to the unit disk: keeps strata compact."""
+    a = 2.0 * uv - 1.0
+    x, y = a[:, 0], a[:, 1]
+    r = np.where(np.abs(x) > np.abs(y), x, y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        theta = np.where(np.abs(x) > np.abs(y), (math.pi / 4) * (y / x), math.pi / 2 - (math.pi / 4) * (x / y))
+    theta = np.nan_to_num(theta)
+    return np.column_stack([r * np.cos(theta), r * np.sin(theta)])
+
+
+def cone_directions(axis, half_angle, n, rng):
+    """n stratified directions uniform in solid angle in a cone around unit `axis`."""
+    uv = stratified_square(n, rng)
+    cos_t = 1.0 - uv[:, 0] * (1.0 - math.cos(half_angle))
+    sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
+    phi = 2.0 * math.pi * uv[:, 1]
+    t, b = orthonormal_basis(axis)
+    d = (np.outer(sin_t * np.cos(phi), t) + np.outer(sin_t * np.sin(phi), b) + np.outer(cos_t, axis))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def orthonormal_basis(n):
+    """Two unit vectors completing unit `n` (Duff et al. 2017; no branch on n == +-Z)."""
+    s = math.copysign(1.0, n[2])
+    a = -1.0 / (s + n[2])
+    b = n[0] * n[1] * a
+    return (np.array([1.0 + s * n[0] * n[0] * a, s * b, -s * n[0]]),
+            np.array([b, s + n[1] * n[1] * a, -n[1]]))
+
+
+def export_lights(depsgraph, settings, seed=0):
+    """All Blender lights of the evaluated depsgraph as point lights.
+
+    settings: `area_light_samples` (points per area light) and `soft_light_samples`
+    (points per point/spot light with a radius, directions per sun with an angle)."""
+    b = _Builder()
+    rng = np.random.default_rng(seed)
+    for inst in depsgraph.object_instances:
+        obj = inst.object
+        if obj.type != 'LIGHT':
+            continue
+        light = obj.data
+        # Cycles: a light hidden from diffuse rays lights no diffuse surface.
+        if not obj.visible_diffuse:
+            continue
+        m = np.array(inst.matrix_world, np.float64)
+        pos = m[:3, 3]
+        col = light_color(light)
+        shadow = bool(light.use_shadow) and bool(obj.visible_shadow)
+        if light.type in {'POINT', 'SPOT'}:
+            intensity = light.energy * col / (4.0 * math.pi)
+            radius = light.shadow_soft_size
+            n = max(1, settings.soft_light_samples) if radius > 0 else 1
+            pts = pos + (fibonacci_sphere(n) * radius if n > 1 else np.zeros((1, 3)))
+            if light.type == 'SPOT':
+                axis = -m[:3, 2] / np.linalg.norm(m[:3, 2])
+                cos_half = math.cos(light.spot_size / 2.0)
+                blend = light.spot_blend
+                smooth = 1.0 / ((1.0 - cos_half) * blend) if blend > 0 and cos_half < 1 else math.inf
+                b.add(OMNI, pts, axis, intensity / n, cos_half, smooth, shadow)
+            else:
+                b.add(OMNI, pts, (0.0, 0.0, -1.0), intensity / n, NO_SPOT_COS, NO_SPOT_SMOOTH, shadow)
+            b.count(light.type, n)
+        elif light.type == 'AREA':
+            sx = light.size
+            sy = light.size_y if light.shape in {'RECTANGLE', 'ELLIPSE'} else light.size
+            ax, ay = m[:3, 0], m[:3, 1]
+            normal = -m[:3, 2]
+            normal = normal / np.linalg.norm(normal)
+            scale_area = np.linalg.norm(np.cross(ax, ay))
+            disk = light.shape in {'DISK', 'ELLIPSE'}
+            area = (math.pi / 4.0 if disk else 1.0) * sx * sy * scale_area
+            if area <= 0.0 or light.energy == 0.0:
+                continue
+            radiance = light.energy * col / (math.pi * (area if light.normalize else 1.0))
+            n = max(1, settings.area_light_samples)
+            uv = stratified_square(n, rng)
+            local = concentric_disk(uv) * 0.5 if disk else uv - 0.5
+            pts = pos + np.outer(local[:, 0] * sx, ax) + np.outer(local[:, 1] * sy, ay)
+            # An oriented point light of intensity L*A/n along the normal (cosine lobe).
+            b.add(ORIENTED, pts, normal, radiance * area / n, NO_SPOT_COS, NO_SPOT_SMOOTH, shadow)
+            b.count('AREA', n)
+            if getattr(light, "spread", math.pi) < math.pi - 1e-4:
+                b.warnings.append(f"light '{obj.name}': area spread below 180 degrees is approximated as 180")
+        elif light.type == 'SUN':
+            toward = m[:3, 2] / np.linalg.norm(m[:3, 2])
+            irradiance = light.energy * col
+            n = max(1, settings.soft_light_samples) if light.angle > 0 else 1
+            dirs = cone_directions(toward, light.angle / 2.0, n, rng) if n > 1 else toward[None, :]
+            b.add(DIRECTIONAL, dirs, (0.0, 0.0, 0.0), irradiance / n, NO_SPOT_COS, NO_SPOT_SMOOTH, shadow)
+            b.count('SUN', n)
+        else:
+            b.warnings.append(f"light '{obj.name}': type {light.type} is not supported")
+    return b.finish()

@@ -1,0 +1,37 @@
+"""The render passes the engine writes, and which of them a view layer asks for."""
+
+# (name, channels, chanid, type) for the engine's own passes, gated by view_layer.lightcuts.
+LC_PASSES = (
+    ("LC Shadow Rays", 1, "X", 'VALUE', "use_pass_shadow_rays"),
+    ("LC Lights", 1, "X", 'VALUE', "use_pass_lights"),
+    ("LC Cut Size", 1, "X", 'VALUE', "use_pass_cut_size"),
+)
+
+
+def enabled_passes(view_layer):
+    """{pass name: (channels, chanid, type)} of every pass this view layer wants written."""
+    out = {"Combined": (4, "RGBA", 'COLOR')}
+    if view_layer.use_pass_z:
+        out["Depth"] = (1, "Z", 'VALUE')
+    if view_layer.use_pass_normal:
+        out["Normal"] = (3, "XYZ", 'VECTOR')
+    if view_layer.use_pass_diffuse_color:
+        out["DiffCol"] = (3, "RGB", 'COLOR')
+    lc = getattr(view_layer, "lightcuts", None)
+    for name, ch, chanid, typ, prop in LC_PASSES:
+        if lc is None or getattr(lc, prop):
+            out[name] = (ch, chanid, typ)
+    return out
+
+
+def pass_arrays(tile):
+    """Pass name -> (n, channels) float32 array for a `pipeline.TilePasses`."""
+    return {
+        "Combined": tile.combined,
+        "Depth": tile.depth[:, None],
+        "Normal": tile.normal,
+        "DiffCol": tile.diffuse_color,
+        "LC Shadow Rays": tile.shadow_rays[:, None],
+        "LC Lights": tile.lights[:, None],
+        "LC Cut Size": tile.cut_size[:, None],
+    }

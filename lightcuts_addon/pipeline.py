@@ -1,0 +1,215 @@
+"""From exported arrays to per-pixel passes: eye rays, shading points, the core's
+wavefront loop with Embree visibility. Knows nothing of bpy.
+
+Data flows one way: export (numpy) -> here -> lightcuts_core (Rust) with shadow-ray
+batches traced by `tracer.Tracer` -> pass arrays handed back to the engine.
+"""
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .tracer import Tracer, thread_pool
+
+#: Depth Blender writes where a ray hits nothing.
+BACKGROUND_DEPTH = 1e10
+
+
+def _core():
+    import lightcuts_core
+    return lightcuts_core
+
+
+@dataclass
+class Settings:
+    """What the pipeline needs from `scene.lightcuts` (plain values, no bpy)."""
+    integrator: str = "REFERENCE"
+    error_ratio: float = 0.02
+    max_cut_size: int = 1000
+    seed: int = 0
+    threads: int = 0
+    rays_per_batch: int = 1 << 20
+
+
+@dataclass
+class Stats:
+    shadow_rays: int = 0
+    eye_rays: int = 0
+    trace_seconds: float = 0.0
+    core_seconds: float = 0.0
+    batches: int = 0
+    build_seconds: float = 0.0
+
+    def as_dict(self):
+        return dict(self.__dict__)
+
+
+@dataclass
+class TilePasses:
+    """Per-pixel results of one region, rows bottom to top (Blender's order)."""
+    combined: np.ndarray  # (n, 4) RGBA
+    depth: np.ndarray  # (n,)
+    normal: np.ndarray  # (n, 3)
+    diffuse_color: np.ndarray  # (n, 3)
+    shadow_rays: np.ndarray  # (n,) per pixel (all samples)
+    lights: np.ndarray  # (n,) point lights evaluated per pixel (all samples)
+    cut_size: np.ndarray  # (n,) mean nodes in the cut per sample
+    complete: bool = True
+
+
+@dataclass
+class SceneArrays:
+    """The exported scene, as the pipeline consumes it."""
+    mesh: object  # export.mesh.MeshExport
+    lights: object  # export.lights.LightExport
+    film_transparent: bool = False
+    warnings: list = field(default_factory=list)
+
+
+class Cancelled(Exception):
+    pass
+
+
+class Renderer:
+    """Everything built once per render: Embree scenes, core light set, scale."""
+
+    def __init__(self, scene: SceneArrays, settings: Settings):
+        t0 = time.perf_counter()
+        self.scene = scene
+        self.settings = settings
+        self.stats = Stats()
+        mesh = scene.mesh
+        self.pool = thread_pool(settings.threads or None)
+        threads = settings.threads or None
+        self.camera_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.visible_camera, threads, self.pool)
+        if mesh.casts_shadow.all():
+            self.shadow_tracer = (self.camera_tracer if mesh.visible_camera.all()
+                                  else Tracer(mesh.vertices, mesh.triangles, threads, self.pool))
+        else:
+            self.shadow_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow, threads, self.pool)
+        lx = scene.lights
+        core = _core()
+        self.lights = core.Lights(lx.kind, lx.position, lx.normal, lx.intensity, lx.spot_cos_half,
+                                  lx.spot_smooth_inv, lx.cast_shadow)
+        # Scene scale sets the ray offsets, the 1/d^2 clamp and the length of rays to infinity.
+        pts = [mesh.vertices] if len(mesh.vertices) else []
+        finite = lx.position[lx.kind != 2]
+        if len(finite):
+            pts.append(finite)
+        if pts:
+            allp = np.concatenate(pts)
+            lo, hi = allp.min(0), allp.max(0)
+            self.diagonal = float(max(np.linalg.norm(hi - lo), 1e-6))
+            self.magnitude = float(np.abs(allp).max())
+        else:
+            self.diagonal, self.magnitude = 1.0, 1.0
+        self.ray_epsilon = 1e-6 * self.diagonal
+        self.min_distance = 1e-5 * self.diagonal
+        self.far = 4.0 * (self.diagonal + self.magnitude)
+        self.stats.build_seconds = time.perf_counter() - t0
+
+    def close(self):
+        self.pool.shutdown(wait=False)
+
+    # -- shading points -------------------------------------------------------------------
+    def shading_points(self, cam):
+        """Hit points of the eye rays: positions, viewer-facing normals, albedo."""
+        mesh = self.scene.mesh
+        t0 = time.perf_counter()
+        prim, u, v, t = self.camera_tracer.intersect(cam.origins, cam.directions, cam.tfar)
+        self.stats.trace_seconds += time.perf_counter() - t0
+        self.stats.eye_rays += len(prim)
+        hit = prim >= 0
+        p = prim[hit]
+        tri = mesh.triangles[p]
+        v0, v1, v2 = (mesh.vertices[tri[:, k]].astype(np.float64) for k in range(3))
+        uu, vv = u[hit, None].astype(np.float64), v[hit, None].astype(np.float64)
+        ww = 1.0 - uu - vv
+        # Barycentric position is more accurate than o + t d far from the camera.
+        pos = ww * v0 + uu * v1 + vv * v2
+        ng = np.cross(v1 - v0, v2 - v0)
+        ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-300)
+        cn = mesh.corner_normals[p].astype(np.float64)
+        ns = ww * cn[:, 0] + uu * cn[:, 1] + vv * cn[:, 2]
+        nlen = np.linalg.norm(ns, axis=1, keepdims=True)
+        ns = np.where(nlen > 1e-12, ns / np.maximum(nlen, 1e-300), ng)
+        d = cam.directions[hit].astype(np.float64)
+        # Two-sided surfaces as in Cycles: flip both normals towards the viewer.
+        flip = np.sum(ng * d, axis=1) > 0
+        ng[flip] *= -1.0
+        ns[flip] *= -1.0
+        albedo = mesh.albedo[mesh.material[p]] if len(mesh.albedo) else np.zeros((len(p), 3), np.float32)
+        return hit, t, (np.ascontiguousarray(pos, np.float32), np.ascontiguousarray(ns, np.float32),
+                        np.ascontiguousarray(ng, np.float32), np.ascontiguousarray(albedo, np.float32))
+
+    def _integrator(self, pos, ns, ng, albedo):
+        core = _core()
+        s = self.settings
+        common = dict(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far)
+        if s.integrator == "LIGHTCUTS":
+            if not hasattr(core.Integrator, "lightcuts"):
+                raise RuntimeError("this build of lightcuts_core has no lightcut integrator")
+            return core.Integrator.lightcuts(self.lights, pos, ns, ng, albedo, error_ratio=s.error_ratio,
+                                             max_cut_size=s.max_cut_size, seed=s.seed, **common)
+        return core.Integrator.reference(self.lights, pos, ns, ng, albedo, **common)
+
+    # -- one region -----------------------------------------------------------------------
+    def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None):
+        """Shade every eye ray of `cam` and reduce the samples to `npixels` pixels.
+
+        Raises Cancelled when `should_stop()` turns true (checked after every batch)."""
+        hit, t, (pos, ns, ng, albedo) = self.shading_points(cam)
+        n_samples = len(hit)
+        radiance = np.zeros((n_samples, 3), np.float32)
+        rays = np.zeros(n_samples, np.float64)
+        lights = np.zeros(n_samples, np.float64)
+        cut = np.zeros(n_samples, np.float64)
+        if len(pos) and len(self.scene.lights):
+            integ = self._integrator(pos, ns, ng, albedo)
+            while True:
+                t0 = time.perf_counter()
+                batch = integ.next_rays(self.settings.rays_per_batch)
+                t1 = time.perf_counter()
+                self.stats.core_seconds += t1 - t0
+                if batch is None:
+                    break
+                o, d, tf = batch
+                unoccluded = ~self.shadow_tracer.occluded(o, d, tf)
+                t2 = time.perf_counter()
+                integ.set_visibility(unoccluded)
+                self.stats.core_seconds += time.perf_counter() - t2
+                self.stats.trace_seconds += t2 - t1
+                self.stats.shadow_rays += len(tf)
+                self.stats.batches += 1
+                on_progress(integ.progress())
+                if should_stop():
+                    raise Cancelled()
+            rad, sr, ln, cs = integ.result()
+            radiance[hit] = rad
+            rays[hit], lights[hit], cut[hit] = sr, ln, cs
+        if not np.isfinite(radiance).all():
+            # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
+            radiance = np.nan_to_num(radiance, nan=0.0, posinf=0.0, neginf=0.0)
+        # Samples of a pixel are contiguous: reduce with a reshape (box filter).
+        rs = lambda a: a.reshape((npixels, spp) + a.shape[1:])  # noqa: E731
+        hitf = hit.astype(np.float32)
+        alpha = rs(hitf).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
+        # Planar depth of the nearest sample, as Blender's Depth pass.
+        depth = rs(np.where(hit, t * cam.view_z, np.inf)).min(1)
+        depth = np.where(np.isfinite(depth), depth, BACKGROUND_DEPTH)
+        normal_s = np.zeros((n_samples, 3), np.float32)
+        normal_s[hit] = ns
+        dcol_s = np.zeros((n_samples, 3), np.float32)
+        dcol_s[hit] = albedo
+        combined = np.empty((npixels, 4), np.float32)
+        combined[:, :3] = rs(radiance).mean(1)
+        combined[:, 3] = alpha
+        return TilePasses(
+            combined=combined,
+            depth=depth.astype(np.float32),
+            normal=rs(normal_s).mean(1),
+            diffuse_color=rs(dcol_s).mean(1),
+            shadow_rays=rs(rays).sum(1).astype(np.float32),
+            lights=rs(lights).sum(1).astype(np.float32),
+            cut_size=rs(cut).mean(1).astype(np.float32),
+        )

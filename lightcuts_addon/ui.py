@@ -1,0 +1,110 @@
+"""Panels: the engine's own settings, and Blender's standard panels made available."""
+import bpy
+
+# Blender panels that work for any engine; those for EEVEE/Workbench/Freestyle stay hidden.
+_EXCLUDE_WORDS = ("EEVEE", "freestyle", "FREESTYLE", "gpencil", "grease_pencil", "lightprobe")
+
+
+def _compat_panels():
+    for name in dir(bpy.types):
+        cls = getattr(bpy.types, name)
+        engines = getattr(cls, "COMPAT_ENGINES", None)
+        if not isinstance(engines, set) or 'BLENDER_RENDER' not in engines:
+            continue
+        if any(w in name for w in _EXCLUDE_WORDS):
+            continue
+        yield cls
+
+
+class LightcutsPanel:
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    COMPAT_ENGINES = {'LIGHTCUTS'}
+
+    @classmethod
+    def poll(cls, context):
+        return context.engine in cls.COMPAT_ENGINES
+
+
+class RENDER_PT_lightcuts(LightcutsPanel, bpy.types.Panel):
+    bl_label = "Lightcuts"
+    bl_context = "render"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        s = context.scene.lightcuts
+        layout.prop(s, "integrator")
+        col = layout.column()
+        col.active = s.integrator == 'LIGHTCUTS'
+        col.prop(s, "error_ratio")
+        col.prop(s, "max_cut_size")
+        layout.prop(s, "samples")
+        col = layout.column(heading="Lights to Points")
+        col.prop(s, "area_light_samples")
+        col.prop(s, "soft_light_samples")
+        layout.prop(s, "seed")
+        col = layout.column(heading="Performance")
+        col.prop(s, "tile_size")
+        col.prop(s, "threads")
+
+
+class VIEWLAYER_PT_lightcuts_passes(LightcutsPanel, bpy.types.Panel):
+    bl_label = "Passes"
+    bl_context = "view_layer"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        vl = context.view_layer
+        col = layout.column(heading="Data")
+        col.prop(vl, "use_pass_combined")
+        col.prop(vl, "use_pass_z")
+        col.prop(vl, "use_pass_normal")
+        col.prop(vl, "use_pass_diffuse_color")
+        col = layout.column(heading="Lightcuts")
+        col.prop(vl.lightcuts, "use_pass_shadow_rays")
+        col.prop(vl.lightcuts, "use_pass_lights")
+        col.prop(vl.lightcuts, "use_pass_cut_size")
+
+
+class MATERIAL_PT_lightcuts_surface(LightcutsPanel, bpy.types.Panel):
+    bl_label = "Surface"
+    bl_context = "material"
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and context.material is not None
+
+    def draw(self, context):
+        mat = context.material
+        layout = self.layout
+        if mat.node_tree is None:
+            layout.prop(mat, "diffuse_color")
+            return
+        out = next((n for n in mat.node_tree.nodes if n.bl_idname == 'ShaderNodeOutputMaterial' and n.is_active_output),
+                   None)
+        if out is None:
+            layout.label(text="No material output node")
+            return
+        layout.template_node_view(mat.node_tree, out, out.inputs['Surface'])
+
+
+classes = (RENDER_PT_lightcuts, VIEWLAYER_PT_lightcuts_passes, MATERIAL_PT_lightcuts_surface)
+_patched = []
+
+
+def register():
+    for c in classes:
+        bpy.utils.register_class(c)
+    for p in _compat_panels():
+        p.COMPAT_ENGINES.add('LIGHTCUTS')
+        _patched.append(p)
+
+
+def unregister():
+    for p in _patched:
+        p.COMPAT_ENGINES.discard('LIGHTCUTS')
+    _patched.clear()
+    for c in reversed(classes):
+        bpy.utils.unregister_class(c)
