@@ -25,7 +25,7 @@ def _tiles(region, size):
 def _world_is_black(world):
     if world is None:
         return True
-    if world.node_tree is None or not getattr(world, "use_nodes", True):
+    if world.node_tree is None:
         return max(world.color[:3]) <= 0.0
     out = next((n for n in world.node_tree.nodes if n.bl_idname == 'ShaderNodeOutputWorld' and n.is_active_output), None)
     if out is None or not out.inputs['Surface'].is_linked:
@@ -47,6 +47,10 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
     def update_render_passes(self, scene=None, renderlayer=None):
         for name, (ch, chanid, typ) in passes_mod.enabled_passes(renderlayer).items():
             self.register_pass(scene, renderlayer, name, ch, chanid, typ)
+
+    def _cancel_requested(self):
+        """Esc in Blender (`test_break`). One place, so tests can stand in for the user."""
+        return self.test_break()
 
     def _report_all(self, level, messages):
         for m in messages:
@@ -101,7 +105,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         t_render0 = time.perf_counter()
         try:
             for i, (tx, ty, tw, th) in enumerate(tiles):
-                if self.test_break():
+                if self._cancel_requested():
                     cancelled = True
                     break
                 cam = camera_rays(scene, scene.camera, size_x, size_y, (tx, ty, tw, th), spp=spp, seed=s.seed)
@@ -111,7 +115,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                     self.update_progress(base + f / len(tiles))
 
                 def stop():
-                    return self.test_break()
+                    return self._cancel_requested()
 
                 el = max(time.perf_counter() - t_render0, 1e-9)
                 self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {len(lights)} point lights | "

@@ -195,7 +195,7 @@ class Renderer:
         hitf = hit.astype(np.float32)
         alpha = rs(hitf).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
         # Planar depth of the nearest sample, as Blender's Depth pass.
-        depth = rs(np.where(hit, t * cam.view_z, np.inf)).min(1)
+        depth = rs(np.where(hit, (t + cam.t_offset) * cam.view_z, np.inf)).min(1)
         depth = np.where(np.isfinite(depth), depth, BACKGROUND_DEPTH)
         normal_s = np.zeros((n_samples, 3), np.float32)
         normal_s[hit] = ns

@@ -1,6 +1,9 @@
 //! Lightcuts core: point lights, shading, integrators and the wavefront protocol.
 //! Python (the Blender add-on) feeds arrays in and traces the shadow rays with Embree.
 
+pub mod bounds;
+pub mod cut;
+pub mod light_tree;
 pub mod lights;
 pub mod reference;
 pub mod shading;

@@ -101,6 +101,14 @@ pub fn sample_light(light: &PointLight, sp: &ShadingPoint, params: &ShadingParam
     if value[0] <= 0.0 && value[1] <= 0.0 && value[2] <= 0.0 {
         return None;
     }
+    Some(LightSample { value, ray: shadow_ray(sp, w, dist, params) })
+}
+
+/// The shadow ray towards a light in direction `w` at distance `dist` (infinite for
+/// directional lights). Shared with the lightcut integrator so that both integrators
+/// trace exactly the same ray for the same light.
+#[inline]
+pub fn shadow_ray(sp: &ShadingPoint, w: Vec3, dist: f32, params: &ShadingParams) -> ShadowRay {
     let (origin, eps) = offset_origin(sp, w, params);
     let tfar = if dist.is_finite() {
         // Stop short of the light so that its own emitter geometry never occludes it.
@@ -108,7 +116,7 @@ pub fn sample_light(light: &PointLight, sp: &ShadingPoint, params: &ShadingParam
     } else {
         params.far
     };
-    Some(LightSample { value, ray: ShadowRay { origin, direction: w, tfar } })
+    ShadowRay { origin, direction: w, tfar }
 }
 
 /// The unshadowed radiance of a whole light set (used by tests as an oracle).

@@ -13,6 +13,7 @@ class CameraExport:
     origins: np.ndarray  # (n, 3) float32, already moved to the near clip plane
     directions: np.ndarray  # (n, 3) float32, unit
     tfar: np.ndarray  # (n,) float32, distance to the far clip plane along the ray
+    t_offset: np.ndarray  # (n,) float32, distance from the eye (or image plane) to the ray origin
     pixel: np.ndarray  # (n,) int64 pixel index inside the region (row-major, bottom row first)
     view_z: np.ndarray  # (n,) float32, cos between ray and view axis (for planar depth)
     forward: np.ndarray  # (3,) camera view axis in world space
@@ -73,6 +74,7 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
         dirs = np.broadcast_to(forward, origins.shape).copy()
         zcos = np.ones(len(origins))
         tfar = np.full(len(origins), far - near)
+        t_offset = np.full(len(origins), near)
     elif cam.type == 'PERSP':
         d = local @ rot.T
         d /= np.linalg.norm(d, axis=1, keepdims=True)
@@ -81,6 +83,7 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
         origins = eye + d * (near / zcos)[:, None]
         dirs = d
         tfar = (far - near) / zcos
+        t_offset = near / zcos
     else:
         raise ValueError(f"camera type {cam.type!r} is not supported (use Perspective or Orthographic)")
     pixel = np.repeat(np.arange(w * h), len(offs))
@@ -88,6 +91,7 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
         origins=np.ascontiguousarray(origins, dtype=np.float32),
         directions=np.ascontiguousarray(dirs, dtype=np.float32),
         tfar=np.ascontiguousarray(tfar, dtype=np.float32),
+        t_offset=t_offset.astype(np.float32),
         pixel=pixel,
         view_z=zcos.astype(np.float32),
         forward=forward,

@@ -1,0 +1,405 @@
+//! Cluster geometry (axis-aligned box, direction cone) and the conservative upper
+//! bounds of the seed's `M_ub G_ub V_ub`, V_ub = 1 (Walter et al. 2005, section 4.1).
+//!
+//! Every bound is computed in f64 and then widened by a small slack, because the
+//! quantity it bounds is evaluated in f32 by `shading::geometry`/`sample_light`: a
+//! bound that is "exact" in real arithmetic can still sit one f32 ulp below the
+//! rounded value, and a bound below the true maximum silently breaks the error
+//! guarantee. The slacks are tiny (1e-5 relative, 1e-5 rad) compared with 2%.
+
+use crate::lights::LightKind;
+use crate::shading::{ShadingParams, ShadingPoint};
+use crate::vec3::Vec3;
+
+use std::f64::consts::{FRAC_1_PI, FRAC_PI_2, PI};
+
+/// Relative widening of every returned bound (covers f32 evaluation of the bounded term).
+const REL_SLACK: f64 = 1e-5;
+/// Angular widening in radians (f32 axes and normals are not exactly unit, acos near 1).
+const ANGLE_SLACK: f64 = 1e-5;
+/// Relative widening of re-boxed intervals (f32 rounding of `x - p`, about 6e-8 relative).
+const BOX_SLACK: f64 = 1e-6;
+
+#[derive(Clone, Copy, Debug, Default)]
+struct D3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+impl D3 {
+    #[inline]
+    fn from(v: Vec3) -> D3 {
+        D3 { x: v.x as f64, y: v.y as f64, z: v.z as f64 }
+    }
+    #[inline]
+    fn new(x: f64, y: f64, z: f64) -> D3 {
+        D3 { x, y, z }
+    }
+    #[inline]
+    fn dot(self, o: D3) -> f64 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+    #[inline]
+    fn abs(self) -> D3 {
+        D3::new(self.x.abs(), self.y.abs(), self.z.abs())
+    }
+    #[inline]
+    fn add(self, o: D3) -> D3 {
+        D3::new(self.x + o.x, self.y + o.y, self.z + o.z)
+    }
+    #[inline]
+    fn sub(self, o: D3) -> D3 {
+        D3::new(self.x - o.x, self.y - o.y, self.z - o.z)
+    }
+    #[inline]
+    fn scale(self, s: f64) -> D3 {
+        D3::new(self.x * s, self.y * s, self.z * s)
+    }
+    #[inline]
+    fn length(self) -> f64 {
+        self.dot(self).sqrt()
+    }
+    #[inline]
+    fn normalized(self) -> D3 {
+        let l = self.length();
+        if l > 0.0 {
+            self.scale(1.0 / l)
+        } else {
+            D3::default()
+        }
+    }
+    #[inline]
+    fn to_f32(self) -> Vec3 {
+        Vec3::new(self.x as f32, self.y as f32, self.z as f32)
+    }
+}
+
+/// acos that tolerates dots a rounding step outside [-1, 1] (never NaN).
+#[inline]
+fn safe_acos(c: f64) -> f64 {
+    c.clamp(-1.0, 1.0).acos()
+}
+
+/// Orthonormal frame whose third axis is `n` (unit). Duff et al. 2017: no branch on a
+/// "least aligned axis", and exact for n = +Z and n = -Z (copysign keeps 1/(s+z) finite).
+#[inline]
+fn frame(n: D3) -> (D3, D3) {
+    let s = 1.0f64.copysign(n.z);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    (D3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x), D3::new(b, s + n.y * n.y * a, -n.y))
+}
+
+/// Axis-aligned bounding box. A single light is a zero-size box (min == max).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Aabb {
+    pub const EMPTY: Aabb = Aabb {
+        min: Vec3::new(f32::INFINITY, f32::INFINITY, f32::INFINITY),
+        max: Vec3::new(f32::NEG_INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY),
+    };
+
+    #[inline]
+    pub fn point(p: Vec3) -> Aabb {
+        Aabb { min: p, max: p }
+    }
+    #[inline]
+    pub fn union(self, o: Aabb) -> Aabb {
+        Aabb { min: self.min.min(o.min), max: self.max.max(o.max) }
+    }
+    #[inline]
+    pub fn grow(self, p: Vec3) -> Aabb {
+        Aabb { min: self.min.min(p), max: self.max.max(p) }
+    }
+    /// Squared diagonal (the `a_C^2` of the cluster metric); 0 for an empty box.
+    #[inline]
+    pub fn diagonal_squared(&self) -> f32 {
+        if self.min.x > self.max.x {
+            return 0.0;
+        }
+        (self.max - self.min).length_squared()
+    }
+    #[inline]
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.x >= self.min.x && p.x <= self.max.x && p.y >= self.min.y && p.y <= self.max.y && p.z >= self.min.z && p.z <= self.max.z
+    }
+    /// Distance from `p` to the closest point of the box (0 inside), in f64.
+    pub fn distance(&self, p: Vec3) -> f64 {
+        let (lo, hi, q) = (D3::from(self.min), D3::from(self.max), D3::from(p));
+        let dx = (lo.x - q.x).max(0.0).max(q.x - hi.x);
+        let dy = (lo.y - q.y).max(0.0).max(q.y - hi.y);
+        let dz = (lo.z - q.z).max(0.0).max(q.z - hi.z);
+        (dx * dx + dy * dy + dz * dz).sqrt()
+    }
+}
+
+/// Cone of directions: every direction within `acos(cos_half)` of `axis`.
+/// `cos_half <= -1` is the whole sphere.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cone {
+    pub axis: Vec3,
+    pub cos_half: f32,
+}
+
+/// f32 cosine that is never above the f64 one: the stored cone is never narrower.
+#[inline]
+fn cos_round_down(c: f64) -> f32 {
+    let v = c as f32;
+    if (v as f64) > c {
+        v.next_down()
+    } else {
+        v
+    }
+}
+
+impl Cone {
+    /// The whole sphere of directions (omni lights without a spot cone).
+    pub const FULL: Cone = Cone { axis: Vec3::new(0.0, 0.0, 1.0), cos_half: -1.0 };
+
+    /// A single direction.
+    #[inline]
+    pub fn direction(axis: Vec3) -> Cone {
+        Cone { axis, cos_half: 1.0 }
+    }
+    /// A cone of half-angle `acos(cos_half)` (a spot light); `cos_half <= -1` is everything.
+    #[inline]
+    pub fn new(axis: Vec3, cos_half: f32) -> Cone {
+        if cos_half <= -1.0 || axis == Vec3::ZERO {
+            Cone::FULL
+        } else {
+            Cone { axis, cos_half: cos_half.min(1.0) }
+        }
+    }
+    /// The cone of a spot light, widened by 1e-6 in cosine: `Spot::attenuation` tests
+    /// `axis.w - cos_half > 0` in f32, which near a narrow cone's edge can pass for
+    /// directions up to ~sqrt(2 ulp) rad outside it.
+    #[inline]
+    pub fn spot(axis: Vec3, cos_half: f32) -> Cone {
+        Cone::new(axis, if cos_half <= -1.0 { cos_half } else { cos_half.min(1.0) - 1e-6 })
+    }
+    #[inline]
+    pub fn is_full(&self) -> bool {
+        self.cos_half <= -1.0
+    }
+    /// Half-angle in radians, in [0, pi].
+    #[inline]
+    pub fn half_angle(&self) -> f64 {
+        safe_acos(self.cos_half as f64)
+    }
+
+    /// Smallest cone (up to the slack) around both: the new half-angle is
+    /// `(h_a + h_b + theta) / 2` when neither contains the other. The axis is found by
+    /// rotating a's axis towards b's, then the half-angle is *recomputed* from the
+    /// rounded f32 axis, so the result contains both cones whatever the rounding did.
+    pub fn union(self, o: Cone) -> Cone {
+        if self.is_full() || o.is_full() {
+            return Cone::FULL;
+        }
+        let (ha, hb) = (self.half_angle(), o.half_angle());
+        let (a, b) = (D3::from(self.axis).normalized(), D3::from(o.axis).normalized());
+        let d = a.dot(b);
+        let theta = safe_acos(d);
+        if theta + hb <= ha {
+            return self.widened(ANGLE_SLACK * 0.1 * (theta > 0.0) as u8 as f64);
+        }
+        if theta + ha <= hb {
+            return o.widened(ANGLE_SLACK * 0.1 * (theta > 0.0) as u8 as f64);
+        }
+        let h = 0.5 * (ha + hb + theta);
+        if h >= PI - 1e-6 {
+            return Cone::FULL;
+        }
+        // Direction in the plane of a and b, perpendicular to a. For opposite (or equal)
+        // axes the plane is undefined: any perpendicular works, take the frame's.
+        let perp = b.sub(a.scale(d));
+        let pl = perp.length();
+        let perp = if pl > 1e-9 { perp.scale(1.0 / pl) } else { frame(a).0 };
+        let rot = h - ha;
+        let axis = a.scale(rot.cos()).add(perp.scale(rot.sin())).to_f32().normalized();
+        let ax = D3::from(axis).normalized();
+        let need = (safe_acos(ax.dot(a)) + ha).max(safe_acos(ax.dot(b)) + hb) + ANGLE_SLACK * 0.1;
+        if need >= PI {
+            return Cone::FULL;
+        }
+        Cone { axis, cos_half: cos_round_down(need.cos()) }
+    }
+
+    fn widened(self, by: f64) -> Cone {
+        if by == 0.0 {
+            return self;
+        }
+        let h = self.half_angle() + by;
+        if h >= PI {
+            Cone::FULL
+        } else {
+            Cone { axis: self.axis, cos_half: cos_round_down(h.cos()) }
+        }
+    }
+}
+
+/// Upper bound of `cos(axis, v)` over every vector `v` in the box `[vmin, vmax]`
+/// (seed: re-box in a frame whose z is `axis`; `cos <= z_max / sqrt(x_min^2 + y_min^2 + z_max^2)`,
+/// 0 when z_max <= 0). A box holding the zero vector gives 1: a light on the shading
+/// point has an arbitrary direction (shading.rs falls back to `-normal`).
+/// The result is in [0, 1 + 1e-5]; `axis` need not be exactly unit.
+pub fn cos_bound_box(axis: Vec3, vmin: Vec3, vmax: Vec3) -> f64 {
+    cos_bound_box_d(D3::from(axis).normalized(), D3::from(vmin), D3::from(vmax))
+}
+
+fn cos_bound_box_d(n: D3, vmin: D3, vmax: D3) -> f64 {
+    if n.dot(n) == 0.0 {
+        return 0.0;
+    }
+    let (t, b) = frame(n);
+    let c = vmin.add(vmax).scale(0.5);
+    let h = vmax.sub(vmin).scale(0.5);
+    let (ca, ha) = (c.abs(), h.abs());
+    // Interval of u.v over the box: u.c +- |u|.h, widened for rounding.
+    let iv = |u: D3| {
+        let ua = u.abs();
+        let mid = u.dot(c);
+        let rad = ua.dot(ha);
+        let e = BOX_SLACK * (ua.dot(ca) + rad) + 1e-300;
+        (mid - rad - e, mid + rad + e)
+    };
+    let (x, y, z) = (iv(t), iv(b), iv(n));
+    let holds0 = |(lo, hi): (f64, f64)| lo <= 0.0 && hi >= 0.0;
+    if holds0(x) && holds0(y) && holds0(z) {
+        return 1.0 + REL_SLACK;
+    }
+    let z_max = z.1;
+    if z_max <= 0.0 {
+        return 0.0;
+    }
+    let mn = |(lo, hi): (f64, f64)| if lo <= 0.0 && hi >= 0.0 { 0.0 } else { lo.abs().min(hi.abs()) };
+    let (xm, ym) = (mn(x), mn(y));
+    let cos = z_max / (xm * xm + ym * ym + z_max * z_max).sqrt();
+    cos.min(1.0) * (1.0 + REL_SLACK)
+}
+
+/// Upper bound of `max(0, cos(axis, v))` for `v` in the box *when the directions of
+/// the cluster may deviate from `axis` by up to the cone's half-angle*: the emitter
+/// cosine of an oriented cluster (`v` = light-to-point vectors).
+fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
+    if cone.is_full() {
+        return 1.0 + REL_SLACK;
+    }
+    let c = cos_bound_box_d(D3::from(cone.axis).normalized(), vmin, vmax);
+    if c >= 1.0 {
+        return 1.0 + REL_SLACK;
+    }
+    // theta_min: smallest angle between the axis and any v (c is an upper bound, so
+    // acos(c) is a lower bound); the closest emitter normal is half_angle nearer.
+    let t = safe_acos(c) - cone.half_angle() - ANGLE_SLACK;
+    if t <= 0.0 {
+        1.0 + REL_SLACK
+    } else if t >= FRAC_PI_2 {
+        0.0
+    } else {
+        t.cos() * (1.0 + REL_SLACK)
+    }
+}
+
+/// Whether some direction of the cone can fall within the box of vectors: the spot
+/// term of an omni cluster whose cone is the union of its spot cones. The spot
+/// attenuation is a smoothstep <= 1, so the bound is 1 inside and 0 outside.
+fn spot_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
+    if cone.is_full() {
+        return 1.0 + REL_SLACK;
+    }
+    let c = cos_bound_box_d(D3::from(cone.axis).normalized(), vmin, vmax);
+    if c >= 1.0 || safe_acos(c) - ANGLE_SLACK < cone.half_angle() {
+        1.0 + REL_SLACK
+    } else {
+        0.0
+    }
+}
+
+/// `1 / max(d_min, min_distance)^2`, d_min the distance from `p` to the box, clamped
+/// exactly as `shading::geometry` clamps the estimate (so the bound is >= every term).
+pub fn inverse_square_bound(bbox: &Aabb, p: Vec3, params: &ShadingParams) -> f64 {
+    let d = bbox.distance(p) * (1.0 - 4.0 * BOX_SLACK);
+    let dc = d.max(params.min_distance as f64 * (1.0 - 4.0 * BOX_SLACK));
+    (1.0 / (dc * dc)) * (1.0 + REL_SLACK)
+}
+
+/// Box of the vectors from the cluster's lights to `p`.
+#[inline]
+fn to_point_box(bbox: &Aabb, p: Vec3) -> (D3, D3) {
+    let q = D3::from(p);
+    (q.sub(D3::from(bbox.max)), q.sub(D3::from(bbox.min)))
+}
+
+/// Omni G bound: inverse square times the spot term (`cone` = union of the spot cones).
+pub fn geometric_bound_omni(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
+    let (lo, hi) = to_point_box(bbox, p);
+    let s = spot_bound(cone, lo, hi);
+    if s == 0.0 {
+        return 0.0;
+    }
+    s * inverse_square_bound(bbox, p, params)
+}
+
+/// Oriented G bound: max emitter cosine over the normal cone and the box, over d_min^2.
+pub fn geometric_bound_oriented(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
+    let (lo, hi) = to_point_box(bbox, p);
+    let e = cone_cos_bound(cone, lo, hi);
+    if e == 0.0 {
+        return 0.0;
+    }
+    e * inverse_square_bound(bbox, p, params)
+}
+
+/// Directional G: lights at infinity, G = 1.
+#[inline]
+pub fn geometric_bound_directional() -> f64 {
+    1.0
+}
+
+/// Diffuse material bound without the albedo: `cos_ub(normal, x - p) / pi` over the
+/// cluster box (for directional clusters the box is already over directions: pass
+/// `p = None`).
+pub fn material_bound_diffuse(normal: Vec3, bbox: &Aabb, p: Option<Vec3>) -> f64 {
+    let (lo, hi) = match p {
+        Some(p) => {
+            let q = D3::from(p);
+            (D3::from(bbox.min).sub(q), D3::from(bbox.max).sub(q))
+        }
+        None => (D3::from(bbox.min), D3::from(bbox.max)),
+    };
+    cos_bound_box_d(D3::from(normal).normalized(), lo, hi) * FRAC_1_PI
+}
+
+/// `M_ub * G_ub` of a cluster for a diffuse point, without albedo and intensity: the
+/// error bound of a cluster is this times `sum_c albedo_c * I_c` (V_ub = 1).
+/// The material bound is tested first, so a cluster behind the surface never
+/// multiplies 0 by a huge G (0 * inf = NaN when min_distance is tiny).
+pub fn cluster_bound(kind: LightKind, bbox: &Aabb, cone: &Cone, sp: &ShadingPoint, params: &ShadingParams) -> f64 {
+    let p = sp.position;
+    let m = match kind {
+        LightKind::Directional => material_bound_diffuse(sp.normal, bbox, None),
+        _ => material_bound_diffuse(sp.normal, bbox, Some(p)),
+    };
+    if m == 0.0 {
+        return 0.0;
+    }
+    let g = match kind {
+        LightKind::Omni => geometric_bound_omni(bbox, cone, p, params),
+        LightKind::Oriented => geometric_bound_oriented(bbox, cone, p, params),
+        LightKind::Directional => geometric_bound_directional(),
+    };
+    if g == 0.0 {
+        return 0.0;
+    }
+    let v = m * g;
+    if v.is_finite() {
+        v
+    } else {
+        f64::MAX
+    }
+}

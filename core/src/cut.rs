@@ -1,0 +1,428 @@
+//! Lightcut selection (Walter et al. 2005, section 4.3) as a wavefront integrator.
+//!
+//! Per shading point the cut starts at the roots of the light trees; a max-heap on
+//! the clusters' error bounds `M_ub G_ub I_C` (V_ub = 1) says which cluster to
+//! refine next, until the worst bound is below `error_ratio * total estimate` or
+//! the cut has `max_cut_size` nodes. A cluster's estimate is `M_j G_j V_j I_C` with
+//! `j` its representative. One child of a refined node shares the parent's
+//! representative and so its `M G V`: refining costs at most one new shadow ray,
+//! which is why each point emits at most one ray per wave (the roots: up to three).
+//!
+//! Each point's sequence of decisions depends only on its own inputs and the
+//! visibility answers, never on batching or threads, so results are bit-identical
+//! for any `max_rays`, any number of points in flight and any thread count.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use crate::bounds::cluster_bound;
+use crate::light_tree::{LightTree, Node};
+use crate::lights::LightSet;
+use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
+use crate::vec3::Rgb;
+use crate::wavefront::{Estimate, Integrator, RayBatch};
+
+/// Shading points whose cuts are being refined at once: bounds the memory of the
+/// per-point heaps (a cut of 1000 nodes is 12 kB) while keeping waves large enough
+/// to amortise a round trip to the ray tracer.
+pub const DEFAULT_MAX_ACTIVE: usize = 32 * 1024;
+
+/// A cluster in the cut. `mgv` is the representative's `M G V` without albedo and
+/// intensity, so the cluster estimate is `albedo * I_C * mgv` and the child that
+/// shares the representative reuses it as is.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    bound: f32,
+    node: u32,
+    mgv: f32,
+}
+
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Entry {
+    // Ties on the bound are broken by node index: a total, input-determined order.
+    fn cmp(&self, o: &Self) -> Ordering {
+        self.bound.total_cmp(&o.bound).then(o.node.cmp(&self.node))
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Pending {
+    node: u32,
+    /// Unshadowed `M G` of the representative.
+    s: f32,
+    ray: ShadowRay,
+    vis: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stage {
+    Fresh,
+    /// Has rays not yet handed out.
+    HasRays,
+    /// Rays handed out, waiting for `set_visibility`.
+    InFlight,
+    /// Visibility known; ready to continue.
+    Answered,
+    Finished,
+}
+
+struct PointState {
+    index: u32,
+    stage: Stage,
+    heap: BinaryHeap<Entry>,
+    /// Leaves and zero-bound clusters: exact, never refined.
+    done: [f64; 3],
+    /// Scalar (sum of channels) of the current cut's estimate.
+    total: f64,
+    cut_size: u32,
+    rays: u32,
+    evals: u32,
+    pending: [Option<Pending>; 3],
+    result: Rgb,
+}
+
+struct Ctx<'a> {
+    lights: &'a LightSet,
+    tree: &'a LightTree,
+    params: &'a ShadingParams,
+    ratio: f64,
+    max_cut: u32,
+}
+
+#[inline]
+fn estimate_of(sp: &ShadingPoint, n: &Node, mgv: f32) -> Rgb {
+    // Same operation order as `shading::sample_light` (albedo * I * s): a leaf's
+    // estimate is bit-identical to the reference integrator's term.
+    [sp.albedo[0] * n.intensity[0] * mgv, sp.albedo[1] * n.intensity[1] * mgv, sp.albedo[2] * n.intensity[2] * mgv]
+}
+
+#[inline]
+fn scalar(c: Rgb) -> f64 {
+    c[0] as f64 + c[1] as f64 + c[2] as f64
+}
+
+impl PointState {
+    fn new(index: u32) -> Self {
+        PointState {
+            index,
+            stage: Stage::Fresh,
+            heap: BinaryHeap::new(),
+            done: [0.0; 3],
+            total: 0.0,
+            cut_size: 0,
+            rays: 0,
+            evals: 0,
+            pending: [None; 3],
+            result: [0.0; 3],
+        }
+    }
+
+    fn n_pending(&self) -> usize {
+        self.pending.iter().filter(|p| p.is_some()).count()
+    }
+
+    /// Add a node to the cut with its representative's `M G V`.
+    fn insert(&mut self, ctx: &Ctx, sp: &ShadingPoint, node: u32, mgv: f32) {
+        let n = &ctx.tree.nodes[node as usize];
+        let est = estimate_of(sp, n, mgv);
+        self.total += scalar(est);
+        self.cut_size += 1;
+        let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
+            + sp.albedo[1] as f64 * n.intensity[1] as f64
+            + sp.albedo[2] as f64 * n.intensity[2] as f64;
+        let bound = if n.is_leaf() || weight <= 0.0 {
+            0.0
+        } else {
+            let kind = ctx.lights.lights[n.rep as usize].kind;
+            (cluster_bound(kind, &n.bbox, &n.cone, sp, ctx.params) * weight).min(f32::MAX as f64) as f32
+        };
+        if bound > 0.0 {
+            self.heap.push(Entry { bound, node, mgv });
+        } else {
+            for c in 0..3 {
+                self.done[c] += est[c] as f64;
+            }
+        }
+    }
+
+    /// Evaluate a node's representative; queue a ray or insert the node directly.
+    /// Returns true when a ray is needed.
+    fn evaluate(&mut self, ctx: &Ctx, sp: &ShadingPoint, node: u32) -> bool {
+        self.evals += 1;
+        let n = &ctx.tree.nodes[node as usize];
+        let light = &ctx.lights.lights[n.rep as usize];
+        let (w, dist, g) = geometry(light, sp.position, ctx.params);
+        let cos = sp.normal.dot(w);
+        if cos <= 0.0 || g <= 0.0 {
+            self.insert(ctx, sp, node, 0.0);
+            return false;
+        }
+        // Same expression as sample_light: (cos / pi) * g.
+        let s = cos * INV_PI * g;
+        let black = estimate_of(sp, n, s).iter().all(|&v| v <= 0.0);
+        if !light.cast_shadow || black || s <= 0.0 {
+            self.insert(ctx, sp, node, s);
+            return false;
+        }
+        let slot = self.pending.iter().position(|p| p.is_none()).expect("at most three pending rays");
+        self.pending[slot] = Some(Pending { node, s, ray: shadow_ray(sp, w, dist, ctx.params), vis: false });
+        true
+    }
+
+    /// Run until a shadow ray is needed or the cut is final.
+    fn advance(&mut self, ctx: &Ctx, sp: &ShadingPoint) {
+        match self.stage {
+            Stage::Fresh => {
+                let mut any = false;
+                for &r in &ctx.tree.roots {
+                    any |= self.evaluate(ctx, sp, r);
+                }
+                if any {
+                    self.stage = Stage::HasRays;
+                    return;
+                }
+            }
+            Stage::Answered => {
+                for k in 0..3 {
+                    if let Some(p) = self.pending[k].take() {
+                        self.insert(ctx, sp, p.node, if p.vis { p.s } else { 0.0 });
+                    }
+                }
+            }
+            _ => return,
+        }
+        loop {
+            let Some(&top) = self.heap.peek() else { break };
+            if self.cut_size >= ctx.max_cut || (top.bound as f64) <= ctx.ratio * self.total {
+                break;
+            }
+            self.heap.pop();
+            let n = &ctx.tree.nodes[top.node as usize];
+            self.total -= scalar(estimate_of(sp, n, top.mgv));
+            self.cut_size -= 1;
+            let (shared, other) = if ctx.tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
+            // Both children's estimates are computed; the shared one needs no ray.
+            self.evals += 1;
+            self.insert(ctx, sp, shared, top.mgv);
+            if self.evaluate(ctx, sp, other) {
+                self.stage = Stage::HasRays;
+                return;
+            }
+        }
+        self.finish(sp, ctx);
+    }
+
+    fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
+        let mut acc = self.done;
+        for e in self.heap.iter() {
+            let est = estimate_of(sp, &ctx.tree.nodes[e.node as usize], e.mgv);
+            for c in 0..3 {
+                acc[c] += est[c] as f64;
+            }
+        }
+        self.result = [acc[0] as f32, acc[1] as f32, acc[2] as f32];
+        self.heap = BinaryHeap::new();
+        self.stage = Stage::Finished;
+    }
+}
+
+pub struct LightcutIntegrator {
+    lights: Arc<LightSet>,
+    tree: Arc<LightTree>,
+    points: Vec<ShadingPoint>,
+    params: ShadingParams,
+    error_ratio: f32,
+    max_cut_size: u32,
+    max_active: usize,
+    /// Next shading point to start.
+    cursor: usize,
+    finished: usize,
+    active: Vec<PointState>,
+    /// Slots of `active` whose rays are in the batch handed out, in batch order.
+    in_flight: Vec<u32>,
+    in_flight_rays: usize,
+    /// Round-robin start of ray collection, so no point waits behind others forever.
+    rr: usize,
+    estimate: Estimate,
+}
+
+impl LightcutIntegrator {
+    /// `error_ratio`: the Weber fraction (0.02 in the paper); 0 refines every cluster
+    /// that can contribute, i.e. the exact sum. `max_cut_size`: at least 1.
+    pub fn new(
+        lights: Arc<LightSet>,
+        tree: Arc<LightTree>,
+        points: Vec<ShadingPoint>,
+        params: ShadingParams,
+        error_ratio: f32,
+        max_cut_size: u32,
+    ) -> Self {
+        let n = points.len();
+        LightcutIntegrator {
+            lights,
+            tree,
+            points,
+            params,
+            error_ratio: error_ratio.max(0.0),
+            max_cut_size: max_cut_size.max(1),
+            max_active: DEFAULT_MAX_ACTIVE,
+            cursor: 0,
+            finished: 0,
+            active: Vec::new(),
+            in_flight: Vec::new(),
+            in_flight_rays: 0,
+            rr: 0,
+            estimate: Estimate::new(n),
+        }
+    }
+
+    /// Builds the light tree (PLOC, seeded representatives) and the integrator.
+    pub fn with_tree_built(
+        lights: Arc<LightSet>,
+        points: Vec<ShadingPoint>,
+        params: ShadingParams,
+        error_ratio: f32,
+        max_cut_size: u32,
+        seed: u64,
+    ) -> Self {
+        let tree = Arc::new(LightTree::build(&lights, seed));
+        Self::new(lights, tree, points, params, error_ratio, max_cut_size)
+    }
+
+    /// Number of shading points refined concurrently (memory vs. wave size).
+    pub fn with_max_active(mut self, n: usize) -> Self {
+        self.max_active = n.max(1);
+        self
+    }
+
+    pub fn tree(&self) -> &Arc<LightTree> {
+        &self.tree
+    }
+
+    fn retire_and_refill(&mut self) {
+        let est = &mut self.estimate;
+        let mut fin = 0;
+        self.active.retain(|s| {
+            if s.stage == Stage::Finished {
+                let i = s.index as usize;
+                est.radiance[i] = s.result;
+                est.shadow_rays[i] = s.rays;
+                est.lights_evaluated[i] = s.evals;
+                est.cut_size[i] = s.cut_size;
+                fin += 1;
+                false
+            } else {
+                true
+            }
+        });
+        self.finished += fin;
+        while self.active.len() < self.max_active && self.cursor < self.points.len() {
+            self.active.push(PointState::new(self.cursor as u32));
+            self.cursor += 1;
+        }
+        if self.rr >= self.active.len() {
+            self.rr = 0;
+        }
+    }
+}
+
+impl Integrator for LightcutIntegrator {
+    fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch> {
+        if !self.in_flight.is_empty() {
+            panic!("next_rays called before set_visibility for the previous batch");
+        }
+        let max_rays = max_rays.max(1);
+        loop {
+            self.retire_and_refill();
+            if self.active.is_empty() {
+                return None;
+            }
+            let ctx = Ctx {
+                lights: &self.lights,
+                tree: &self.tree,
+                params: &self.params,
+                ratio: self.error_ratio as f64,
+                max_cut: self.max_cut_size,
+            };
+            let points = &self.points;
+            self.active.par_iter_mut().for_each(|s| {
+                if matches!(s.stage, Stage::Fresh | Stage::Answered) {
+                    s.advance(&ctx, &points[s.index as usize]);
+                }
+            });
+            let n = self.active.len();
+            let mut batch = RayBatch::with_capacity(max_rays.min(n * 3));
+            let mut k = 0;
+            while k < n {
+                let slot = (self.rr + k) % n;
+                let s = &mut self.active[slot];
+                if s.stage == Stage::HasRays {
+                    let np = s.n_pending();
+                    if !batch.is_empty() && batch.len() + np > max_rays {
+                        break;
+                    }
+                    for p in s.pending.iter().flatten() {
+                        batch.push(&p.ray);
+                    }
+                    s.rays += np as u32;
+                    s.stage = Stage::InFlight;
+                    self.in_flight.push(slot as u32);
+                }
+                k += 1;
+            }
+            self.rr = (self.rr + k) % n;
+            if !batch.is_empty() {
+                self.in_flight_rays = batch.len();
+                return Some(batch);
+            }
+        }
+    }
+
+    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
+        if unoccluded.len() != self.in_flight_rays {
+            return Err(format!(
+                "visibility has {} entries but the batch had {} rays",
+                unoccluded.len(),
+                self.in_flight_rays
+            ));
+        }
+        let mut at = 0;
+        for &slot in &self.in_flight {
+            let s = &mut self.active[slot as usize];
+            for p in s.pending.iter_mut().flatten() {
+                p.vis = unoccluded[at];
+                at += 1;
+            }
+            s.stage = Stage::Answered;
+        }
+        self.in_flight.clear();
+        self.in_flight_rays = 0;
+        Ok(())
+    }
+
+    fn progress(&self) -> f64 {
+        let n = self.points.len();
+        if n == 0 {
+            1.0
+        } else {
+            self.finished as f64 / n as f64
+        }
+    }
+
+    fn estimate(&self) -> &Estimate {
+        &self.estimate
+    }
+}

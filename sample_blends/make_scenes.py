@@ -1,0 +1,183 @@
+"""Generate the sample scenes. Run with the project's Python (bpy module):
+
+    .venv/bin/python sample_blends/make_scenes.py [cornell_box spot_and_sun many_lights]
+
+Deterministic: the same script gives the same scenes.
+"""
+import math
+import pathlib
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "tools"))
+import blender_env  # noqa: E402  (sets up bpy with a private user dir)
+
+import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+def reset(name, res=(256, 256)):
+    sc = blender_env.empty_scene()
+    sc.name = name
+    sc.render.engine = 'LIGHTCUTS'
+    sc.render.resolution_x, sc.render.resolution_y = res
+    sc.render.resolution_percentage = 100
+    sc.render.image_settings.media_type = 'MULTI_LAYER_IMAGE'
+    sc.render.image_settings.file_format = 'OPEN_EXR_MULTILAYER'
+    sc.view_settings.view_transform = 'AgX'
+    blender_env.black_world(sc)
+    # Cycles settings for a fair direct-light comparison (NOTES.md).
+    sc.cycles.max_bounces = 0
+    sc.cycles.use_denoising = False
+    return sc
+
+
+def diffuse(name, rgb):
+    m = bpy.data.materials.new(name)
+    if m.node_tree is None:  # Blender < 5 creates materials without nodes
+        m.use_nodes = True
+    nt = m.node_tree
+    nt.nodes.clear()
+    d = nt.nodes.new('ShaderNodeBsdfDiffuse')
+    d.inputs['Color'].default_value = (*rgb, 1.0)
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(d.outputs[0], out.inputs['Surface'])
+    m.diffuse_color = (*rgb, 1.0)
+    return m
+
+
+def mesh_object(name, verts, faces, mat, location=(0, 0, 0), rotation=(0, 0, 0)):
+    me = bpy.data.meshes.new(name)
+    me.from_pydata(verts, [], faces)
+    me.update()
+    ob = bpy.data.objects.new(name, me)
+    ob.location, ob.rotation_euler = location, rotation
+    me.materials.append(mat)
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def box(name, size, mat, location, rz=0.0):
+    sx, sy, sz = (s / 2 for s in size)
+    v = [(x, y, z) for z in (-sz, sz) for y in (-sy, sy) for x in (-sx, sx)]
+    f = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    return mesh_object(name, v, f, mat, location, (0, 0, rz))
+
+
+def quad(name, corners, mat):
+    return mesh_object(name, corners, [(0, 1, 2, 3)], mat)
+
+
+def camera(sc, location, target, lens=35.0):
+    cam = bpy.data.cameras.new("Camera")
+    cam.lens = lens
+    ob = bpy.data.objects.new("Camera", cam)
+    sc.collection.objects.link(ob)
+    ob.location = location
+    d = np.array(target, float) - np.array(location, float)
+    # Point -Z at the target with +Y up.
+    from mathutils import Vector
+    ob.rotation_euler = Vector(d).to_track_quat('-Z', 'Y').to_euler()
+    sc.camera = ob
+    return ob
+
+
+def light(sc, name, ltype, location, energy, color=(1, 1, 1), rotation=(0, 0, 0), **kw):
+    L = bpy.data.lights.new(name, ltype)
+    L.energy = energy
+    L.color = color
+    for k, v in kw.items():
+        setattr(L, k, v)
+    ob = bpy.data.objects.new(name, L)
+    ob.location, ob.rotation_euler = location, rotation
+    sc.collection.objects.link(ob)
+    return ob
+
+
+def cornell_box():
+    """The classic box: 2 m cube, red/green side walls, one square area light."""
+    sc = reset("cornell_box", (256, 256))
+    white = diffuse("White", (0.73, 0.73, 0.73))
+    red = diffuse("Red", (0.63, 0.065, 0.05))
+    green = diffuse("Green", (0.14, 0.45, 0.09))
+    quad("Floor", [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)], white)
+    quad("Ceiling", [(-1, -1, 2), (-1, 1, 2), (1, 1, 2), (1, -1, 2)], white)
+    quad("Back", [(-1, 1, 0), (1, 1, 0), (1, 1, 2), (-1, 1, 2)], white)
+    quad("Left", [(-1, -1, 0), (-1, 1, 0), (-1, 1, 2), (-1, -1, 2)], red)
+    quad("Right", [(1, -1, 0), (1, -1, 2), (1, 1, 2), (1, 1, 0)], green)
+    box("TallBox", (0.6, 0.6, 1.2), white, (-0.33, 0.3, 0.6), math.radians(-17))
+    box("ShortBox", (0.6, 0.6, 0.6), white, (0.35, -0.3, 0.3), math.radians(17))
+    light(sc, "AreaLight", 'AREA', (0, 0, 1.98), 40.0, color=(1.0, 0.9, 0.75), size=0.5)
+    camera(sc, (0, -3.9, 1.0), (0, 0, 1.0), lens=38.0)
+    sc.lightcuts.area_light_samples = 256
+    return sc
+
+
+def spot_and_sun():
+    """A ground plane with objects under a sun (with angle), two spots and a soft point light."""
+    sc = reset("spot_and_sun", (320, 200))
+    ground = diffuse("Ground", (0.6, 0.6, 0.55))
+    stone = diffuse("Stone", (0.5, 0.45, 0.4))
+    blue = diffuse("Blue", (0.15, 0.25, 0.6))
+    quad("Ground", [(-10, -10, 0), (10, -10, 0), (10, 10, 0), (-10, 10, 0)], ground)
+    box("Pillar", (0.5, 0.5, 2.0), stone, (-1.5, 0.5, 1.0), 0.3)
+    box("Block", (1.2, 0.8, 0.8), blue, (1.0, 0.0, 0.4), -0.4)
+    box("Slab", (2.0, 0.2, 1.0), stone, (0.0, 2.0, 0.5), 0.0)
+    light(sc, "Sun", 'SUN', (0, 0, 10), 2.0, color=(1.0, 0.95, 0.85), rotation=(math.radians(50), 0, math.radians(30)),
+          angle=math.radians(2.0))
+    light(sc, "SpotWarm", 'SPOT', (-2.5, -2.0, 3.5), 400.0, color=(1.0, 0.7, 0.4),
+          rotation=(math.radians(40), 0, math.radians(-50)), spot_size=math.radians(50), spot_blend=0.3,
+          shadow_soft_size=0.0)
+    light(sc, "SpotCool", 'SPOT', (2.5, -1.5, 3.0), 300.0, color=(0.5, 0.7, 1.0),
+          rotation=(math.radians(35), 0, math.radians(45)), spot_size=math.radians(40), spot_blend=0.1,
+          shadow_soft_size=0.0)
+    light(sc, "Bulb", 'POINT', (0.2, -1.0, 1.5), 60.0, color=(1.0, 0.85, 0.6), shadow_soft_size=0.1)
+    camera(sc, (0, -7, 3.2), (0, 0.3, 0.6), lens=32.0)
+    return sc
+
+
+def many_lights(n_point=8000, n_spot=2000):
+    """A small 'city' of blocks lit by 10,000 coloured point and spot lights."""
+    sc = reset("many_lights", (240, 160))
+    rng = np.random.default_rng(1234)
+    ground = diffuse("Ground", (0.5, 0.5, 0.5))
+    walls = [diffuse(f"Wall{i}", tuple(rng.uniform(0.3, 0.8, 3))) for i in range(4)]
+    quad("Ground", [(-12, -12, 0), (12, -12, 0), (12, 12, 0), (-12, 12, 0)], ground)
+    for i in range(-4, 5):
+        for j in range(-4, 5):
+            h = float(rng.uniform(0.5, 3.0))
+            box(f"Block_{i}_{j}", (1.4, 1.4, h), walls[(i + j) % 4], (i * 2.4, j * 2.4, h / 2), float(rng.uniform(-0.2, 0.2)))
+    # Lights scattered in the streets, above the ground.
+    for k in range(n_point + n_spot):
+        x, y = rng.uniform(-11, 11, 2)
+        # Snap onto a street (between blocks) so lights are not buried inside geometry.
+        if rng.random() < 0.5:
+            x = (np.round(x / 2.4 - 0.5) + 0.5) * 2.4
+        else:
+            y = (np.round(y / 2.4 - 0.5) + 0.5) * 2.4
+        z = float(rng.uniform(0.3, 4.0))
+        col = tuple(float(c) for c in rng.uniform(0.3, 1.0, 3))
+        if k < n_point:
+            light(sc, f"P{k:05d}", 'POINT', (x, y, z), float(rng.uniform(0.5, 3.0)), col, shadow_soft_size=0.0)
+        else:
+            light(sc, f"S{k:05d}", 'SPOT', (x, y, z), float(rng.uniform(2.0, 8.0)), col,
+                  rotation=(float(rng.uniform(0, 0.6)), 0, float(rng.uniform(0, 6.28))),
+                  spot_size=float(rng.uniform(0.5, 1.5)), spot_blend=float(rng.uniform(0, 0.5)), shadow_soft_size=0.0)
+    camera(sc, (0, -16, 9), (0, 0, 0), lens=30.0)
+    return sc
+
+
+SCENES = {"cornell_box": cornell_box, "spot_and_sun": spot_and_sun, "many_lights": many_lights}
+
+
+def main(names):
+    for name in names or SCENES:
+        SCENES[name]()
+        path = HERE / f"{name}.blend"
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), compress=True)
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

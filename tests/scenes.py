@@ -1,0 +1,154 @@
+"""Small test scenes and render helpers shared by the tests.
+
+Images are returned as numpy arrays read back from the EXR files Blender writes,
+top row first, linear scene-referred values (never through a view transform)."""
+import math
+import pathlib
+import tempfile
+
+import bpy
+import numpy as np
+import OpenEXR
+
+import blender_env
+
+
+def diffuse_material(name, rgb):
+    m = bpy.data.materials.new(name)
+    if m.node_tree is None:
+        m.use_nodes = True
+    nt = m.node_tree
+    nt.nodes.clear()
+    d = nt.nodes.new('ShaderNodeBsdfDiffuse')
+    d.inputs['Color'].default_value = (*rgb, 1.0)
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(d.outputs[0], out.inputs['Surface'])
+    return m
+
+
+def add_mesh(name, verts, faces, mat, location=(0, 0, 0), rotation=(0, 0, 0)):
+    me = bpy.data.meshes.new(name)
+    me.from_pydata(verts, [], faces)
+    me.update()
+    ob = bpy.data.objects.new(name, me)
+    ob.location, ob.rotation_euler = location, rotation
+    if mat is not None:
+        me.materials.append(mat)
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def add_plane(size, mat, z=0.0):
+    h = size / 2
+    return add_mesh("Plane", [(-h, -h, z), (h, -h, z), (h, h, z), (-h, h, z)], [(0, 1, 2, 3)], mat)
+
+
+def add_box(name, size, location, mat, rz=0.0):
+    sx, sy, sz = (s / 2 for s in size)
+    v = [(x, y, z) for z in (-sz, sz) for y in (-sy, sy) for x in (-sx, sx)]
+    f = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    return add_mesh(name, v, f, mat, location, (0, 0, rz))
+
+
+def add_light(ltype, location, energy, rotation=(0, 0, 0), color=(1, 1, 1), **kw):
+    L = bpy.data.lights.new("Light", ltype)
+    L.energy = energy
+    L.color = color
+    for k, v in kw.items():
+        setattr(L, k, v)
+    ob = bpy.data.objects.new("Light", L)
+    ob.location, ob.rotation_euler = location, rotation
+    bpy.context.scene.collection.objects.link(ob)
+    return ob
+
+
+def add_camera(location, target, lens=35.0, ortho_scale=None):
+    from mathutils import Vector
+    cam = bpy.data.cameras.new("Camera")
+    if ortho_scale is not None:
+        cam.type = 'ORTHO'
+        cam.ortho_scale = ortho_scale
+    else:
+        cam.lens = lens
+    ob = bpy.data.objects.new("Camera", cam)
+    bpy.context.scene.collection.objects.link(ob)
+    ob.location = location
+    ob.rotation_euler = (Vector(target) - Vector(location)).to_track_quat('-Z', 'Y').to_euler()
+    bpy.context.scene.camera = ob
+    return ob
+
+
+def new_scene(res=(48, 36)):
+    sc = blender_env.empty_scene()
+    sc.render.resolution_x, sc.render.resolution_y = res
+    sc.render.resolution_percentage = 100
+    blender_env.black_world(sc)
+    return sc
+
+
+def plane_scene(res=(48, 36), occluder=True):
+    """A 10 m diffuse plane (albedo 0.8) seen from above at an angle, with a box on it."""
+    sc = new_scene(res)
+    white = diffuse_material("White", (0.8, 0.8, 0.8))
+    add_plane(10.0, white)
+    if occluder:
+        add_box("Box", (0.6, 0.6, 0.6), (0.3, 0.4, 0.3), white, rz=0.4)
+    add_camera((0.0, -4.0, 4.5), (0.0, 0.3, 0.0), lens=30.0)
+    return sc
+
+
+def read_exr(path):
+    """{pass name: array (h, w, channels)} from a (multi-part) multilayer EXR."""
+    out = {}
+    with OpenEXR.File(str(path), separate_channels=True) as f:
+        for part in f.parts:
+            chans = part.channels
+            groups = {}
+            for full, ch in chans.items():
+                # "ViewLayer.Combined.R" -> pass "Combined", channel "R"; single-layer files: "R"
+                bits = full.split(".")
+                pname = ".".join(bits[1:-1]) if len(bits) >= 3 else (bits[0] if len(bits) == 2 else "Combined")
+                groups.setdefault(pname, {})[bits[-1]] = ch.pixels
+            for pname, chs in groups.items():
+                order = [c for c in "RGBAXYZ" if c in chs] + sorted(set(chs) - set("RGBAXYZ"))
+                out[pname] = np.stack([np.asarray(chs[c], np.float64) for c in order], axis=-1)
+    return out
+
+
+def render_to_exr(scene, path=None):
+    path = pathlib.Path(path or tempfile.mkdtemp(prefix="lc-test-")) / "render.exr"
+    scene.render.image_settings.media_type = 'MULTI_LAYER_IMAGE'
+    scene.render.image_settings.file_format = 'OPEN_EXR_MULTILAYER'
+    scene.render.image_settings.color_depth = '32'
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    return read_exr(path)
+
+
+def render_lightcuts(scene, integrator='REFERENCE', **settings):
+    scene.render.engine = 'LIGHTCUTS'
+    scene.lightcuts.integrator = integrator
+    for k, v in settings.items():
+        setattr(scene.lightcuts, k, v)
+    return render_to_exr(scene)
+
+
+def render_cycles(scene, samples=256, seed=0):
+    """Direct light only, point-sampled pixel centres, no denoising (NOTES.md)."""
+    scene.render.engine = 'CYCLES'
+    c = scene.cycles
+    c.device = 'CPU'
+    c.samples = samples
+    c.seed = seed
+    c.use_denoising = False
+    c.use_adaptive_sampling = False
+    c.filter_width = 0.01
+    for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
+                 "volume_bounces", "transparent_max_bounces"):
+        setattr(c, attr, 0)
+    c.use_light_tree = True
+    return render_to_exr(scene)
+
+
+def rgb(passes):
+    return passes["Combined"][..., :3]

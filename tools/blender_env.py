@@ -1,0 +1,60 @@
+"""Start bpy with a private user directory and install the built extension into it,
+the way a user installs it (Preferences > Get Extensions > Install from Disk).
+
+Import this module *before* bpy: BLENDER_USER_RESOURCES is read when bpy starts.
+"""
+import os
+import pathlib
+import tempfile
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+if "bpy" not in __import__("sys").modules:
+    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="lightcuts-user-"))
+
+import bpy  # noqa: E402
+
+
+def extension_zip():
+    zips = sorted((ROOT / "dist").glob("lightcuts-*.zip"), key=lambda p: p.stat().st_mtime)
+    if not zips:
+        raise SystemExit("no extension zip in dist/: run `make extension`")
+    return zips[-1]
+
+
+def install_extension(zip_path=None):
+    """Install and enable the extension; returns the add-on's package module."""
+    import importlib
+    import sys
+    module = "bl_ext.user_default.lightcuts"
+    zip_path = pathlib.Path(zip_path or extension_zip()).resolve()
+    if module not in sys.modules:
+        r = bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
+                                                     enable_on_install=True)
+        if r != {'FINISHED'}:
+            raise RuntimeError(f"installing {zip_path} failed: {r}")
+    if not hasattr(bpy.types.Scene, "lightcuts"):
+        # Installed but disabled (e.g. after factory settings): enable it like the Preferences do.
+        bpy.ops.preferences.addon_enable(module=module)
+    return importlib.import_module(module)
+
+
+def empty_scene():
+    """A new empty file, keeping the add-on enabled (unlike factory settings)."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    install_extension()
+    return bpy.context.scene
+
+
+def black_world(scene):
+    """A world that emits nothing (new worlds default to a grey background)."""
+    world = bpy.data.worlds.new("Black")
+    if world.node_tree is None:  # Blender < 5: worlds start without nodes
+        world.use_nodes = True
+    bg = world.node_tree.nodes.get("Background")
+    if bg is not None:
+        bg.inputs["Color"].default_value = (0, 0, 0, 1)
+        bg.inputs["Strength"].default_value = 0.0
+    world.color = (0, 0, 0)
+    scene.world = world
+    return world
