@@ -203,7 +203,8 @@ def _plane_and_box(light_kw):
 
 
 def test_hidden_and_non_shadow_casting_objects_are_honoured(empty_scene):
-    sc, box = _plane_and_box(dict(ltype='SUN', location=(0, 0, 5), energy=3.0, rotation=(0.4, 0, 0.2), angle=0.0))
+    # Sun from behind the box (+Y), so its shadow falls towards the camera.
+    sc, box = _plane_and_box(dict(ltype='SUN', location=(0, 0, 5), energy=3.0, rotation=(-0.6, 0, 0.2), angle=0.0))
     with_shadow = S.render_lightcuts(sc, 'REFERENCE')
     box.visible_shadow = False
     no_shadow = S.render_lightcuts(sc, 'REFERENCE')
@@ -213,9 +214,9 @@ def test_hidden_and_non_shadow_casting_objects_are_honoured(empty_scene):
     assert 0.5 < plane.mean() < 1.0
     # A box that casts no shadow leaves the visible plane exactly as if the box were gone...
     np.testing.assert_allclose(S.rgb(no_shadow)[plane], S.rgb(no_box)[plane], rtol=1e-6)
-    # ...and the plane without the box is uniformly lit by the sun: albedo/pi * E * cos(0.4).
+    # ...and the plane without the box is uniformly lit by the sun: albedo/pi * E * cos(0.6).
     seen = no_box["Depth"][..., 0] < 1e9
-    np.testing.assert_allclose(S.rgb(no_box)[seen], 0.8 / math.pi * 3.0 * math.cos(0.4), rtol=1e-5)
+    np.testing.assert_allclose(S.rgb(no_box)[seen], 0.8 / math.pi * 3.0 * math.cos(0.6), rtol=1e-5)
     # With the shadow the plane loses light somewhere, and only on the plane.
     lost = S.rgb(with_shadow)[plane].mean(-1) < S.rgb(no_box)[plane].mean(-1) * 0.5
     assert lost.sum() >= 3
