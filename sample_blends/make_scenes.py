@@ -159,9 +159,9 @@ def many_lights(n_point=8000, n_spot=2000):
         z = float(rng.uniform(0.3, 4.0))
         col = tuple(float(c) for c in rng.uniform(0.3, 1.0, 3))
         if k < n_point:
-            light(sc, f"P{k:05d}", 'POINT', (x, y, z), float(rng.uniform(0.5, 3.0)), col, shadow_soft_size=0.0)
+            light(sc, f"P{k:05d}", 'POINT', (x, y, z), float(rng.uniform(0.05, 0.3)), col, shadow_soft_size=0.0)
         else:
-            light(sc, f"S{k:05d}", 'SPOT', (x, y, z), float(rng.uniform(2.0, 8.0)), col,
+            light(sc, f"S{k:05d}", 'SPOT', (x, y, z), float(rng.uniform(0.2, 0.8)), col,
                   rotation=(float(rng.uniform(0, 0.6)), 0, float(rng.uniform(0, 6.28))),
                   spot_size=float(rng.uniform(0.5, 1.5)), spot_blend=float(rng.uniform(0, 0.5)), shadow_soft_size=0.0)
     camera(sc, (0, -16, 9), (0, 0, 0), lens=30.0)
