@@ -50,7 +50,7 @@ fn case(r: &mut Rng, kind: LightKind, spots: bool) -> Case {
         1 => std::f64::consts::PI, // anything, incl. opposite axes
         _ => r.range(0.0, 1.5),
     };
-    let mut lights = Vec::with_capacity(k);
+    let mut lights: Vec<PointLight> = Vec::with_capacity(k);
     for j in 0..k {
         let position = if kind == LightKind::Directional {
             r.in_cone(axis, angle)
@@ -61,7 +61,7 @@ fn case(r: &mut Rng, kind: LightKind, spots: bool) -> Case {
                 (center.z as f64 + spread * r.range(-1.0, 1.0)) as f32,
             )
         };
-        let normal = if j == 1 && r.chance(0.3) { -lights[0usize].normal } else { r.in_cone(axis, angle) };
+        let normal = if j == 1 && r.chance(0.3) { -lights[0].normal } else { r.in_cone(axis, angle) };
         let spot = if spots {
             Spot {
                 cos_half: match r.below(6) {
@@ -218,7 +218,8 @@ fn directional_bound_is_conservative() {
 fn diffuse_material_bound_is_conservative() {
     let mut r = Rng(5);
     for _ in 0..CASES {
-        let c = case(&mut r, if r.chance(0.5) { LightKind::Omni } else { LightKind::Oriented }, false);
+        let kind = if r.chance(0.5) { LightKind::Omni } else { LightKind::Oriented };
+        let c = case(&mut r, kind, false);
         let b = material_bound_diffuse(c.sp.normal, &c.bbox, Some(c.sp.position));
         for l in members(&mut r, &c) {
             let (w, _, _) = geometry(&l, c.sp.position, &c.params);
@@ -251,8 +252,14 @@ fn cone_union_contains_both_cones() {
         assert!(!u.cos_half.is_nan() && !u.axis.x.is_nan());
         for (cone, ax) in [(ca, a), (cb, b)] {
             for _ in 0..4 {
-                let d = r.in_cone(ax, cone.half_angle() * r.f());
-                let ang = (u.axis.normalized().dot(d) as f64).clamp(-1.0, 1.0).acos();
+                let t = cone.half_angle() * r.f();
+                let d = r.in_cone(ax, t);
+                // In f64: an f32 dot near -1 loses ~3e-4 rad of angle.
+                let f = |v: Vec3| [v.x as f64, v.y as f64, v.z as f64];
+                let (ua, dd) = (f(u.axis), f(d));
+                let l = (ua[0] * ua[0] + ua[1] * ua[1] + ua[2] * ua[2]).sqrt() * (dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]).sqrt();
+                let dot = (ua[0] * dd[0] + ua[1] * dd[1] + ua[2] * dd[2]) / l;
+                let ang = dot.clamp(-1.0, 1.0).acos();
                 assert!(u.is_full() || ang <= u.half_angle() + 1e-6, "{ca:?} u {cb:?} = {u:?}, d {d:?}");
             }
         }
@@ -277,6 +284,8 @@ fn cos_box_bound_edge_cases_are_finite_and_conservative() {
         let b = cos_bound_box(z, Vec3::new(-s, -s, s), Vec3::new(s, s, 2.0 * s));
         assert!(b.is_finite() && b >= 1.0);
         let b = cos_bound_box(z, Vec3::new(s, s, s), Vec3::new(2.0 * s, 2.0 * s, 2.0 * s));
-        assert!(b.is_finite() && b >= 1.0 / 3f64.sqrt() && b < 0.6);
+        // Max at the corner (s, s, 2s): 2 / sqrt(6).
+        let want = 2.0 / 6f64.sqrt();
+        assert!(b.is_finite() && b >= want && b < want * (1.0 + 1e-4), "{b}");
     }
 }
