@@ -8,9 +8,8 @@ import tempfile
 
 import bpy
 import numpy as np
-import OpenEXR
-
 import blender_env
+from exr_io import read_exr  # noqa: F401  (re-exported for the tests)
 
 
 def diffuse_material(name, rgb):
@@ -95,24 +94,6 @@ def plane_scene(res=(48, 36), occluder=True):
         add_box("Box", (0.6, 0.6, 0.6), (0.3, 0.4, 0.3), white, rz=0.4)
     add_camera((0.0, -4.0, 4.5), (0.0, 0.3, 0.0), lens=30.0)
     return sc
-
-
-def read_exr(path):
-    """{pass name: array (h, w, channels)} from a (multi-part) multilayer EXR."""
-    out = {}
-    with OpenEXR.File(str(path), separate_channels=True) as f:
-        for part in f.parts:
-            chans = part.channels
-            groups = {}
-            for full, ch in chans.items():
-                # "ViewLayer.Combined.R" -> pass "Combined", channel "R"; single-layer files: "R"
-                bits = full.split(".")
-                pname = ".".join(bits[1:-1]) if len(bits) >= 3 else (bits[0] if len(bits) == 2 else "Combined")
-                groups.setdefault(pname, {})[bits[-1]] = ch.pixels
-            for pname, chs in groups.items():
-                order = [c for c in "RGBAXYZ" if c in chs] + sorted(set(chs) - set("RGBAXYZ"))
-                out[pname] = np.stack([np.asarray(chs[c], np.float64) for c in order], axis=-1)
-    return out
 
 
 def render_to_exr(scene, path=None):
