@@ -403,3 +403,53 @@ pub fn cluster_bound(kind: LightKind, bbox: &Aabb, cone: &Cone, sp: &ShadingPoin
         f64::MAX
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_is_orthonormal_for_plus_and_minus_z() {
+        for n in [D3::new(0.0, 0.0, 1.0), D3::new(0.0, 0.0, -1.0), D3::new(0.0, 0.0, -0.0), D3::new(0.6, 0.0, 0.8)] {
+            let n = if n.z == 0.0 { D3::new(0.0, 0.0, -1.0) } else { n };
+            let (t, b) = frame(n);
+            for (u, v) in [(t, b), (t, n), (b, n)] {
+                assert!(u.dot(v).abs() < 1e-12);
+            }
+            for u in [t, b] {
+                assert!((u.length() - 1.0).abs() < 1e-12 && u.x.is_finite());
+            }
+        }
+    }
+
+    #[test]
+    fn material_bound_is_tested_before_a_huge_geometric_bound() {
+        // Light cluster behind the surface, point inside its box, tiny min_distance:
+        // G is ~1e80; the result must be exactly 0, not NaN or inf.
+        let params = ShadingParams { min_distance: 1e-40, ..ShadingParams::default() };
+        let bbox = Aabb { min: Vec3::new(-1.0, -1.0, -2.0), max: Vec3::new(1.0, 1.0, -1e-3) };
+        let sp = ShadingPoint {
+            position: Vec3::ZERO,
+            normal: Vec3::new(0.0, 0.0, 1.0),
+            geom_normal: Vec3::new(0.0, 0.0, 1.0),
+            albedo: [1.0; 3],
+        };
+        assert_eq!(cluster_bound(LightKind::Omni, &bbox, &Cone::FULL, &sp, &params), 0.0);
+        // Inside the box: finite, and at least 1/(pi min_distance^2) in f64.
+        let bbox = Aabb { min: Vec3::new(-1.0, -1.0, -1.0), max: Vec3::new(1.0, 1.0, 1.0) };
+        let b = cluster_bound(LightKind::Oriented, &bbox, &Cone::direction(Vec3::new(0.0, 0.0, -1.0)), &sp, &params);
+        assert!(b.is_finite() && b >= 1.0 / (PI * 1e-80));
+    }
+
+    #[test]
+    fn acos_of_rounded_dots_is_never_nan() {
+        assert_eq!(safe_acos(1.0000001), 0.0);
+        assert_eq!(safe_acos(-1.0000001), PI);
+        let a = Cone::direction(Vec3::new(0.0, 0.0, 1.0));
+        let u = a.union(a);
+        assert!(!u.cos_half.is_nan() && u.cos_half > 0.9999);
+        let o = a.union(Cone::direction(Vec3::new(0.0, 0.0, -1.0)));
+        // Opposite axes: a cone of half-angle ~pi/2 around a perpendicular axis.
+        assert!(o.is_full() || (o.cos_half.abs() < 1e-4 && o.axis.z.abs() < 1e-4), "{o:?}");
+    }
+}

@@ -7,6 +7,8 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArra
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
+use crate::cut::LightcutIntegrator;
+use crate::light_tree::LightTree;
 use crate::lights::{LightKind, LightSet, PointLight, Spot};
 use crate::reference::ReferenceIntegrator;
 use crate::shading::{ShadingParams, ShadingPoint};
@@ -198,7 +200,40 @@ impl Integrator {
         Ok(Integrator { inner: Box::new(ReferenceIntegrator::new(lights.inner.clone(), pts, p)), in_flight: 0 })
     }
 
-    // LIGHTCUTS-CONSTRUCTOR: the lightcut integrator's constructor goes here.
+    /// Lightcuts (Walter et al. 2005): builds the light trees (PLOC, representatives
+    /// seeded by `seed`), then refines a cut per point until every cluster's error bound
+    /// is below `error_ratio` times the point's estimate or the cut has `max_cut_size`
+    /// nodes. `error_ratio=0` with a huge `max_cut_size` is the exact sum.
+    #[staticmethod]
+    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, seed=0, min_distance=1e-4, ray_epsilon=1e-5, far=1e7))]
+    #[allow(clippy::too_many_arguments)]
+    fn lightcuts(
+        py: Python<'_>,
+        lights: &Lights,
+        position: PyReadonlyArray2<f32>,
+        normal: PyReadonlyArray2<f32>,
+        geom_normal: PyReadonlyArray2<f32>,
+        albedo: PyReadonlyArray2<f32>,
+        error_ratio: f32,
+        max_cut_size: i64,
+        seed: u64,
+        min_distance: f32,
+        ray_epsilon: f32,
+        far: f32,
+    ) -> PyResult<Self> {
+        if !(error_ratio >= 0.0 && error_ratio.is_finite()) {
+            return Err(PyValueError::new_err(format!("error_ratio must be finite and >= 0, got {error_ratio}")));
+        }
+        if max_cut_size < 1 {
+            return Err(PyValueError::new_err(format!("max_cut_size must be >= 1, got {max_cut_size}")));
+        }
+        let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
+        let p = params(min_distance, ray_epsilon, far)?;
+        let ls = lights.inner.clone();
+        let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
+        let integ = py.detach(|| LightcutIntegrator::with_tree_built(ls, pts, p, error_ratio, max_cut, seed));
+        Ok(Integrator { inner: Box::new(integ), in_flight: 0 })
+    }
 
     /// The next batch `(origins (n,3), directions (n,3), tfar (n,))` as float32, or
     /// None when finished. The GIL is released while the core works.
@@ -256,10 +291,25 @@ impl Integrator {
     }
 }
 
+/// Build the light trees once and report `(build_seconds, bytes_per_light, nodes)`:
+/// bytes of the finished trees plus the lights, per light.
+#[pyfunction]
+#[pyo3(signature = (lights, seed=0))]
+fn build_tree_stats(py: Python<'_>, lights: &Lights, seed: u64) -> (f64, f64, usize) {
+    let ls = lights.inner.clone();
+    py.detach(|| {
+        let t = std::time::Instant::now();
+        let tree = LightTree::build(&ls, seed);
+        let secs = t.elapsed().as_secs_f64();
+        (secs, tree.bytes_per_light(&ls), tree.nodes.len())
+    })
+}
+
 #[pymodule]
 fn lightcuts_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Lights>()?;
     m.add_class::<Integrator>()?;
+    m.add_function(wrap_pyfunction!(build_tree_stats, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
