@@ -5,6 +5,7 @@ Data flows one way: export (numpy) -> here -> lightcuts_core (Rust) with shadow-
 batches traced by `tracer.Tracer` -> pass arrays handed back to the engine.
 """
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -80,6 +81,8 @@ class Renderer:
         self.stats = Stats()
         mesh = scene.mesh
         self.pool = thread_pool(settings.threads or None)
+        # One thread that hands shadow-ray batches to the pool, so tracing overlaps the core.
+        self._dispatch = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lightcuts-dispatch")
         threads = settings.threads or None
         self.camera_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.visible_camera, threads, self.pool)
         if mesh.casts_shadow.all():
@@ -109,6 +112,7 @@ class Renderer:
         self.stats.build_seconds = time.perf_counter() - t0
 
     def close(self):
+        self._dispatch.shutdown(wait=True)
         self.pool.shutdown(wait=False)
 
     # -- shading points -------------------------------------------------------------------
@@ -153,6 +157,58 @@ class Renderer:
                                              max_cut_size=s.max_cut_size, seed=s.seed, **common)
         return core.Integrator.reference(self.lights, pos, ns, ng, albedo, **common)
 
+    # -- the wavefront loop ---------------------------------------------------------------
+    #: Shading points per group below which a region runs as one group (no pipelining).
+    PIPELINE_MIN_POINTS = 2048
+
+    def _trace(self, batch):
+        t0 = time.perf_counter()
+        o, d, tf = batch
+        vis = ~self.shadow_tracer.occluded(o, d, tf)
+        self.stats.trace_seconds += time.perf_counter() - t0
+        return vis
+
+    def _run_wavefront(self, pos, ns, ng, albedo, should_stop, on_progress):
+        """Drive the core's integrators to completion with Embree visibility.
+
+        The points are split in two groups whose waves alternate: while Embree traces one
+        group's batch (on the pool, dispatched from a helper thread), the core builds the
+        other group's next batch. Both release the GIL. Each group's result depends only on
+        its own rays, so the output is the same whatever the timing."""
+        n = len(pos)
+        groups = 2 if n >= 2 * self.PIPELINE_MIN_POINTS else 1
+        cuts = np.linspace(0, n, groups + 1).astype(np.int64)
+        integs = [self._integrator(pos[a:b], ns[a:b], ng[a:b], albedo[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+        budget = max(1, self.settings.rays_per_batch // groups)
+        inflight = {}
+
+        def launch(i):
+            t0 = time.perf_counter()
+            batch = integs[i].next_rays(budget)
+            self.stats.core_seconds += time.perf_counter() - t0
+            if batch is not None:
+                inflight[i] = (self._dispatch.submit(self._trace, batch), len(batch[2]))
+
+        for i in range(groups):
+            launch(i)
+        while inflight:
+            for i in sorted(inflight):
+                fut, k = inflight.pop(i)
+                vis = fut.result()
+                t0 = time.perf_counter()
+                integs[i].set_visibility(vis)
+                self.stats.core_seconds += time.perf_counter() - t0
+                self.stats.shadow_rays += k
+                self.stats.batches += 1
+                launch(i)
+            on_progress(float(np.mean([g.progress() for g in integs])))
+            if should_stop():
+                for fut, _ in inflight.values():
+                    fut.result()  # let Embree finish the batches in flight before unwinding
+                raise Cancelled()
+        parts = [g.result() for g in integs]
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(4))
+
     # -- one region -----------------------------------------------------------------------
     def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None):
         """Shade every eye ray of `cam` and reduce the samples to `npixels` pixels.
@@ -165,26 +221,7 @@ class Renderer:
         lights = np.zeros(n_samples, np.float64)
         cut = np.zeros(n_samples, np.float64)
         if len(pos) and len(self.scene.lights):
-            integ = self._integrator(pos, ns, ng, albedo)
-            while True:
-                t0 = time.perf_counter()
-                batch = integ.next_rays(self.settings.rays_per_batch)
-                t1 = time.perf_counter()
-                self.stats.core_seconds += t1 - t0
-                if batch is None:
-                    break
-                o, d, tf = batch
-                unoccluded = ~self.shadow_tracer.occluded(o, d, tf)
-                t2 = time.perf_counter()
-                integ.set_visibility(unoccluded)
-                self.stats.core_seconds += time.perf_counter() - t2
-                self.stats.trace_seconds += t2 - t1
-                self.stats.shadow_rays += len(tf)
-                self.stats.batches += 1
-                on_progress(integ.progress())
-                if should_stop():
-                    raise Cancelled()
-            rad, sr, ln, cs = integ.result()
+            rad, sr, ln, cs = self._run_wavefront(pos, ns, ng, albedo, should_stop, on_progress)
             radiance[hit] = rad
             rays[hit], lights[hit], cut[hit] = sr, ln, cs
         if not np.isfinite(radiance).all():
