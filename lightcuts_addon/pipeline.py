@@ -40,6 +40,9 @@ class Stats:
     core_seconds: float = 0.0
     batches: int = 0
     build_seconds: float = 0.0
+    tree_seconds: float = 0.0
+    tree_nodes: int = 0
+    tree_bytes_per_light: float = 0.0
 
     def as_dict(self):
         return dict(self.__dict__)
@@ -94,6 +97,13 @@ class Renderer:
         core = _core()
         self.lights = core.Lights(lx.kind, lx.position, lx.normal, lx.intensity, lx.spot_cos_half,
                                   lx.spot_smooth_inv, lx.cast_shadow)
+        # The light trees are built once per render and shared by every tile.
+        self.tree = None
+        if settings.integrator == "LIGHTCUTS" and len(lx):
+            self.tree = core.LightTree(self.lights, seed=settings.seed)
+            self.stats.tree_seconds = self.tree.build_seconds
+            self.stats.tree_nodes = self.tree.node_count
+            self.stats.tree_bytes_per_light = self.tree.bytes_per_light
         # Scene scale sets the ray offsets, the 1/d^2 clamp and the length of rays to infinity.
         pts = [mesh.vertices] if len(mesh.vertices) else []
         finite = lx.position[lx.kind != 2]
@@ -151,10 +161,8 @@ class Renderer:
         s = self.settings
         common = dict(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far)
         if s.integrator == "LIGHTCUTS":
-            if not hasattr(core.Integrator, "lightcuts"):
-                raise RuntimeError("this build of lightcuts_core has no lightcut integrator")
-            return core.Integrator.lightcuts(self.lights, pos, ns, ng, albedo, error_ratio=s.error_ratio,
-                                             max_cut_size=s.max_cut_size, seed=s.seed, **common)
+            return core.Integrator.lightcuts(self.tree, pos, ns, ng, albedo, error_ratio=s.error_ratio,
+                                             max_cut_size=s.max_cut_size, **common)
         return core.Integrator.reference(self.lights, pos, ns, ng, albedo, **common)
 
     # -- the wavefront loop ---------------------------------------------------------------

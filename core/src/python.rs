@@ -200,23 +200,22 @@ impl Integrator {
         Ok(Integrator { inner: Box::new(ReferenceIntegrator::new(lights.inner.clone(), pts, p)), in_flight: 0 })
     }
 
-    /// Lightcuts (Walter et al. 2005): builds the light trees (PLOC, representatives
-    /// seeded by `seed`), then refines a cut per point until every cluster's error bound
-    /// is below `error_ratio` times the point's estimate or the cut has `max_cut_size`
-    /// nodes. `error_ratio=0` with a huge `max_cut_size` is the exact sum.
+    /// Lightcuts (Walter et al. 2005) over a prebuilt `LightTree`: refines a cut per point
+    /// until every cluster's error bound is below `error_ratio` times the point's
+    /// estimate or the cut has `max_cut_size` nodes. `error_ratio=0` with a huge
+    /// `max_cut_size` is the exact sum.
     #[staticmethod]
-    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, seed=0, min_distance=1e-4, ray_epsilon=1e-5, far=1e7))]
+    #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7))]
     #[allow(clippy::too_many_arguments)]
     fn lightcuts(
         py: Python<'_>,
-        lights: &Lights,
+        tree: &LightTreePy,
         position: PyReadonlyArray2<f32>,
         normal: PyReadonlyArray2<f32>,
         geom_normal: PyReadonlyArray2<f32>,
         albedo: PyReadonlyArray2<f32>,
         error_ratio: f32,
         max_cut_size: i64,
-        seed: u64,
         min_distance: f32,
         ray_epsilon: f32,
         far: f32,
@@ -229,9 +228,9 @@ impl Integrator {
         }
         let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
         let p = params(min_distance, ray_epsilon, far)?;
-        let ls = lights.inner.clone();
         let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
-        let integ = py.detach(|| LightcutIntegrator::with_tree_built(ls, pts, p, error_ratio, max_cut, seed));
+        let (ls, tr) = (tree.lights.clone(), tree.tree.clone());
+        let integ = py.detach(|| LightcutIntegrator::new(ls, tr, pts, p, error_ratio, max_cut));
         Ok(Integrator { inner: Box::new(integ), in_flight: 0 })
     }
 
@@ -291,25 +290,53 @@ impl Integrator {
     }
 }
 
-/// Build the light trees once and report `(build_seconds, bytes_per_light, nodes)`:
-/// bytes of the finished trees plus the lights, per light.
-#[pyfunction]
-#[pyo3(signature = (lights, seed=0))]
-fn build_tree_stats(py: Python<'_>, lights: &Lights, seed: u64) -> (f64, f64, usize) {
-    let ls = lights.inner.clone();
-    py.detach(|| {
-        let t = std::time::Instant::now();
-        let tree = LightTree::build(&ls, seed);
-        let secs = t.elapsed().as_secs_f64();
-        (secs, tree.bytes_per_light(&ls), tree.nodes.len())
-    })
+/// The light trees of one render (one per light kind present), built once and shared
+/// by every integrator of the render. The GIL is released while building.
+#[pyclass(name = "LightTree", module = "lightcuts_core", frozen)]
+pub struct LightTreePy {
+    lights: Arc<LightSet>,
+    tree: Arc<LightTree>,
+    #[pyo3(get)]
+    build_seconds: f64,
+}
+
+#[pymethods]
+impl LightTreePy {
+    #[new]
+    #[pyo3(signature = (lights, seed=0))]
+    fn new(py: Python<'_>, lights: &Lights, seed: u64) -> Self {
+        let ls = lights.inner.clone();
+        let (tree, secs) = py.detach(|| {
+            let t = std::time::Instant::now();
+            let tree = LightTree::build(&ls, seed);
+            (tree, t.elapsed().as_secs_f64())
+        });
+        LightTreePy { lights: ls, tree: Arc::new(tree), build_seconds: secs }
+    }
+
+    /// Bytes of the finished trees plus the lights, per light.
+    #[getter]
+    fn bytes_per_light(&self) -> f64 {
+        self.tree.bytes_per_light(&self.lights)
+    }
+
+    #[getter]
+    fn node_count(&self) -> usize {
+        self.tree.nodes.len()
+    }
+
+    /// Number of trees built (kinds of light present).
+    #[getter]
+    fn tree_count(&self) -> usize {
+        self.tree.roots.len()
+    }
 }
 
 #[pymodule]
 fn lightcuts_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Lights>()?;
     m.add_class::<Integrator>()?;
-    m.add_function(wrap_pyfunction!(build_tree_stats, m)?)?;
+    m.add_class::<LightTreePy>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
