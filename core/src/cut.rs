@@ -20,7 +20,7 @@ use rayon::prelude::*;
 
 use crate::bounds::cluster_bound;
 use crate::light_tree::{LightTree, Node};
-use crate::lights::LightSet;
+use crate::lights::{LightKind, LightSet};
 use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
 use crate::vec3::Rgb;
 use crate::wavefront::{Estimate, Integrator, RayBatch};
@@ -85,6 +85,8 @@ struct PointState {
     heap: BinaryHeap<Entry>,
     /// Leaves and zero-bound clusters: exact, never refined.
     done: [f64; 3],
+    /// The directional-light (environment) part of `done`.
+    done_env: [f64; 3],
     /// Scalar (sum of channels) of the current cut's estimate.
     total: f64,
     cut_size: u32,
@@ -92,6 +94,7 @@ struct PointState {
     evals: u32,
     pending: [Option<Pending>; 3],
     result: Rgb,
+    result_env: Rgb,
 }
 
 struct Ctx<'a> {
@@ -121,12 +124,14 @@ impl PointState {
             stage: Stage::Fresh,
             heap: BinaryHeap::new(),
             done: [0.0; 3],
+            done_env: [0.0; 3],
             total: 0.0,
             cut_size: 0,
             rays: 0,
             evals: 0,
             pending: [None; 3],
             result: [0.0; 3],
+            result_env: [0.0; 3],
         }
     }
 
@@ -152,8 +157,12 @@ impl PointState {
         if bound > 0.0 {
             self.heap.push(Entry { bound, node, mgv });
         } else {
+            let env = ctx.lights.lights[n.rep as usize].kind == LightKind::Directional;
             for c in 0..3 {
                 self.done[c] += est[c] as f64;
+                if env {
+                    self.done_env[c] += est[c] as f64;
+                }
             }
         }
     }
@@ -226,14 +235,20 @@ impl PointState {
     }
 
     fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
-        let mut acc = self.done;
+        let (mut acc, mut env) = (self.done, self.done_env);
         for e in self.heap.iter() {
-            let est = estimate_of(sp, &ctx.tree.nodes[e.node as usize], e.mgv);
+            let n = &ctx.tree.nodes[e.node as usize];
+            let est = estimate_of(sp, n, e.mgv);
+            let is_env = ctx.lights.lights[n.rep as usize].kind == LightKind::Directional;
             for c in 0..3 {
                 acc[c] += est[c] as f64;
+                if is_env {
+                    env[c] += est[c] as f64;
+                }
             }
         }
         self.result = [acc[0] as f32, acc[1] as f32, acc[2] as f32];
+        self.result_env = [env[0] as f32, env[1] as f32, env[2] as f32];
         self.heap = BinaryHeap::new();
         self.stage = Stage::Finished;
     }
@@ -319,6 +334,7 @@ impl LightcutIntegrator {
             if s.stage == Stage::Finished {
                 let i = s.index as usize;
                 est.radiance[i] = s.result;
+                est.environment[i] = s.result_env;
                 est.shadow_rays[i] = s.rays;
                 est.lights_evaluated[i] = s.evals;
                 est.cut_size[i] = s.cut_size;

@@ -268,6 +268,13 @@ impl Integrator {
         self.inner.progress()
     }
 
+    /// The directional-light (environment) part of the radiance, (n,3) float32.
+    fn environment<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let e = &self.inner.estimate().environment;
+        let flat: Vec<f32> = e.iter().flat_map(|c| c.iter().copied()).collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([e.len(), 3])?)
+    }
+
     /// `(radiance (n,3) float32, shadow_rays (n,) uint32, lights_evaluated (n,) uint32, cut_size (n,) uint32)`.
     fn result<'py>(
         &self,

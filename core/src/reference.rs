@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::lights::LightSet;
+use crate::lights::{LightKind, LightSet};
 use crate::shading::{sample_light, ShadingParams, ShadingPoint};
 use crate::vec3::{rgb_add, Rgb};
 use crate::wavefront::{Estimate, Integrator, RayBatch};
@@ -16,8 +16,9 @@ pub struct ReferenceIntegrator {
     params: ShadingParams,
     /// Next (point, light) pair, as `point * n_lights + light`.
     cursor: u64,
-    /// For each ray of the batch in flight: its shading point and unshadowed value.
-    pending: Vec<(u32, Rgb)>,
+    /// For each ray of the batch in flight: its shading point, unshadowed value and
+    /// whether the light is directional (environment).
+    pending: Vec<(u32, Rgb, bool)>,
     estimate: Estimate,
 }
 
@@ -35,6 +36,15 @@ impl ReferenceIntegrator {
         ReferenceIntegrator { lights, points, params, cursor: 0, pending: Vec::new(), estimate }
     }
 
+    fn accumulate(&mut self, p: u32, v: Rgb, env: bool) {
+        let r = &mut self.estimate.radiance[p as usize];
+        *r = rgb_add(*r, v);
+        if env {
+            let e = &mut self.estimate.environment[p as usize];
+            *e = rgb_add(*e, v);
+        }
+    }
+
     fn total(&self) -> u64 {
         self.points.len() as u64 * self.lights.len() as u64
     }
@@ -42,9 +52,9 @@ impl ReferenceIntegrator {
 
 struct ChunkOut {
     rays: RayBatch,
-    pending: Vec<(u32, Rgb)>,
+    pending: Vec<(u32, Rgb, bool)>,
     /// Contributions of lights that cast no shadow: added without a ray.
-    direct: Vec<(u32, Rgb)>,
+    direct: Vec<(u32, Rgb, bool)>,
 }
 
 impl Integrator for ReferenceIntegrator {
@@ -74,11 +84,12 @@ impl Integrator for ReferenceIntegrator {
                 for k in s..e {
                     let (pi, li) = ((k / nl) as usize, (k % nl) as usize);
                     if let Some(smp) = sample_light(&lights[li], &points[pi], params) {
+                        let env = lights[li].kind == LightKind::Directional;
                         if lights[li].cast_shadow {
                             out.rays.push(&smp.ray);
-                            out.pending.push((pi as u32, smp.value));
+                            out.pending.push((pi as u32, smp.value, env));
                         } else {
-                            out.direct.push((pi as u32, smp.value));
+                            out.direct.push((pi as u32, smp.value, env));
                         }
                     }
                 }
@@ -90,12 +101,11 @@ impl Integrator for ReferenceIntegrator {
         for mut o in outs {
             batch.append(&mut o.rays);
             self.pending.append(&mut o.pending);
-            for (p, v) in o.direct {
-                let r = &mut self.estimate.radiance[p as usize];
-                *r = rgb_add(*r, v);
+            for (p, v, env) in o.direct {
+                self.accumulate(p, v, env);
             }
         }
-        for &(p, _) in &self.pending {
+        for &(p, _, _) in &self.pending {
             self.estimate.shadow_rays[p as usize] += 1;
         }
         Some(batch)
@@ -109,13 +119,12 @@ impl Integrator for ReferenceIntegrator {
                 self.pending.len()
             ));
         }
-        for (&(p, v), &vis) in self.pending.iter().zip(unoccluded) {
+        let pending = std::mem::take(&mut self.pending);
+        for (&(p, v, env), &vis) in pending.iter().zip(unoccluded) {
             if vis {
-                let r = &mut self.estimate.radiance[p as usize];
-                *r = rgb_add(*r, v);
+                self.accumulate(p, v, env);
             }
         }
-        self.pending.clear();
         Ok(())
     }
 
@@ -210,6 +219,21 @@ mod tests {
             assert!(integ.estimate().shadow_rays[j] <= 50 - no_shadow.len() as u32);
         }
         assert_eq!(integ.progress(), 1.0);
+    }
+
+    #[test]
+    fn environment_part_is_the_directional_lights_alone() {
+        let (lights, pts) = scene(30, 9);
+        let mut integ = ReferenceIntegrator::new(lights.clone(), pts.clone(), ShadingParams::default());
+        run_with(&mut integ, 50, |b| vec![true; b.len()]);
+        let dir: Vec<PointLight> = lights.lights.iter().filter(|l| l.kind == LightKind::Directional).cloned().collect();
+        for (j, sp) in pts.iter().enumerate() {
+            let want = unshadowed_sum(&dir, sp, &ShadingParams::default());
+            let got = integ.estimate().environment[j];
+            for c in 0..3 {
+                assert!((got[c] - want[c]).abs() <= 1e-5 * want[c].abs().max(1e-3));
+            }
+        }
     }
 
     #[test]

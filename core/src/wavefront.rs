@@ -46,6 +46,10 @@ impl RayBatch {
 #[derive(Debug, Clone)]
 pub struct Estimate {
     pub radiance: Vec<Rgb>,
+    /// The part of `radiance` from directional lights (sun, sky, world): `LC Environment`;
+    /// the rest (omni and oriented lights) is `LC Direct`. Exact for lightcuts too, since
+    /// every cluster belongs to the tree of one light kind.
+    pub environment: Vec<Rgb>,
     /// Shadow rays traced per shading point (`LC Shadow Rays`).
     pub shadow_rays: Vec<u32>,
     /// Point lights whose contribution was evaluated per shading point (`LC Lights`).
@@ -58,6 +62,7 @@ impl Estimate {
     pub fn new(n: usize) -> Self {
         Estimate {
             radiance: vec![[0.0; 3]; n],
+            environment: vec![[0.0; 3]; n],
             shadow_rays: vec![0; n],
             lights_evaluated: vec![0; n],
             cut_size: vec![0; n],
