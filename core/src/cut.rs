@@ -30,6 +30,9 @@ use crate::wavefront::{Estimate, Integrator, RayBatch};
 /// to amortise a round trip to the ray tracer.
 pub const DEFAULT_MAX_ACTIVE: usize = 32 * 1024;
 
+/// Clusters a point refines per wave; see `PointState::advance`.
+pub const DEFAULT_RAYS_PER_WAVE: usize = 8;
+
 /// A cluster in the cut. `mgv` is the representative's `M G V` without albedo and
 /// intensity, so the cluster estimate is `albedo * I_C * mgv` and the child that
 /// shares the representative reuses it as is.
@@ -92,7 +95,8 @@ struct PointState {
     cut_size: u32,
     rays: u32,
     evals: u32,
-    pending: [Option<Pending>; 3],
+    /// Clusters whose representative's visibility is being traced, in evaluation order.
+    pending: Vec<Pending>,
     result: Rgb,
     result_env: Rgb,
 }
@@ -103,6 +107,7 @@ struct Ctx<'a> {
     params: &'a ShadingParams,
     ratio: f64,
     max_cut: u32,
+    rays_per_wave: usize,
 }
 
 #[inline]
@@ -129,14 +134,14 @@ impl PointState {
             cut_size: 0,
             rays: 0,
             evals: 0,
-            pending: [None; 3],
+            pending: Vec::new(),
             result: [0.0; 3],
             result_env: [0.0; 3],
         }
     }
 
     fn n_pending(&self) -> usize {
-        self.pending.iter().filter(|p| p.is_some()).count()
+        self.pending.len()
     }
 
     /// Add a node to the cut with its representative's `M G V`.
@@ -186,8 +191,7 @@ impl PointState {
             self.insert(ctx, sp, node, s);
             return false;
         }
-        let slot = self.pending.iter().position(|p| p.is_none()).expect("at most three pending rays");
-        self.pending[slot] = Some(Pending { node, s, ray: shadow_ray(sp, w, dist, ctx.params), vis: false });
+        self.pending.push(Pending { node, s, ray: shadow_ray(sp, w, dist, ctx.params), vis: false });
         true
     }
 
@@ -195,27 +199,29 @@ impl PointState {
     fn advance(&mut self, ctx: &Ctx, sp: &ShadingPoint) {
         match self.stage {
             Stage::Fresh => {
-                let mut any = false;
                 for &r in &ctx.tree.roots {
-                    any |= self.evaluate(ctx, sp, r);
-                }
-                if any {
-                    self.stage = Stage::HasRays;
-                    return;
+                    self.evaluate(ctx, sp, r);
                 }
             }
             Stage::Answered => {
-                for k in 0..3 {
-                    if let Some(p) = self.pending[k].take() {
-                        self.insert(ctx, sp, p.node, if p.vis { p.s } else { 0.0 });
-                    }
+                let pending = std::mem::take(&mut self.pending);
+                for p in &pending {
+                    self.insert(ctx, sp, p.node, if p.vis { p.s } else { 0.0 });
                 }
+                self.pending = pending;
+                self.pending.clear();
             }
             _ => return,
         }
-        loop {
+        // Refine until the cut meets the criterion, or until `rays_per_wave` clusters wait
+        // for their representative's visibility. Refining several clusters per wave can only
+        // refine more than the one-at-a-time order of the paper (the pending estimates are
+        // not yet in `total`, so the threshold is lower), never less: the final cut still
+        // has every bound below `ratio * total`. It divides the number of waves, and with
+        // it the per-wave overhead, by up to `rays_per_wave`.
+        while self.pending.len() < ctx.rays_per_wave {
             let Some(&top) = self.heap.peek() else { break };
-            if self.cut_size >= ctx.max_cut || (top.bound as f64) <= ctx.ratio * self.total {
+            if self.cut_size + self.pending.len() as u32 >= ctx.max_cut || (top.bound as f64) <= ctx.ratio * self.total {
                 break;
             }
             self.heap.pop();
@@ -226,12 +232,13 @@ impl PointState {
             // Both children's estimates are computed; the shared one needs no ray.
             self.evals += 1;
             self.insert(ctx, sp, shared, top.mgv);
-            if self.evaluate(ctx, sp, other) {
-                self.stage = Stage::HasRays;
-                return;
-            }
+            self.evaluate(ctx, sp, other);
         }
-        self.finish(sp, ctx);
+        if self.pending.is_empty() {
+            self.finish(sp, ctx);
+        } else {
+            self.stage = Stage::HasRays;
+        }
     }
 
     fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
@@ -262,6 +269,8 @@ pub struct LightcutIntegrator {
     error_ratio: f32,
     max_cut_size: u32,
     max_active: usize,
+    /// Clusters a point may refine per wave before it waits for their shadow rays.
+    rays_per_wave: usize,
     /// Next shading point to start.
     cursor: usize,
     finished: usize,
@@ -294,6 +303,7 @@ impl LightcutIntegrator {
             error_ratio: error_ratio.max(0.0),
             max_cut_size: max_cut_size.max(1),
             max_active: DEFAULT_MAX_ACTIVE,
+            rays_per_wave: DEFAULT_RAYS_PER_WAVE,
             cursor: 0,
             finished: 0,
             active: Vec::new(),
@@ -315,6 +325,12 @@ impl LightcutIntegrator {
     ) -> Self {
         let tree = Arc::new(LightTree::build(&lights, seed));
         Self::new(lights, tree, points, params, error_ratio, max_cut_size)
+    }
+
+    /// Clusters refined per point per wave (1 = the paper's strictly sequential order).
+    pub fn with_rays_per_wave(mut self, k: usize) -> Self {
+        self.rays_per_wave = k.max(1);
+        self
     }
 
     /// Number of shading points refined concurrently (memory vs. wave size).
@@ -372,6 +388,7 @@ impl Integrator for LightcutIntegrator {
                 params: &self.params,
                 ratio: self.error_ratio as f64,
                 max_cut: self.max_cut_size,
+                rays_per_wave: self.rays_per_wave,
             };
             let points = &self.points;
             self.active.par_iter_mut().for_each(|s| {
@@ -390,7 +407,7 @@ impl Integrator for LightcutIntegrator {
                     if !batch.is_empty() && batch.len() + np > max_rays {
                         break;
                     }
-                    for p in s.pending.iter().flatten() {
+                    for p in &s.pending {
                         batch.push(&p.ray);
                     }
                     s.rays += np as u32;
@@ -418,7 +435,7 @@ impl Integrator for LightcutIntegrator {
         let mut at = 0;
         for &slot in &self.in_flight {
             let s = &mut self.active[slot as usize];
-            for p in s.pending.iter_mut().flatten() {
+            for p in s.pending.iter_mut() {
                 p.vis = unoccluded[at];
                 at += 1;
             }

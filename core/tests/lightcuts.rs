@@ -172,7 +172,8 @@ fn batches_respect_max_rays_and_waves() {
         assert!(i.set_visibility(&vec![true; b.len() + 1]).is_err(), "wrong length is an error");
         b.len()
     };
-    assert!(b <= 9, "at most three rays per point in the first wave, got {b}");
+    let per_point = lightcuts_core::cut::DEFAULT_RAYS_PER_WAVE.max(3);
+    assert!(b <= 3 * per_point, "at most max(roots, rays_per_wave) rays per point in a wave, got {b}");
 }
 
 /// Mean cut size at 2% (unoccluded) over a point set, for a given tree.
