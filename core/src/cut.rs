@@ -36,28 +36,48 @@ pub const DEFAULT_RAYS_PER_WAVE: usize = 8;
 /// A cluster in the cut. `mgv` is the representative's `M G V` without albedo and
 /// intensity, so the cluster estimate is `albedo * I_C * mgv` and the child that
 /// shares the representative reuses it as is.
+///
+/// The heap orders on one integer: the bound's bits (positive finite floats order like
+/// their bit patterns) above the complement of the node index, so ties go to the
+/// smaller node, a total and input-determined order that compares in one instruction.
 #[derive(Clone, Copy, Debug)]
 struct Entry {
-    bound: f32,
-    node: u32,
+    key: u64,
     mgv: f32,
 }
 
 impl PartialEq for Entry {
     fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
+        self.key == o.key
     }
 }
 impl Eq for Entry {}
+
+impl Entry {
+    #[inline]
+    fn new(bound: f32, node: u32, mgv: f32) -> Self {
+        debug_assert!(bound > 0.0 && bound.is_finite());
+        Entry { key: ((bound.to_bits() as u64) << 32) | (u32::MAX - node) as u64, mgv }
+    }
+    #[inline]
+    fn bound(&self) -> f32 {
+        f32::from_bits((self.key >> 32) as u32)
+    }
+    #[inline]
+    fn node(&self) -> u32 {
+        u32::MAX - (self.key as u32)
+    }
+}
+
 impl PartialOrd for Entry {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
         Some(self.cmp(o))
     }
 }
 impl Ord for Entry {
-    // Ties on the bound are broken by node index: a total, input-determined order.
+    #[inline]
     fn cmp(&self, o: &Self) -> Ordering {
-        self.bound.total_cmp(&o.bound).then(o.node.cmp(&self.node))
+        self.key.cmp(&o.key)
     }
 }
 
@@ -160,7 +180,7 @@ impl PointState {
             (cluster_bound(kind, &n.bbox, &n.cone, sp, ctx.params) * weight).min(f32::MAX as f64) as f32
         };
         if bound > 0.0 {
-            self.heap.push(Entry { bound, node, mgv });
+            self.heap.push(Entry::new(bound, node, mgv));
         } else {
             let env = ctx.lights.lights[n.rep as usize].kind == LightKind::Directional;
             for c in 0..3 {
@@ -221,11 +241,11 @@ impl PointState {
         // it the per-wave overhead, by up to `rays_per_wave`.
         while self.pending.len() < ctx.rays_per_wave {
             let Some(&top) = self.heap.peek() else { break };
-            if self.cut_size + self.pending.len() as u32 >= ctx.max_cut || (top.bound as f64) <= ctx.ratio * self.total {
+            if self.cut_size + self.pending.len() as u32 >= ctx.max_cut || (top.bound() as f64) <= ctx.ratio * self.total {
                 break;
             }
             self.heap.pop();
-            let n = &ctx.tree.nodes[top.node as usize];
+            let n = &ctx.tree.nodes[top.node() as usize];
             self.total -= scalar(estimate_of(sp, n, top.mgv));
             self.cut_size -= 1;
             let (shared, other) = if ctx.tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
@@ -244,7 +264,7 @@ impl PointState {
     fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
         let (mut acc, mut env) = (self.done, self.done_env);
         for e in self.heap.iter() {
-            let n = &ctx.tree.nodes[e.node as usize];
+            let n = &ctx.tree.nodes[e.node() as usize];
             let est = estimate_of(sp, n, e.mgv);
             let is_env = ctx.lights.lights[n.rep as usize].kind == LightKind::Directional;
             for c in 0..3 {
