@@ -6,9 +6,12 @@ import bpy
 import numpy as np
 
 from . import passes as passes_mod
+from .export import lights as lights_mod
 from .export.camera import camera_rays, render_region
+from .export.emission import emissive_lights
 from .export.lights import export_lights
 from .export.mesh import export_meshes
+from .export.world import export_world
 from .pipeline import Cancelled, Renderer, SceneArrays, Settings
 
 #: Statistics of the last finished render (also printed and stored in the EXR metadata).
@@ -22,19 +25,40 @@ def _tiles(region, size):
             yield tx, ty, min(size, x0 + w - tx), min(size, y0 + h - ty)
 
 
-def _world_is_black(world):
-    if world is None:
-        return True
-    if world.node_tree is None:
-        return max(world.color[:3]) <= 0.0
-    out = next((n for n in world.node_tree.nodes if n.bl_idname == 'ShaderNodeOutputWorld' and n.is_active_output), None)
-    if out is None or not out.inputs['Surface'].is_linked:
-        return True
-    node = out.inputs['Surface'].links[0].from_node
-    if node.bl_idname == 'ShaderNodeBackground':
-        c, s = node.inputs['Color'], node.inputs['Strength']
-        return (not c.is_linked and not s.is_linked) and (max(c.default_value[:3]) <= 0.0 or s.default_value <= 0.0)
-    return False
+_LIGHT_LABELS = {'POINT': "point lights", 'SPOT': "spot lights", 'AREA': "area lights", 'SUN': "sun lights",
+                 'EMISSIVE_MESH': "emissive meshes", 'WORLD': "environment"}
+
+
+def simulation_report(lights, world, renderer, wanted):
+    """What this render simulates and what it skips, with counts (stats and log)."""
+    out = {}
+    for key, label in _LIGHT_LABELS.items():
+        if key in lights.counts:
+            sources, points = lights.counts[key]
+            unit = "directions" if key in {'SUN', 'WORLD'} else "points"
+            what = f"{points} {unit}"
+            if key == 'WORLD':
+                what += f" ({world.description}{', cached map' if world.cached else ''})"
+            elif key == 'EMISSIVE_MESH':
+                what += f" from {sources} material{'s' if sources != 1 else ''}"
+            else:
+                what += f" from {sources}"
+            out[label] = what
+        elif key == 'WORLD':
+            out[label] = f"skipped, {world.description}"
+        elif key == 'EMISSIVE_MESH':
+            out[label] = "skipped, no emitting material"
+    tree = renderer.tree
+    kinds = [("omni", 0), ("oriented", 1), ("directional", 2)]
+    present = [name for name, k in kinds if renderer.lights.count(k)]
+    if tree is not None:
+        out["light trees"] = f"{tree.tree_count} ({', '.join(present)}), {tree.node_count} nodes, " \
+                             f"{tree.build_seconds:.3f} s"
+    else:
+        out["light trees"] = "none (reference integrator)" if len(lights) else "none, no lights"
+    out["indirect light"] = "not simulated"
+    out["passes"] = ", ".join(wanted)
+    return out
 
 
 class LightcutsRenderEngine(bpy.types.RenderEngine):
@@ -79,11 +103,18 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         self.update_stats("Lightcuts", "Exporting scene")
         t0 = time.perf_counter()
         mesh = export_meshes(depsgraph)
-        lights = export_lights(depsgraph, s, seed=s.seed)
+        blender_lights = export_lights(depsgraph, s, seed=s.seed)
+        emitters = emissive_lights(mesh, s.emission_samples, seed=s.seed)
+        self.update_stats("Lightcuts", "Exporting world")
+        try:
+            world, world_lights = export_world(scene.world, scene.frame_current, s.environment_lights,
+                                               s.environment_resolution)
+        except RuntimeError as e:
+            self.report({'ERROR'}, f"Lightcuts: {e}")
+            return
+        lights = lights_mod.concatenate([blender_lights, emitters, world_lights])
         t_export = time.perf_counter() - t0
-        warnings = list(mesh.warnings) + list(lights.warnings)
-        if not _world_is_black(scene.world):
-            warnings.append("world lighting is not simulated yet: the world contributes nothing")
+        warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings)
         self._report_all('WARNING', warnings)
         if mesh.triangle_count == 0:
             self._report_all('WARNING', ["nothing to render: no visible geometry"])
@@ -92,12 +123,15 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
 
         settings = Settings(integrator=s.integrator, error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
                             seed=s.seed, threads=s.threads)
-        self.update_stats("Lightcuts", "Building ray tracing scene")
+        self.update_stats("Lightcuts", "Building ray tracing scene and light trees")
         try:
-            renderer = Renderer(SceneArrays(mesh, lights, scene.render.film_transparent), settings)
+            renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
+                                            film_transparent=scene.render.film_transparent), settings)
         except (ValueError, RuntimeError) as e:
             self.report({'ERROR'}, f"Lightcuts: {e}")
             return
+        simulated = simulation_report(lights, world, renderer, wanted)
+        print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
         tiles = list(_tiles(region, s.tile_size))
         spp = max(1, s.samples)
         done = 0
@@ -121,7 +155,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {len(lights)} point lights | "
                                   f"{renderer.stats.shadow_rays / el / 1e6:.2f} M shadow rays/s")
                 try:
-                    tile = renderer.render(cam, tw * th, spp, should_stop=stop, on_progress=progress)
+                    tile = renderer.render(cam, tw * th, spp, should_stop=stop, on_progress=progress, wanted=wanted)
                 except Cancelled:
                     cancelled = True
                     break
@@ -157,6 +191,9 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             "tiles": len(tiles),
             "cancelled": cancelled,
             "warnings": warnings,
+            "simulated": simulated,
+            "world": {"kind": world.kind, "description": world.description, "bake_seconds": world.bake_seconds,
+                      "cached": world.cached},
         }
         print("Lightcuts stats: " + json.dumps(LAST_STATS))
         if cancelled:
@@ -169,8 +206,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             layer = result.layers[0]
             arrays = passes_mod.pass_arrays(tile)
             for name in wanted:
-                p = layer.passes.find_by_name(name, "") if hasattr(layer.passes, "find_by_name") else layer.passes[name]
-                if p is None:
+                p = layer.passes.find_by_name(name, "")
+                if p is None or arrays[name] is None:
                     continue
                 data = np.ascontiguousarray(arrays[name], dtype=np.float32)
                 p.rect.foreach_set(data.ravel())

@@ -2,6 +2,8 @@
 
 # (name, channels, chanid, type) for the engine's own passes, gated by view_layer.lightcuts.
 LC_PASSES = (
+    ("LC Direct", 3, "RGB", 'COLOR', "use_pass_direct"),
+    ("LC Environment", 3, "RGB", 'COLOR', "use_pass_environment"),
     ("LC Shadow Rays", 1, "X", 'VALUE', "use_pass_shadow_rays"),
     ("LC Lights", 1, "X", 'VALUE', "use_pass_lights"),
     ("LC Cut Size", 1, "X", 'VALUE', "use_pass_cut_size"),
@@ -26,12 +28,15 @@ def enabled_passes(view_layer):
 
 def pass_arrays(tile):
     """Pass name -> (n, channels) float32 array for a `pipeline.TilePasses`."""
+    col = lambda a: None if a is None else a[:, None]  # noqa: E731
     return {
         "Combined": tile.combined,
-        "Depth": tile.depth[:, None],
+        "Depth": col(tile.depth),
         "Normal": tile.normal,
         "DiffCol": tile.diffuse_color,
-        "LC Shadow Rays": tile.shadow_rays[:, None],
-        "LC Lights": tile.lights[:, None],
-        "LC Cut Size": tile.cut_size[:, None],
+        "LC Direct": tile.direct,
+        "LC Environment": tile.environment,
+        "LC Shadow Rays": col(tile.shadow_rays),
+        "LC Lights": col(tile.lights),
+        "LC Cut Size": col(tile.cut_size),
     }

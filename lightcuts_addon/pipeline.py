@@ -50,15 +50,17 @@ class Stats:
 
 @dataclass
 class TilePasses:
-    """Per-pixel results of one region, rows bottom to top (Blender's order)."""
+    """Per-pixel results of one region, rows bottom to top (Blender's order). Passes
+    that were not asked for stay None."""
     combined: np.ndarray  # (n, 4) RGBA
-    depth: np.ndarray  # (n,)
-    normal: np.ndarray  # (n, 3)
-    diffuse_color: np.ndarray  # (n, 3)
-    shadow_rays: np.ndarray  # (n,) per pixel (all samples)
-    lights: np.ndarray  # (n,) point lights evaluated per pixel (all samples)
-    cut_size: np.ndarray  # (n,) mean nodes in the cut per sample
-    complete: bool = True
+    depth: np.ndarray = None  # (n,)
+    normal: np.ndarray = None  # (n, 3)
+    diffuse_color: np.ndarray = None  # (n, 3)
+    direct: np.ndarray = None  # (n, 3) Blender lights and emissive meshes (and emission seen directly)
+    environment: np.ndarray = None  # (n, 3) world, sky and sun (and the background seen directly)
+    shadow_rays: np.ndarray = None  # (n,) per pixel (all samples)
+    lights: np.ndarray = None  # (n,) point lights evaluated per pixel (all samples)
+    cut_size: np.ndarray = None  # (n,) mean nodes in the cut per sample
 
 
 @dataclass
@@ -66,6 +68,7 @@ class SceneArrays:
     """The exported scene, as the pipeline consumes it."""
     mesh: object  # export.mesh.MeshExport
     lights: object  # export.lights.LightExport
+    world: object = None  # export.world.WorldExport (None: black)
     film_transparent: bool = False
     warnings: list = field(default_factory=list)
 
@@ -152,9 +155,39 @@ class Renderer:
         flip = np.sum(ng * d, axis=1) > 0
         ng[flip] *= -1.0
         ns[flip] *= -1.0
-        albedo = mesh.albedo[mesh.material[p]] if len(mesh.albedo) else np.zeros((len(p), 3), np.float32)
+        mat = mesh.material[p]
+        albedo = mesh.albedo[mat] if len(mesh.albedo) else np.zeros((len(p), 3), np.float32)
+        emitted = np.zeros((len(p), 3), np.float32)
+        textured = [m for m, info in enumerate(mesh.materials) if info.albedo_texture is not None or
+                    info.emission_texture is not None]
+        need_uv = bool(textured) and len(p)
+        uv = None
+        if need_uv:
+            tuv = mesh.uvs[p].astype(np.float64)
+            uv = ww * tuv[:, 0] + uu * tuv[:, 1] + vv * tuv[:, 2]
+            albedo = albedo.copy()
+        for m in textured:
+            sel = mat == m
+            if not sel.any():
+                continue
+            info = mesh.materials[m]
+            if info.albedo_texture is not None:
+                albedo[sel] = np.clip(info.albedo_texture.sample(uv[sel]), 0.0, 1.0)
+        # Emission seen directly by the camera, on the sides the material emits from.
+        if len(mesh.emission) and mesh.emission.max() > 0:
+            em = mesh.emission[mat].astype(np.float32)
+            for m in textured:
+                info = mesh.materials[m]
+                sel = mat == m
+                if info.emission_texture is not None and sel.any():
+                    em[sel] *= info.emission_texture.sample(uv[sel])
+            sides = np.array([{'FRONT': 1, 'BACK': -1}.get(i.emission_sides, 2) for i in mesh.materials])[mat]
+            # Front = the side Blender's normal points to; `flip` marks hits from that side.
+            front = np.sum(cn.sum(1) * d, axis=1) < 0
+            emitted = np.where(((sides == 2) | ((sides == 1) & front) | ((sides == -1) & ~front))[:, None], em, 0.0)
         return hit, t, (np.ascontiguousarray(pos, np.float32), np.ascontiguousarray(ns, np.float32),
-                        np.ascontiguousarray(ng, np.float32), np.ascontiguousarray(albedo, np.float32))
+                        np.ascontiguousarray(ng, np.float32), np.ascontiguousarray(albedo, np.float32)), \
+            emitted.astype(np.float32)
 
     def _integrator(self, pos, ns, ng, albedo):
         core = _core()
@@ -214,47 +247,63 @@ class Renderer:
                 for fut, _ in inflight.values():
                     fut.result()  # let Embree finish the batches in flight before unwinding
                 raise Cancelled()
-        parts = [g.result() for g in integs]
-        return tuple(np.concatenate([p[j] for p in parts]) for j in range(4))
+        parts = [g.result() + (g.environment(),) for g in integs]
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(5))
 
     # -- one region -----------------------------------------------------------------------
-    def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None):
+    def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, wanted=None):
         """Shade every eye ray of `cam` and reduce the samples to `npixels` pixels.
 
+        `wanted`: pass names to compute (None = all); the others are not computed.
         Raises Cancelled when `should_stop()` turns true (checked after every batch)."""
-        hit, t, (pos, ns, ng, albedo) = self.shading_points(cam)
+        want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
+        hit, t, (pos, ns, ng, albedo), emitted = self.shading_points(cam)
         n_samples = len(hit)
         radiance = np.zeros((n_samples, 3), np.float32)
+        environment = np.zeros((n_samples, 3), np.float32)
         rays = np.zeros(n_samples, np.float64)
         lights = np.zeros(n_samples, np.float64)
         cut = np.zeros(n_samples, np.float64)
         if len(pos) and len(self.scene.lights):
-            rad, sr, ln, cs = self._run_wavefront(pos, ns, ng, albedo, should_stop, on_progress)
+            rad, sr, ln, cs, env = self._run_wavefront(pos, ns, ng, albedo, should_stop, on_progress)
             radiance[hit] = rad
+            environment[hit] = env
             rays[hit], lights[hit], cut[hit] = sr, ln, cs
-        if not np.isfinite(radiance).all():
-            # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
-            radiance = np.nan_to_num(radiance, nan=0.0, posinf=0.0, neginf=0.0)
+        radiance[hit] += emitted
+        world = self.scene.world
+        if world is not None and world.kind != 'BLACK' and not self.scene.film_transparent and (~hit).any():
+            # The world seen where eye rays leave the scene (Cycles' background).
+            bg = world.radiance(cam.directions[~hit])
+            radiance[~hit] += bg
+            environment[~hit] += bg
+        for a in (radiance, environment):
+            if not np.isfinite(a).all():
+                # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
+                np.nan_to_num(a, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
         # Samples of a pixel are contiguous: reduce with a reshape (box filter).
         rs = lambda a: a.reshape((npixels, spp) + a.shape[1:])  # noqa: E731
-        hitf = hit.astype(np.float32)
-        alpha = rs(hitf).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
-        # Planar depth of the nearest sample, as Blender's Depth pass.
-        depth = rs(np.where(hit, (t + cam.t_offset) * cam.view_z, np.inf)).min(1)
-        depth = np.where(np.isfinite(depth), depth, BACKGROUND_DEPTH)
-        normal_s = np.zeros((n_samples, 3), np.float32)
-        normal_s[hit] = ns
-        dcol_s = np.zeros((n_samples, 3), np.float32)
-        dcol_s[hit] = albedo
+        alpha = rs(hit.astype(np.float32)).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
         combined = np.empty((npixels, 4), np.float32)
         combined[:, :3] = rs(radiance).mean(1)
         combined[:, 3] = alpha
-        return TilePasses(
-            combined=combined,
-            depth=depth.astype(np.float32),
-            normal=rs(normal_s).mean(1),
-            diffuse_color=rs(dcol_s).mean(1),
-            shadow_rays=rs(rays).sum(1).astype(np.float32),
-            lights=rs(lights).sum(1).astype(np.float32),
-            cut_size=rs(cut).mean(1).astype(np.float32),
-        )
+        out = TilePasses(combined=combined)
+        if want("Depth"):
+            # Planar depth of the nearest sample, as Blender's Depth pass.
+            depth = rs(np.where(hit, (t + cam.t_offset) * cam.view_z, np.inf)).min(1)
+            out.depth = np.where(np.isfinite(depth), depth, BACKGROUND_DEPTH).astype(np.float32)
+        if want("Normal"):
+            normal_s = np.zeros((n_samples, 3), np.float32)
+            normal_s[hit] = ns
+            out.normal = rs(normal_s).mean(1)
+        if want("DiffCol"):
+            dcol_s = np.zeros((n_samples, 3), np.float32)
+            dcol_s[hit] = albedo
+            out.diffuse_color = rs(dcol_s).mean(1)
+        if want("LC Environment") or want("LC Direct"):
+            env_px = rs(environment).mean(1)
+            out.environment = env_px
+            out.direct = np.maximum(combined[:, :3] - env_px, 0.0)
+        out.shadow_rays = rs(rays).sum(1).astype(np.float32)
+        out.lights = rs(lights).sum(1).astype(np.float32)
+        out.cut_size = rs(cut).mean(1).astype(np.float32)
+        return out

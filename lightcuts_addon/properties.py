@@ -36,6 +36,21 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         description="Points per point/spot light with a radius, and directions per sun with an angle",
         default=16, min=1, max=1 << 16, soft_max=1024,
     )
+    emission_samples: IntProperty(
+        name="Emission Points",
+        description="Oriented point lights for all emissive meshes together, placed in proportion to emitted power",
+        default=1024, min=1, max=1 << 22, soft_max=65536,
+    )
+    environment_lights: IntProperty(
+        name="Environment Lights",
+        description="Directional lights for the world (rounded to a power of two): median cut of its map",
+        default=256, min=1, max=1 << 16, soft_max=4096,
+    )
+    environment_resolution: IntProperty(
+        name="Environment Map Width",
+        description="Width of the equirectangular map Cycles evaluates a non-constant world into",
+        default=1024, min=64, max=8192,
+    )
     seed: IntProperty(name="Seed", description="Seed for light sampling and stratification", default=0, min=0)
     tile_size: IntProperty(
         name="Tile Size", description="Pixels per tile side; each finished tile appears in the image",
@@ -45,6 +60,10 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
 
 
 class LightcutsViewLayerSettings(bpy.types.PropertyGroup):
+    use_pass_direct: BoolProperty(name="Direct", description="LC Direct: light from Blender lights and emissive meshes",
+                                  default=True, update=lambda self, ctx: _passes_changed(ctx))
+    use_pass_environment: BoolProperty(name="Environment", description="LC Environment: light from the world, sky and sun",
+                                       default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_shadow_rays: BoolProperty(name="Shadow Rays", description="LC Shadow Rays: shadow rays traced per pixel",
                                        default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_lights: BoolProperty(name="Lights", description="LC Lights: point lights evaluated per pixel",

@@ -43,10 +43,14 @@ class RENDER_PT_lightcuts(LightcutsPanel, bpy.types.Panel):
         col = layout.column(heading="Lights to Points")
         col.prop(s, "area_light_samples")
         col.prop(s, "soft_light_samples")
+        col.prop(s, "emission_samples")
+        col.prop(s, "environment_lights")
+        col.prop(s, "environment_resolution")
         layout.prop(s, "seed")
         col = layout.column(heading="Performance")
         col.prop(s, "tile_size")
         col.prop(s, "threads")
+        layout.operator("lightcuts.compare_cycles", icon='IMAGE_REFERENCE')
 
 
 class VIEWLAYER_PT_lightcuts_passes(LightcutsPanel, bpy.types.Panel):
@@ -63,6 +67,8 @@ class VIEWLAYER_PT_lightcuts_passes(LightcutsPanel, bpy.types.Panel):
         col.prop(vl, "use_pass_normal")
         col.prop(vl, "use_pass_diffuse_color")
         col = layout.column(heading="Lightcuts")
+        col.prop(vl.lightcuts, "use_pass_direct")
+        col.prop(vl.lightcuts, "use_pass_environment")
         col.prop(vl.lightcuts, "use_pass_shadow_rays")
         col.prop(vl.lightcuts, "use_pass_lights")
         col.prop(vl.lightcuts, "use_pass_cut_size")

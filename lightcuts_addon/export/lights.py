@@ -28,6 +28,26 @@ class LightExport:
     def __len__(self):
         return len(self.kind)
 
+    @staticmethod
+    def empty():
+        return _Builder().finish()
+
+
+def concatenate(parts):
+    """One LightExport from several (Blender lights, emissive meshes, world...)."""
+    parts = [p for p in parts if p is not None]
+    if not parts:
+        return LightExport.empty()
+    counts, warnings = {}, []
+    for p in parts:
+        for k, (s, n) in p.counts.items():
+            s0, n0 = counts.get(k, (0, 0))
+            counts[k] = (s0 + s, n0 + n)
+        warnings += p.warnings
+    cat = lambda name: np.ascontiguousarray(np.concatenate([getattr(p, name) for p in parts]))  # noqa: E731
+    return LightExport(cat("kind"), cat("position"), cat("normal"), cat("intensity"), cat("spot_cos_half"),
+                       cat("spot_smooth_inv"), cat("cast_shadow"), counts, warnings)
+
 
 class _Builder:
     def __init__(self):

@@ -1,6 +1,13 @@
-"""Materials -> diffuse albedo. Principled BSDF and Diffuse BSDF with constant colours;
-anything else gets a grey fallback and a warning that names the material."""
+"""Materials -> what the engine shades with: a diffuse colour (constant or an image
+texture on the UV map), and emission (colour x strength, constant or textured).
+
+Principled BSDF and Diffuse BSDF reflect; Emission and the Principled BSDF's emission
+emit. Anything else gets a grey fallback and a warning that names the material."""
+from dataclasses import dataclass, field
+
 import numpy as np
+
+from .textures import image_texture
 
 FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
 
@@ -15,43 +22,99 @@ def _output_surface_shader(ntree):
     sock = out.inputs.get('Surface')
     if sock is None or not sock.is_linked:
         return None
-    node = sock.links[0].from_node
-    # Reroutes are transparent.
+    return _through_reroutes(sock.links[0].from_node)
+
+
+def _through_reroutes(node):
     while node.bl_idname == 'NodeReroute' and node.inputs[0].is_linked:
         node = node.inputs[0].links[0].from_node
     return node
 
 
-def material_albedo(mat):
-    """(albedo rgb tuple, warning text or None) for one Blender material (or None)."""
+@dataclass
+class MaterialInfo:
+    albedo: tuple = FALLBACK_ALBEDO
+    albedo_texture: object = None  # textures.Texture or None
+    emission: tuple = (0.0, 0.0, 0.0)  # radiance = colour x strength (before texture)
+    emission_texture: object = None
+    emission_sides: str = 'BOTH'  # 'FRONT' | 'BACK' | 'BOTH' (Cycles' emission sampling)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def emits(self):
+        return max(self.emission) > 0.0
+
+
+def _colour_input(mat, sock, info, what):
+    """(constant rgb, texture or None) of a colour socket: unlinked, or an Image Texture
+    (directly or through a reroute) on the active UV map."""
+    rgb = tuple(sock.default_value[:3])
+    if not sock.is_linked:
+        return rgb, None
+    node = _through_reroutes(sock.links[0].from_node)
+    if node.bl_idname == 'ShaderNodeTexImage':
+        vec = node.inputs['Vector']
+        if vec.is_linked:
+            src = _through_reroutes(vec.links[0].from_node)
+            uv_ok = (src.bl_idname == 'ShaderNodeUVMap' and not src.uv_map) or (
+                src.bl_idname == 'ShaderNodeTexCoord' and vec.links[0].from_socket.name == 'UV')
+            if not uv_ok:
+                info.warnings.append(f"material '{mat.name}': {what} texture coordinates other than the active "
+                                     f"UV map are not supported, using the UV map")
+        tex, warn = image_texture(node)
+        if warn:
+            info.warnings.append(f"material '{mat.name}': {warn}")
+        if tex is None:
+            return rgb, None
+        return (1.0, 1.0, 1.0), tex
+    info.warnings.append(f"material '{mat.name}': {what} linked to '{node.bl_idname}' is not supported, "
+                         f"using its default colour")
+    return rgb, None
+
+
+def material_info(mat):
+    """MaterialInfo for one Blender material (or None: Blender's default grey)."""
+    info = MaterialInfo()
     if mat is None:
-        return FALLBACK_ALBEDO, None
+        return info
     ntree = mat.node_tree
     if ntree is None:
-        # A material without nodes: Blender's viewport colour is what Cycles uses too.
-        return tuple(mat.diffuse_color[:3]), None
+        info.albedo = tuple(mat.diffuse_color[:3])
+        return info
+    sides = getattr(getattr(mat, "cycles", None), "emission_sampling", 'AUTO')
+    info.emission_sides = {'FRONT': 'FRONT', 'BACK': 'BACK'}.get(sides, 'BOTH') if sides != 'NONE' else 'NONE'
     node = _output_surface_shader(ntree)
     if node is None:
-        return (0.0, 0.0, 0.0), None  # nothing on Surface: Cycles renders black
-    if node.bl_idname == 'ShaderNodeBsdfPrincipled':
-        sock = node.inputs['Base Color']
-        rgb = tuple(sock.default_value[:3])
-        warn = None
+        info.albedo = (0.0, 0.0, 0.0)  # nothing on Surface: Cycles renders black
+        return info
+    kind = node.bl_idname
+    if kind == 'ShaderNodeBsdfPrincipled':
+        info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Base Color'], info, "Base Color")
         metallic = node.inputs['Metallic']
-        if sock.is_linked:
-            warn = f"material '{mat.name}': textured Base Color is not supported yet, using its default colour"
-        elif metallic.is_linked or metallic.default_value > 0.0:
-            warn = f"material '{mat.name}': metallic and specular parts are approximated as diffuse"
-        return rgb, warn
-    if node.bl_idname == 'ShaderNodeBsdfDiffuse':
-        sock = node.inputs['Color']
-        warn = None
-        if sock.is_linked:
-            warn = f"material '{mat.name}': textured Color is not supported yet, using its default colour"
-        return tuple(sock.default_value[:3]), warn
-    return FALLBACK_ALBEDO, (
-        f"material '{mat.name}': shader '{node.bl_idname}' is not supported, using grey {FALLBACK_ALBEDO[0]}"
-    )
+        if metallic.is_linked or metallic.default_value > 0.0:
+            info.warnings.append(f"material '{mat.name}': metallic and specular parts are approximated as diffuse")
+        strength = node.inputs['Emission Strength']
+        if strength.is_linked:
+            info.warnings.append(f"material '{mat.name}': linked Emission Strength is not supported, using its value")
+        if strength.default_value > 0.0:
+            col, info.emission_texture = _colour_input(mat, node.inputs['Emission Color'], info, "Emission Color")
+            info.emission = tuple(c * strength.default_value for c in col)
+    elif kind == 'ShaderNodeBsdfDiffuse':
+        info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
+    elif kind == 'ShaderNodeEmission':
+        info.albedo = (0.0, 0.0, 0.0)
+        strength = node.inputs['Strength']
+        if strength.is_linked:
+            info.warnings.append(f"material '{mat.name}': linked emission Strength is not supported, using its value")
+        col, info.emission_texture = _colour_input(mat, node.inputs['Color'], info, "emission Color")
+        info.emission = tuple(c * strength.default_value for c in col)
+    else:
+        info.warnings.append(f"material '{mat.name}': shader '{kind}' is not supported, "
+                             f"using grey {FALLBACK_ALBEDO[0]}")
+    if info.emission_sides == 'NONE':
+        info.emission = (0.0, 0.0, 0.0)
+        info.emission_texture = None
+    return info
 
 
 class MaterialTable:
@@ -59,7 +122,7 @@ class MaterialTable:
 
     def __init__(self):
         self._index = {}
-        self.albedo = []
+        self.infos = []
         self.names = []
         self.warnings = []
 
@@ -67,16 +130,20 @@ class MaterialTable:
         key = mat.name_full if mat is not None else None
         i = self._index.get(key)
         if i is None:
-            rgb, warn = material_albedo(mat)
-            if warn:
-                self.warnings.append(warn)
-            i = len(self.albedo)
+            info = material_info(mat)
+            self.warnings.extend(info.warnings)
+            i = len(self.infos)
             self._index[key] = i
-            self.albedo.append(rgb)
+            self.infos.append(info)
             self.names.append(key or "<none>")
         return i
 
-    def array(self):
-        if not self.albedo:
+    def albedo(self):
+        if not self.infos:
             return np.zeros((0, 3), np.float32)
-        return np.clip(np.array(self.albedo, dtype=np.float32), 0.0, 1.0)
+        return np.clip(np.array([m.albedo for m in self.infos], np.float32), 0.0, 1.0)
+
+    def emission(self):
+        if not self.infos:
+            return np.zeros((0, 3), np.float32)
+        return np.maximum(np.array([m.emission for m in self.infos], np.float32), 0.0)

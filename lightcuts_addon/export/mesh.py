@@ -14,10 +14,13 @@ class MeshExport:
     triangles: np.ndarray  # (T, 3) int32 into vertices
     corner_normals: np.ndarray  # (T, 3, 3) float32 world space, unit (smooth/flat/custom as Blender)
     uvs: np.ndarray  # (T, 3, 2) float32 (zeros when the mesh has no UV map)
-    material: np.ndarray  # (T,) int32 into albedo
+    material: np.ndarray  # (T,) int32 into albedo / emission / materials
     albedo: np.ndarray  # (M, 3) float32
+    emission: np.ndarray  # (M, 3) float32 radiance (before any emission texture)
     visible_camera: np.ndarray  # (T,) bool
     casts_shadow: np.ndarray  # (T,) bool
+    lights_diffuse: np.ndarray  # (T,) bool: the object's emission lights diffuse surfaces
+    materials: list = field(default_factory=list)  # materials.MaterialInfo per material
     material_names: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
     objects: int = 0
@@ -91,22 +94,27 @@ def export_meshes(depsgraph):
         wn /= np.maximum(np.linalg.norm(wn, axis=1, keepdims=True), 1e-30)
         slot_to_global = np.array([table.index(s) for s in slots], np.int32)
         gmat = slot_to_global[np.clip(mat_idx, 0, len(slots) - 1)]
-        parts.append((wverts, tris + offset, wn.reshape(-1, 3, 3).astype(np.float32), uvs, gmat, vis_cam, vis_shadow))
+        parts.append((wverts, tris + offset, wn.reshape(-1, 3, 3).astype(np.float32), uvs, gmat, vis_cam, vis_shadow,
+                      bool(obj.visible_diffuse)))
         offset += len(wverts)
     if not parts:
         z3 = np.zeros((0, 3), np.float32)
         return MeshExport(z3, np.zeros((0, 3), np.int32), np.zeros((0, 3, 3), np.float32),
-                          np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), table.array(),
-                          np.zeros(0, bool), np.zeros(0, bool), table.names, table.warnings, 0)
+                          np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), table.albedo(), table.emission(),
+                          np.zeros(0, bool), np.zeros(0, bool), np.zeros(0, bool), table.infos, table.names,
+                          sorted(set(table.warnings)), 0)
     return MeshExport(
         vertices=np.ascontiguousarray(np.concatenate([p[0] for p in parts])),
         triangles=np.ascontiguousarray(np.concatenate([p[1] for p in parts])),
         corner_normals=np.concatenate([p[2] for p in parts]),
         uvs=np.concatenate([p[3] for p in parts]),
         material=np.concatenate([p[4] for p in parts]),
-        albedo=table.array(),
+        albedo=table.albedo(),
+        emission=table.emission(),
         visible_camera=np.concatenate([np.full(len(p[1]), p[5]) for p in parts]),
         casts_shadow=np.concatenate([np.full(len(p[1]), p[6]) for p in parts]),
+        lights_diffuse=np.concatenate([np.full(len(p[1]), p[7]) for p in parts]),
+        materials=table.infos,
         material_names=table.names,
         warnings=sorted(set(table.warnings)),
         objects=objects,

@@ -1,0 +1,83 @@
+"""Image textures as numpy arrays, and their lookup at UV coordinates (vectorised).
+
+Blender's `Image.pixels` gives the stored values: byte images in their colour space
+(sRGB usually), float images in scene-linear. Everything here returns scene-linear RGB.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+LINEAR_SPACES = {"Linear Rec.709", "Linear", "Linear CIE-XYZ E", "Linear Rec.2020", "Non-Color", "Raw", "Generic Data"}
+
+
+def srgb_to_linear(c):
+    c = np.asarray(c, np.float32)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+@dataclass
+class Texture:
+    pixels: np.ndarray  # (h, w, 3) float32 scene-linear, row 0 = bottom (v = 0), as Blender stores
+    interpolation: str = 'Linear'  # 'Linear' | 'Closest' (Cubic/Smart sample as Linear)
+    extension: str = 'REPEAT'  # 'REPEAT' | 'EXTEND' | 'CLIP' | 'MIRROR'
+    name: str = ""
+
+    def sample(self, uv):
+        """RGB at (n, 2) UVs."""
+        h, w, _ = self.pixels.shape
+        u, v = uv[:, 0].astype(np.float64), uv[:, 1].astype(np.float64)
+        outside = None
+        if self.extension == 'CLIP':
+            outside = (u < 0) | (u > 1) | (v < 0) | (v > 1)
+        if self.extension == 'REPEAT':
+            u, v = u - np.floor(u), v - np.floor(v)
+        elif self.extension == 'MIRROR':
+            u = 1.0 - np.abs(1.0 - np.mod(u, 2.0))
+            v = 1.0 - np.abs(1.0 - np.mod(v, 2.0))
+        x, y = u * w - 0.5, v * h - 0.5
+        if self.interpolation == 'Closest':
+            xi = self._wrap(np.floor(x + 0.5).astype(np.int64), w)
+            yi = self._wrap(np.floor(y + 0.5).astype(np.int64), h)
+            out = self.pixels[yi, xi]
+        else:
+            x0, y0 = np.floor(x), np.floor(y)
+            fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+            x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+            xa, xb = self._wrap(x0, w), self._wrap(x0 + 1, w)
+            ya, yb = self._wrap(y0, h), self._wrap(y0 + 1, h)
+            p = self.pixels
+            out = ((1 - fx) * (1 - fy) * p[ya, xa] + fx * (1 - fy) * p[ya, xb]
+                   + (1 - fx) * fy * p[yb, xa] + fx * fy * p[yb, xb])
+        out = np.asarray(out, np.float32)
+        if outside is not None:
+            out[outside] = 0.0
+        return out
+
+    def _wrap(self, i, n):
+        return np.mod(i, n) if self.extension == 'REPEAT' else np.clip(i, 0, n - 1)
+
+    def mean(self):
+        return self.pixels.reshape(-1, 3).mean(0)
+
+
+def image_texture(node):
+    """A `Texture` from a ShaderNodeTexImage, or (None, warning)."""
+    img = node.image
+    if img is None:
+        return None, f"image texture node '{node.name}' has no image"
+    w, h = img.size[:2]
+    if w == 0 or h == 0:
+        return None, f"image '{img.name}' could not be loaded ({img.filepath})"
+    ch = img.channels
+    buf = np.empty(w * h * ch, np.float32)
+    img.pixels.foreach_get(buf)
+    px = buf.reshape(h, w, ch)[..., :3] if ch >= 3 else np.repeat(buf.reshape(h, w, ch)[..., :1], 3, axis=2)
+    space = img.colorspace_settings.name
+    warn = None
+    if not img.is_float and space == 'sRGB':
+        px = srgb_to_linear(px)
+    elif not img.is_float and space not in LINEAR_SPACES:
+        warn = f"image '{img.name}': colour space {space} is read as sRGB"
+        px = srgb_to_linear(px)
+    interp = 'Closest' if node.interpolation == 'Closest' else 'Linear'
+    return Texture(np.ascontiguousarray(px, np.float32), interp, node.extension, img.name), warn

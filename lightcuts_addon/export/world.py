@@ -1,0 +1,327 @@
+"""The world (background) -> directional point lights, and the radiance seen where eye
+rays miss the geometry.
+
+- A black world costs nothing. A constant Background colour becomes `n` directions spread
+  evenly over the sphere (Fibonacci), each carrying an equal share `4 pi L / n` of the
+  irradiance.
+- Any other world node graph (Environment Texture with its Mapping, Sky Texture of every
+  type with its sun disc, Background strength, mixes...) is evaluated by Cycles itself: a
+  child Blender process renders the world alone to an equirectangular map (panoramic camera
+  at the origin), cached per world fingerprint. The map is then split into `n` regions of
+  equal power by median cut (Debevec 2005, "A median cut algorithm for light probe
+  sampling", in the spirit of the structured importance sampling of Agarwal et al. 2003
+  that the seed cites): each region becomes one directional light at its power centroid
+  carrying the region's exact irradiance, so the total power is exact, bright features
+  (a sun disc) get many small regions and dim sky few large ones.
+
+Equirectangular convention (Blender's): u = 0.5 - atan2(y, x) / (2 pi), v = 0.5 + elevation / pi;
+map row 0 is the top (v = 1).
+"""
+import hashlib
+import json
+import math
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .lights import DIRECTIONAL, NO_SPOT_COS, NO_SPOT_SMOOTH, LightExport, fibonacci_sphere
+
+
+@dataclass
+class WorldExport:
+    kind: str  # 'BLACK' | 'CONSTANT' | 'MAP'
+    constant: np.ndarray = field(default_factory=lambda: np.zeros(3, np.float32))  # radiance
+    env_map: np.ndarray = None  # (h, w, 3) float32 radiance, row 0 = top
+    description: str = ""
+    warnings: list = field(default_factory=list)
+    bake_seconds: float = 0.0
+    cached: bool = False
+
+    def radiance(self, directions):
+        """Background radiance seen along unit `directions` (n, 3)."""
+        n = len(directions)
+        if self.kind == 'BLACK':
+            return np.zeros((n, 3), np.float32)
+        if self.kind == 'CONSTANT':
+            return np.broadcast_to(self.constant.astype(np.float32), (n, 3)).copy()
+        return lookup(self.env_map, directions)
+
+
+def _node_fingerprint(ntree):
+    """Everything about a node graph that changes what it renders, as JSON-able data."""
+    nodes = []
+    for node in sorted(ntree.nodes, key=lambda n: n.name):
+        props = {}
+        for p in node.bl_rna.properties:
+            if p.identifier in {"rna_type", "location", "width", "height", "dimensions", "select", "name",
+                                "label", "location_absolute", "warning_propagation"}:
+                continue
+            try:
+                v = getattr(node, p.identifier)
+            except AttributeError:
+                continue
+            if hasattr(v, "filepath"):  # an image: its file and modification time
+                path = bpy_abspath(v.filepath)
+                v = [v.name, path, os.path.getmtime(path) if path and os.path.exists(path) else 0]
+            elif hasattr(v, "__len__") and not isinstance(v, str):
+                try:
+                    v = [float(x) for x in v]
+                except (TypeError, ValueError):
+                    v = str(v)
+            elif not isinstance(v, (int, float, str, bool, type(None))):
+                v = str(v)
+            props[p.identifier] = v
+        inputs = {}
+        for s in node.inputs:
+            dv = getattr(s, "default_value", None)
+            if dv is not None:
+                inputs[s.identifier] = [float(x) for x in dv] if hasattr(dv, "__len__") else float(dv)
+        nodes.append([node.name, node.bl_idname, props, inputs])
+    links = sorted([l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier]
+                   for l in ntree.links)
+    return [nodes, links]
+
+
+def bpy_abspath(path):
+    import bpy
+    return bpy.path.abspath(path) if path else ""
+
+
+def classify(world):
+    """('BLACK' | 'CONSTANT' | 'MAP', constant radiance or None, description)."""
+    if world is None:
+        return 'BLACK', None, "no world"
+    if world.node_tree is None:
+        c = np.array(world.color[:3], np.float64)
+        return ('BLACK', None, "world colour is black") if c.max() <= 0 else ('CONSTANT', c, "world colour")
+    out = next((n for n in world.node_tree.nodes
+                if n.bl_idname == 'ShaderNodeOutputWorld' and n.is_active_output and n.target in {'ALL', 'CYCLES'}),
+               None) or next((n for n in world.node_tree.nodes if n.bl_idname == 'ShaderNodeOutputWorld'), None)
+    if out is None or not out.inputs['Surface'].is_linked:
+        return 'BLACK', None, "world has no surface shader"
+    node = out.inputs['Surface'].links[0].from_node
+    if node.bl_idname == 'ShaderNodeBackground':
+        col, strength = node.inputs['Color'], node.inputs['Strength']
+        if not strength.is_linked and strength.default_value <= 0.0:
+            return 'BLACK', None, "world strength is 0"
+        if not col.is_linked and not strength.is_linked:
+            c = np.array(col.default_value[:3], np.float64) * strength.default_value
+            return ('BLACK', None, "world is black") if c.max() <= 0 else ('CONSTANT', c, "constant background")
+        src = col.links[0].from_node if col.is_linked else None
+        kinds = {'ShaderNodeTexEnvironment': "environment texture", 'ShaderNodeTexSky': "sky texture"}
+        what = kinds.get(src.bl_idname, f"node graph ({src.bl_idname})") if src is not None else "node graph"
+        if src is not None and src.bl_idname == 'ShaderNodeTexSky':
+            what = f"sky texture ({src.sky_type})"
+        return 'MAP', None, what
+    return 'MAP', None, f"node graph ({node.bl_idname})"
+
+
+_BAKE_SCRIPT = r'''
+import math, sys, bpy
+src, name, out, w, h, samples, frame = sys.argv[sys.argv.index("--") + 1:]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+with bpy.data.libraries.load(src) as (data_from, data_to):
+    data_to.worlds = [name]
+sc = bpy.context.scene
+sc.world = data_to.worlds[0]
+sc.frame_set(int(frame))
+cam = bpy.data.cameras.new("EquirectCamera")
+cam.type = 'PANO'
+cam.panorama_type = 'EQUIRECTANGULAR'
+ob = bpy.data.objects.new("EquirectCamera", cam)
+sc.collection.objects.link(ob)
+ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)  # Blender's equirectangular convention
+sc.camera = ob
+sc.render.engine = 'CYCLES'
+c = sc.cycles
+c.device = 'CPU'; c.samples = int(samples); c.use_denoising = False; c.use_adaptive_sampling = False
+c.seed = 0
+sc.render.resolution_x, sc.render.resolution_y, sc.render.resolution_percentage = int(w), int(h), 100
+sc.render.image_settings.file_format = 'OPEN_EXR'
+sc.render.image_settings.color_depth = '32'
+sc.render.filepath = out
+bpy.ops.render.render(write_still=True)
+'''
+
+
+def _blender_command(script_path, args):
+    import bpy
+    binary = bpy.app.binary_path
+    if binary and os.path.basename(binary).lower().startswith("blender"):
+        return [binary, "-b", "--factory-startup", "--python", script_path, "--"] + args
+    # Blender as a Python module: the same interpreter can import bpy.
+    return [sys.executable, script_path, "--"] + args
+
+
+def bake_world(world, frame, width=1024, height=512, samples=16, cache_dir=None):
+    """Equirectangular radiance map of `world` rendered by Cycles, (h, w, 3), row 0 = top.
+
+    Runs Blender in a child process (a render cannot start inside a render); the result is
+    cached under `cache_dir` by the world's fingerprint and the frame."""
+    import time
+
+    import bpy
+    from .exr import read_rgb
+
+    key = hashlib.sha256(json.dumps([_node_fingerprint(world.node_tree), frame, width, height, samples,
+                                     bpy.app.version_string], sort_keys=True, default=str).encode()).hexdigest()[:24]
+    cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache"))
+    cache.mkdir(parents=True, exist_ok=True)
+    out = cache / f"{key}.exr"
+    t0 = time.perf_counter()
+    if out.exists():
+        return read_rgb(out), time.perf_counter() - t0, True
+    with tempfile.TemporaryDirectory(prefix="lightcuts-world-") as tmp:
+        src = os.path.join(tmp, "world.blend")
+        bpy.data.libraries.write(src, {world}, path_remap='ABSOLUTE', fake_user=True)
+        script = os.path.join(tmp, "bake.py")
+        with open(script, "w") as f:
+            f.write(_BAKE_SCRIPT)
+        part = os.path.join(tmp, "env.exr")
+        cmd = _blender_command(script, [src, world.name, part, str(width), str(height), str(samples), str(frame)])
+        env = dict(os.environ)
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+        if r.returncode != 0 or not os.path.exists(part):
+            tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
+            raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
+        os.replace(part, out)
+    return read_rgb(out), time.perf_counter() - t0, False
+
+
+def pixel_directions(h, w):
+    """Unit direction (h, w, 3) and solid angle (h,) of each map pixel."""
+    v = 1.0 - (np.arange(h) + 0.5) / h
+    u = (np.arange(w) + 0.5) / w
+    el = (v - 0.5) * math.pi
+    phi = 2.0 * math.pi * (0.5 - u)
+    ce = np.cos(el)[:, None]
+    d = np.stack([ce * np.cos(phi)[None, :], ce * np.sin(phi)[None, :],
+                  np.broadcast_to(np.sin(el)[:, None], (h, w))], axis=-1)
+    # Exact solid angle of a latitude band pixel: (2 pi / w) * (sin el_top - sin el_bottom).
+    top = (0.5 - np.arange(h) / h) * math.pi
+    bottom = (0.5 - (np.arange(h) + 1) / h) * math.pi
+    omega = (2.0 * math.pi / w) * (np.sin(top) - np.sin(bottom))
+    return d, omega
+
+
+def lookup(env_map, directions):
+    """Bilinear radiance of the map along unit directions (wraps in longitude)."""
+    h, w, _ = env_map.shape
+    d = np.asarray(directions, np.float64)
+    u = 0.5 - np.arctan2(d[:, 1], d[:, 0]) / (2 * math.pi)
+    v = 0.5 + np.arcsin(np.clip(d[:, 2], -1, 1)) / math.pi
+    x = u * w - 0.5
+    y = (1.0 - v) * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    x0 = x0.astype(np.int64)
+    y0 = y0.astype(np.int64)
+    xa, xb = np.mod(x0, w), np.mod(x0 + 1, w)
+    ya, yb = np.clip(y0, 0, h - 1), np.clip(y0 + 1, 0, h - 1)
+    m = env_map
+    out = ((1 - fx) * (1 - fy) * m[ya, xa] + fx * (1 - fy) * m[ya, xb] + (1 - fx) * fy * m[yb, xa]
+           + fx * fy * m[yb, xb])
+    return out.astype(np.float32)
+
+
+def median_cut(env_map, n):
+    """Split the map into `n` (a power of two) regions of equal power; per region the
+    power-weighted mean direction and the irradiance it carries (RGB, W/m^2 at normal
+    incidence). Level-synchronous: every level splits all regions at once (numpy)."""
+    h, w, _ = env_map.shape
+    dirs, omega = pixel_directions(h, w)
+    rad = np.maximum(env_map.astype(np.float64), 0.0)
+    flux = rad * omega[:, None, None]  # irradiance contribution of each pixel, RGB
+    weight = flux.sum(-1)  # scalar power (sum of channels, as the core clusters)
+    # Summed-area tables with a zero border: S[r, c] = sum of weight[:r, :c].
+    sat = np.zeros((h + 1, w + 1))
+    sat[1:, 1:] = weight.cumsum(0).cumsum(1)
+
+    def area_sum(r0, r1, c0, c1):
+        return sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0]
+
+    regions = np.array([[0, h, 0, w]], np.int64)  # r0, r1, c0, c1 (half-open); index = label
+    lab = np.zeros((h, w), np.int64)  # region of each pixel
+    rows, cols = np.meshgrid(np.arange(h), np.arange(w), indexing='ij')
+    levels = int(round(math.log2(max(1, n))))
+    for _ in range(levels):
+        r0, r1, c0, c1 = regions.T
+        # Split across the longer side, measuring width on the sphere (cos of latitude).
+        mid_lat = (0.5 - (r0 + r1) / (2.0 * h)) * math.pi
+        wide = (c1 - c0) * np.cos(mid_lat) * 2.0 >= (r1 - r0)  # columns span 2 pi, rows pi
+        can_c, can_r = (c1 - c0) >= 2, (r1 - r0) >= 2
+        split_c = (wide & can_c) | (~can_r & can_c)
+        ok = np.where(split_c, can_c, can_r)
+        total = area_sum(r0, r1, c0, c1)
+        # Binary search of the cut that halves the power (vectorised over regions).
+        lo = np.where(split_c, c0 + 1, r0 + 1)
+        hi = np.where(split_c, c1 - 1, r1 - 1)
+        for _ in range(int(math.ceil(math.log2(max(w, h)))) + 1):
+            active = lo <= hi
+            midp = np.where(active, (lo + hi) // 2, lo)
+            part = np.where(split_c, area_sum(r0, r1, c0, np.clip(midp, c0, c1)),
+                            area_sum(r0, np.clip(midp, r0, r1), c0, c1))
+            go_right = part < 0.5 * total
+            lo = np.where(active & go_right, midp + 1, lo)
+            hi = np.where(active & ~go_right, midp - 1, hi)
+        cut = np.clip(lo, np.where(split_c, c0 + 1, r0 + 1), np.maximum(np.where(split_c, c1 - 1, r1 - 1),
+                                                                       np.where(split_c, c0 + 1, r0 + 1)))
+        k = len(regions)
+        a_reg, b_reg = regions.copy(), regions.copy()
+        sc_ok, sr_ok = split_c & ok, ~split_c & ok
+        a_reg[sc_ok, 3] = b_reg[sc_ok, 2] = cut[sc_ok]
+        a_reg[sr_ok, 1] = b_reg[sr_ok, 0] = cut[sr_ok]
+        b_reg[~ok] = 0  # no second half: an empty region keeps the numbering simple
+        # Pixels on the far side of their region's cut move to the region's second half.
+        along = np.where(split_c[lab], cols, rows)
+        lab = np.where(ok[lab] & (along >= cut[lab]), lab + k, lab)
+        regions = np.concatenate([a_reg, b_reg])
+    # Per region: irradiance (sum of flux) and power-weighted mean direction.
+    k = len(regions)
+    irr = np.stack([np.bincount(lab.ravel(), flux[..., c].ravel(), minlength=k) for c in range(3)], 1)
+    wsum = np.bincount(lab.ravel(), weight.ravel(), minlength=k)
+    dsum = np.stack([np.bincount(lab.ravel(), (dirs[..., c] * weight).ravel(), minlength=k) for c in range(3)], 1)
+    # Regions without power (black parts of the map) keep their geometric centre.
+    centre = np.stack([np.bincount(lab.ravel(), dirs[..., c].ravel(), minlength=k) for c in range(3)], 1)
+    d = np.where((wsum > 0)[:, None], dsum, centre)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    keep = irr.sum(1) > 0
+    return d[keep], irr[keep]
+
+
+def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', sources=1):
+    n = len(directions)
+    return LightExport(
+        kind=np.full(n, DIRECTIONAL, np.uint8),
+        position=np.ascontiguousarray(directions, np.float32),
+        normal=np.zeros((n, 3), np.float32),
+        intensity=np.ascontiguousarray(irradiance, np.float32),
+        spot_cos_half=np.full(n, NO_SPOT_COS, np.float32),
+        spot_smooth_inv=np.full(n, NO_SPOT_SMOOTH, np.float32),
+        cast_shadow=np.full(n, bool(cast_shadow)),
+        counts={label: (sources, n)},
+    )
+
+
+def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
+    """(WorldExport, LightExport of its directional lights)."""
+    kind, constant, what = classify(world)
+    if kind == 'BLACK':
+        return WorldExport('BLACK', description=what), LightExport.empty()
+    n = 1 << max(0, int(round(math.log2(max(1, n_lights)))))
+    if kind == 'CONSTANT':
+        d = fibonacci_sphere(n)
+        irr = np.broadcast_to(constant * (4.0 * math.pi / n), (n, 3))
+        return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what),
+                directional_lights(d, irr))
+    env, secs, cached = bake_world(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
+    d, irr = median_cut(env, n)
+    we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached,
+                     warnings=[f"world ({what}) evaluated by Cycles into a {bake_width}x{bake_width // 2} "
+                               f"equirectangular map and split into {len(d)} directional lights"])
+    return we, directional_lights(d, irr)
