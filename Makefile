@@ -14,7 +14,7 @@ SCENES     := cornell_box spot_and_sun many_lights
 BLENDS     := $(SCENES:%=sample_blends/%.blend)
 SCENE      ?= sample_blends/cornell_box.blend
 
-.PHONY: all venv core extension scenes render test test-rust test-python bench clean
+.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python bench clean
 
 all: extension
 
@@ -38,7 +38,7 @@ $(WHEELS)/.deps.stamp: $(VENV)/.stamp requirements.txt
 	mkdir -p $(WHEELS)
 	$(PIP) download --quiet --no-deps --only-binary=:all: --python-version 3.11 \
 	  --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 --platform manylinux_2_17_x86_64 \
-	  -d $(WHEELS) $$(grep -E '^(embreex|OpenEXR)==' requirements.txt)
+	  -d $(WHEELS) $$(grep -E '^(embreex|OpenEXR|flip-evaluator)==' requirements.txt)
 	touch $@
 
 extension: $(ZIP)
@@ -52,6 +52,14 @@ sample_blends/%.blend: | $(ZIP)
 
 render: $(ZIP) $(SCENE)
 	$(PY) tools/render_sample.py $(SCENE) out
+
+# Lightcuts against Cycles on one scene: images, differences, report (out/compare/<scene>/).
+compare: $(ZIP) $(SCENE)
+	$(PY) -m lightcuts_addon.compare $(SCENE) $(COMPARE_ARGS)
+
+# The README's "Lightcuts against Cycles" table and chart (bench/results/compare_cycles.*), all sample scenes.
+compare-all: $(ZIP) $(BLENDS)
+	$(PY) -m lightcuts_addon.compare $(BLENDS) --sweep --out out/compare --summary bench/results --readme README.md
 
 test-rust:
 	cd core && cargo test --release

@@ -4,16 +4,18 @@ Registered as an extension; the native core `lightcuts_core` and embreex come as
 bundled wheels (see blender_manifest.toml)."""
 import bpy
 
-from . import engine, properties, ui
+from . import engine, operators, properties, ui
 
 
 def register():
     properties.register()
     bpy.utils.register_class(engine.LightcutsRenderEngine)
+    operators.register()
     ui.register()
 
 
 def unregister():
     ui.unregister()
+    operators.unregister()
     bpy.utils.unregister_class(engine.LightcutsRenderEngine)
     properties.unregister()
