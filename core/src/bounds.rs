@@ -251,6 +251,13 @@ pub fn cos_bound_box(axis: Vec3, vmin: Vec3, vmax: Vec3) -> f64 {
     cos_bound_box_d(D3::from(axis).normalized(), D3::from(vmin), D3::from(vmax))
 }
 
+/// `cos_bound_box` with an f64 axis and box (used by the glossy material bounds, whose
+/// axes such as the reflection vector are computed in f64).
+pub(crate) fn cos_bound_box_f64(axis: [f64; 3], vmin: [f64; 3], vmax: [f64; 3]) -> f64 {
+    let d = |a: [f64; 3]| D3::new(a[0], a[1], a[2]);
+    cos_bound_box_d(d(axis).normalized(), d(vmin), d(vmax))
+}
+
 fn cos_bound_box_d(n: D3, vmin: D3, vmax: D3) -> f64 {
     if n.dot(n) == 0.0 {
         return 0.0;
@@ -402,6 +409,42 @@ pub fn cluster_bound(kind: LightKind, bbox: &Aabb, cone: &Cone, sp: &ShadingPoin
     } else {
         f64::MAX
     }
+}
+
+/// Per-channel `M_ub * G_ub` of a cluster for a point with a prepared material (any
+/// kind); the error bound is `sum_c this_c * I_c`. The material bound is tested first.
+pub fn cluster_bound_bsdf(
+    kind: LightKind,
+    bbox: &Aabb,
+    cone: &Cone,
+    sp: &ShadingPoint,
+    bsdf: &crate::brdf::Bsdf,
+    params: &ShadingParams,
+) -> [f64; 3] {
+    let p = sp.position;
+    let m = match kind {
+        LightKind::Directional => bsdf.bound_box(bbox, None),
+        _ => bsdf.bound_box(bbox, Some(p)),
+    };
+    if m.iter().all(|&v| v <= 0.0) {
+        return [0.0; 3];
+    }
+    let g = match kind {
+        LightKind::Omni => geometric_bound_omni(bbox, cone, p, params),
+        LightKind::Oriented => geometric_bound_oriented(bbox, cone, p, params),
+        LightKind::Directional => geometric_bound_directional(),
+    };
+    if g == 0.0 {
+        return [0.0; 3];
+    }
+    m.map(|v| {
+        let x = v * g;
+        if x.is_finite() {
+            x
+        } else {
+            f64::MAX
+        }
+    })
 }
 
 #[cfg(test)]

@@ -18,7 +18,8 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::bounds::cluster_bound;
+use crate::bounds::{cluster_bound, cluster_bound_bsdf};
+use crate::brdf::Bsdf;
 use crate::light_tree::{LightTree, Node};
 use crate::lights::{LightKind, LightSet};
 use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
@@ -33,9 +34,10 @@ pub const DEFAULT_MAX_ACTIVE: usize = 32 * 1024;
 /// Clusters a point refines per wave; see `PointState::advance`.
 pub const DEFAULT_RAYS_PER_WAVE: usize = 8;
 
-/// A cluster in the cut. `mgv` is the representative's `M G V` without albedo and
-/// intensity, so the cluster estimate is `albedo * I_C * mgv` and the child that
-/// shares the representative reuses it as is.
+/// A cluster in the cut. `mgv` is the representative's `M G V` without intensity (and,
+/// for diffuse points, without albedo: then all three channels are equal), so the
+/// cluster estimate is `albedo * I_C * mgv` (diffuse) or `I_C * mgv` (other materials)
+/// and the child that shares the representative reuses it as is. 24 bytes.
 ///
 /// The heap orders on one integer: the bound's bits (positive finite floats order like
 /// their bit patterns) above the complement of the node index, so ties go to the
@@ -43,7 +45,7 @@ pub const DEFAULT_RAYS_PER_WAVE: usize = 8;
 #[derive(Clone, Copy, Debug)]
 struct Entry {
     key: u64,
-    mgv: f32,
+    mgv: Rgb,
 }
 
 impl PartialEq for Entry {
@@ -55,7 +57,7 @@ impl Eq for Entry {}
 
 impl Entry {
     #[inline]
-    fn new(bound: f32, node: u32, mgv: f32) -> Self {
+    fn new(bound: f32, node: u32, mgv: Rgb) -> Self {
         debug_assert!(bound > 0.0 && bound.is_finite());
         Entry { key: ((bound.to_bits() as u64) << 32) | (u32::MAX - node) as u64, mgv }
     }
@@ -84,8 +86,8 @@ impl Ord for Entry {
 #[derive(Clone, Copy, Debug)]
 struct Pending {
     node: u32,
-    /// Unshadowed `M G` of the representative.
-    s: f32,
+    /// Unshadowed `M G` of the representative (per channel).
+    s: Rgb,
     ray: ShadowRay,
     vis: bool,
 }
@@ -125,16 +127,28 @@ struct Ctx<'a> {
     lights: &'a LightSet,
     tree: &'a LightTree,
     params: &'a ShadingParams,
+    /// Per-point materials; `None` or a diffuse entry: the diffuse path.
+    bsdfs: Option<&'a [Bsdf]>,
     ratio: f64,
     max_cut: u32,
     rays_per_wave: usize,
 }
 
 #[inline]
-fn estimate_of(sp: &ShadingPoint, n: &Node, mgv: f32) -> Rgb {
-    // Same operation order as `shading::sample_light` (albedo * I * s): a leaf's
-    // estimate is bit-identical to the reference integrator's term.
-    [sp.albedo[0] * n.intensity[0] * mgv, sp.albedo[1] * n.intensity[1] * mgv, sp.albedo[2] * n.intensity[2] * mgv]
+fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, mgv: Rgb) -> Rgb {
+    // Same operation order as `shading::sample_light` (albedo * I * s) and
+    // `sample_light_bsdf` (I * s): a leaf's estimate is bit-identical to the reference
+    // integrator's term.
+    match b {
+        None => [sp.albedo[0] * n.intensity[0] * mgv[0], sp.albedo[1] * n.intensity[1] * mgv[1], sp.albedo[2] * n.intensity[2] * mgv[2]],
+        Some(_) => [n.intensity[0] * mgv[0], n.intensity[1] * mgv[1], n.intensity[2] * mgv[2]],
+    }
+}
+
+/// The material of point `i` when it is not diffuse.
+#[inline]
+fn glossy_of<'a>(ctx: &Ctx<'a>, i: u32) -> Option<&'a Bsdf> {
+    ctx.bsdfs.map(|v| &v[i as usize]).filter(|b| !b.is_diffuse())
 }
 
 #[inline]
@@ -165,19 +179,38 @@ impl PointState {
     }
 
     /// Add a node to the cut with its representative's `M G V`.
-    fn insert(&mut self, ctx: &Ctx, sp: &ShadingPoint, node: u32, mgv: f32) {
+    fn insert(&mut self, ctx: &Ctx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, mgv: Rgb) {
         let n = &ctx.tree.nodes[node as usize];
-        let est = estimate_of(sp, n, mgv);
+        let est = estimate_of(sp, b, n, mgv);
         self.total += scalar(est);
         self.cut_size += 1;
-        let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
-            + sp.albedo[1] as f64 * n.intensity[1] as f64
-            + sp.albedo[2] as f64 * n.intensity[2] as f64;
-        let bound = if n.is_leaf() || weight <= 0.0 {
-            0.0
-        } else {
-            let kind = ctx.lights.lights[n.rep as usize].kind;
-            (cluster_bound(kind, &n.bbox, &n.cone, sp, ctx.params) * weight).min(f32::MAX as f64) as f32
+        let bound = match b {
+            None => {
+                let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
+                    + sp.albedo[1] as f64 * n.intensity[1] as f64
+                    + sp.albedo[2] as f64 * n.intensity[2] as f64;
+                if n.is_leaf() || weight <= 0.0 {
+                    0.0
+                } else {
+                    let kind = ctx.lights.lights[n.rep as usize].kind;
+                    (cluster_bound(kind, &n.bbox, &n.cone, sp, ctx.params) * weight).min(f32::MAX as f64) as f32
+                }
+            }
+            Some(b) => {
+                if n.is_leaf() || n.intensity.iter().all(|&v| v <= 0.0) {
+                    0.0
+                } else {
+                    // Scalar error criterion: sum over channels of M_ub,c G_ub I_c.
+                    let kind = ctx.lights.lights[n.rep as usize].kind;
+                    let m = cluster_bound_bsdf(kind, &n.bbox, &n.cone, sp, b, ctx.params);
+                    let s = m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64;
+                    if s.is_finite() {
+                        s.min(f32::MAX as f64) as f32
+                    } else {
+                        f32::MAX
+                    }
+                }
+            }
         };
         if bound > 0.0 {
             self.heap.push(Entry::new(bound, node, mgv));
@@ -194,21 +227,35 @@ impl PointState {
 
     /// Evaluate a node's representative; queue a ray or insert the node directly.
     /// Returns true when a ray is needed.
-    fn evaluate(&mut self, ctx: &Ctx, sp: &ShadingPoint, node: u32) -> bool {
+    fn evaluate(&mut self, ctx: &Ctx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32) -> bool {
         self.evals += 1;
         let n = &ctx.tree.nodes[node as usize];
         let light = &ctx.lights.lights[n.rep as usize];
         let (w, dist, g) = geometry(light, sp.position, ctx.params);
-        let cos = sp.normal.dot(w);
-        if cos <= 0.0 || g <= 0.0 {
-            self.insert(ctx, sp, node, 0.0);
-            return false;
-        }
-        // Same expression as sample_light: (cos / pi) * g.
-        let s = cos * INV_PI * g;
-        let black = estimate_of(sp, n, s).iter().all(|&v| v <= 0.0);
-        if !light.cast_shadow || black || s <= 0.0 {
-            self.insert(ctx, sp, node, s);
+        let s = match b {
+            None => {
+                let cos = sp.normal.dot(w);
+                if cos <= 0.0 || g <= 0.0 {
+                    self.insert(ctx, sp, b, node, [0.0; 3]);
+                    return false;
+                }
+                // Same expression as sample_light: (cos / pi) * g.
+                let s = cos * INV_PI * g;
+                [s, s, s]
+            }
+            Some(bsdf) => {
+                if g <= 0.0 {
+                    self.insert(ctx, sp, b, node, [0.0; 3]);
+                    return false;
+                }
+                // Same expression as sample_light_bsdf: M_c * g.
+                let m = bsdf.eval(w);
+                [m[0] * g, m[1] * g, m[2] * g]
+            }
+        };
+        let black = estimate_of(sp, b, n, s).iter().all(|&v| v <= 0.0);
+        if !light.cast_shadow || black || s.iter().all(|&v| v <= 0.0) {
+            self.insert(ctx, sp, b, node, s);
             return false;
         }
         self.pending.push(Pending { node, s, ray: shadow_ray(sp, w, dist, ctx.params), vis: false });
@@ -217,16 +264,17 @@ impl PointState {
 
     /// Run until a shadow ray is needed or the cut is final.
     fn advance(&mut self, ctx: &Ctx, sp: &ShadingPoint) {
+        let b = glossy_of(ctx, self.index);
         match self.stage {
             Stage::Fresh => {
                 for &r in &ctx.tree.roots {
-                    self.evaluate(ctx, sp, r);
+                    self.evaluate(ctx, sp, b, r);
                 }
             }
             Stage::Answered => {
                 let pending = std::mem::take(&mut self.pending);
                 for p in &pending {
-                    self.insert(ctx, sp, p.node, if p.vis { p.s } else { 0.0 });
+                    self.insert(ctx, sp, b, p.node, if p.vis { p.s } else { [0.0; 3] });
                 }
                 self.pending = pending;
                 self.pending.clear();
@@ -246,13 +294,13 @@ impl PointState {
             }
             self.heap.pop();
             let n = &ctx.tree.nodes[top.node() as usize];
-            self.total -= scalar(estimate_of(sp, n, top.mgv));
+            self.total -= scalar(estimate_of(sp, b, n, top.mgv));
             self.cut_size -= 1;
             let (shared, other) = if ctx.tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
             // Both children's estimates are computed; the shared one needs no ray.
             self.evals += 1;
-            self.insert(ctx, sp, shared, top.mgv);
-            self.evaluate(ctx, sp, other);
+            self.insert(ctx, sp, b, shared, top.mgv);
+            self.evaluate(ctx, sp, b, other);
         }
         if self.pending.is_empty() {
             self.finish(sp, ctx);
@@ -262,10 +310,11 @@ impl PointState {
     }
 
     fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
+        let b = glossy_of(ctx, self.index);
         let (mut acc, mut env) = (self.done, self.done_env);
         for e in self.heap.iter() {
             let n = &ctx.tree.nodes[e.node() as usize];
-            let est = estimate_of(sp, n, e.mgv);
+            let est = estimate_of(sp, b, n, e.mgv);
             let is_env = ctx.lights.lights[n.rep as usize].kind == LightKind::Directional;
             for c in 0..3 {
                 acc[c] += est[c] as f64;
@@ -285,6 +334,7 @@ pub struct LightcutIntegrator {
     lights: Arc<LightSet>,
     tree: Arc<LightTree>,
     points: Vec<ShadingPoint>,
+    bsdfs: Option<Vec<Bsdf>>,
     params: ShadingParams,
     error_ratio: f32,
     max_cut_size: u32,
@@ -319,6 +369,7 @@ impl LightcutIntegrator {
             lights,
             tree,
             points,
+            bsdfs: None,
             params,
             error_ratio: error_ratio.max(0.0),
             max_cut_size: max_cut_size.max(1),
@@ -345,6 +396,15 @@ impl LightcutIntegrator {
     ) -> Self {
         let tree = Arc::new(LightTree::build(&lights, seed));
         Self::new(lights, tree, points, params, error_ratio, max_cut_size)
+    }
+
+    /// Per-point materials (see `ReferenceIntegrator::with_materials`): estimates use
+    /// `Bsdf::eval`, error bounds `Bsdf::bound_rgb`. Panics if the lengths differ.
+    pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
+        assert_eq!(bsdfs.len(), self.points.len(), "one material per shading point");
+        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
+        self.bsdfs = Some(bsdfs);
+        self
     }
 
     /// Clusters refined per point per wave (1 = the paper's strictly sequential order).
@@ -406,6 +466,7 @@ impl Integrator for LightcutIntegrator {
                 lights: &self.lights,
                 tree: &self.tree,
                 params: &self.params,
+                bsdfs: self.bsdfs.as_deref(),
                 ratio: self.error_ratio as f64,
                 max_cut: self.max_cut_size,
                 rays_per_wave: self.rays_per_wave,

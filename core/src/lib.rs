@@ -2,6 +2,7 @@
 //! Python (the Blender add-on) feeds arrays in and traces the shadow rays with Embree.
 
 pub mod bounds;
+pub mod brdf;
 pub mod cut;
 pub mod light_tree;
 pub mod lights;

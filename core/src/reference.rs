@@ -6,13 +6,16 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::lights::{LightKind, LightSet};
-use crate::shading::{sample_light, ShadingParams, ShadingPoint};
+use crate::brdf::Bsdf;
+use crate::shading::{sample_light_bsdf, ShadingParams, ShadingPoint};
 use crate::vec3::{rgb_add, Rgb};
 use crate::wavefront::{Estimate, Integrator, RayBatch};
 
 pub struct ReferenceIntegrator {
     lights: Arc<LightSet>,
     points: Vec<ShadingPoint>,
+    /// Per-point materials (`None`: every point diffuse with its `albedo`).
+    bsdfs: Option<Vec<Bsdf>>,
     params: ShadingParams,
     /// Next (point, light) pair, as `point * n_lights + light`.
     cursor: u64,
@@ -33,7 +36,17 @@ impl ReferenceIntegrator {
         let nl = lights.len() as u32;
         estimate.lights_evaluated.iter_mut().for_each(|v| *v = nl);
         estimate.cut_size.iter_mut().for_each(|v| *v = nl);
-        ReferenceIntegrator { lights, points, params, cursor: 0, pending: Vec::new(), estimate }
+        ReferenceIntegrator { lights, points, bsdfs: None, params, cursor: 0, pending: Vec::new(), estimate }
+    }
+
+    /// Per-point materials, one per shading point (prepared for the point's view
+    /// direction and normal). A diffuse `Bsdf` sets the point's `albedo` and keeps the
+    /// diffuse path bit-identical. Panics if the lengths differ.
+    pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
+        assert_eq!(bsdfs.len(), self.points.len(), "one material per shading point");
+        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
+        self.bsdfs = Some(bsdfs);
+        self
     }
 
     fn accumulate(&mut self, p: u32, v: Rgb, env: bool) {
@@ -71,6 +84,7 @@ impl Integrator for ReferenceIntegrator {
         let starts: Vec<u64> = (self.cursor..end).step_by(CHUNK as usize).collect();
         let lights = &self.lights.lights;
         let points = &self.points;
+        let bsdfs = self.bsdfs.as_deref();
         let params = &self.params;
         let outs: Vec<ChunkOut> = starts
             .par_iter()
@@ -83,7 +97,7 @@ impl Integrator for ReferenceIntegrator {
                 };
                 for k in s..e {
                     let (pi, li) = ((k / nl) as usize, (k % nl) as usize);
-                    if let Some(smp) = sample_light(&lights[li], &points[pi], params) {
+                    if let Some(smp) = sample_light_bsdf(&lights[li], &points[pi], bsdfs.map(|b| &b[pi]), params) {
                         let env = lights[li].kind == LightKind::Directional;
                         if lights[li].cast_shadow {
                             out.rays.push(&smp.ray);

@@ -1,6 +1,7 @@
 //! The illumination equation of the seed, `sum_i M_i G_i V_i I_i`, for one
 //! point light at one shading point, with a diffuse (Lambertian) material.
 
+use crate::brdf::Bsdf;
 use crate::lights::{LightKind, PointLight};
 use crate::vec3::{rgb_scale, Rgb, Vec3};
 
@@ -98,6 +99,27 @@ pub fn sample_light(light: &PointLight, sp: &ShadingPoint, params: &ShadingParam
         sp.albedo[1] * light.intensity[1] * s,
         sp.albedo[2] * light.intensity[2] * s,
     ];
+    if value[0] <= 0.0 && value[1] <= 0.0 && value[2] <= 0.0 {
+        return None;
+    }
+    Some(LightSample { value, ray: shadow_ray(sp, w, dist, params) })
+}
+
+/// `M G I` for any material: `bsdf = None` or a diffuse `Bsdf` is exactly `sample_light`
+/// (the point's `albedo` is the diffuse reflectance); otherwise `M = bsdf.eval(wi)`,
+/// RGB, and the value is `I_c * (M_c * G)`, the operation order of the lightcut estimate.
+#[inline]
+pub fn sample_light_bsdf(light: &PointLight, sp: &ShadingPoint, bsdf: Option<&Bsdf>, params: &ShadingParams) -> Option<LightSample> {
+    let b = match bsdf {
+        Some(b) if !b.is_diffuse() => b,
+        _ => return sample_light(light, sp, params),
+    };
+    let (w, dist, g) = geometry(light, sp.position, params);
+    if g <= 0.0 {
+        return None;
+    }
+    let m = b.eval(w);
+    let value = [light.intensity[0] * (m[0] * g), light.intensity[1] * (m[1] * g), light.intensity[2] * (m[2] * g)];
     if value[0] <= 0.0 && value[1] <= 0.0 && value[2] <= 0.0 {
         return None;
     }

@@ -1,0 +1,884 @@
+//! Materials beyond Lambert: Blender's Principled BSDF (diffuse + GGX dielectric specular
+//! + GGX metal), the Glossy BSDF (GGX), and the seed's Phong and Ward lobes, each with a
+//! conservative bound of its material term `M = f * cos(theta_i)` over a cluster's box.
+//!
+//! # Model (what Cycles 4.x/5.x does, as far as determined and checked by renders)
+//! * GGX: `D = a2 / (pi (1 + (a2 - 1) cos_h^2)^2)`, `a = roughness^2`, height-correlated
+//!   Smith `G2 = 1 / (1 + L(wi) + L(wo))`, `L(w) = (sqrt(1 + a2 tan^2) - 1) / 2`,
+//!   `f cos_i = F G2 D / (4 cos_o)`.
+//! * Principled dielectric layer: `f0 = F0(ior) * 2 * specular_ior_level`, the IOR re-derived
+//!   from that f0; the exact dielectric Fresnel remapped so that normal incidence gives
+//!   `f0 * specular_tint` and grazing gives white.
+//! * Principled diffuse (Lambert, diffuse roughness 0) below it, weighted by
+//!   `1 - max_c(albedo of the specular layer seen from wo)`.
+//! * Metal: F82-tint Fresnel, `F = Schlick(base_color) - b cos (1 - cos)^6`, `b` such that
+//!   `F(acos(1/7)) = Schlick * specular_tint`.
+//! * Mixture: `metallic * metal + (1 - metallic) * (specular + layered diffuse)`.
+//! * Multiscatter GGX (Blender's default distribution): the single-scattering lobe times
+//!   `1 + F_ms (1 - E(wo)) / E(wo)`, `F_ms = F_avg E_avg / (1 - F_avg (1 - E_avg))`
+//!   (Kulla & Conty 2017), `E` the white GGX directional albedo. With F = 1 (Glossy BSDF)
+//!   this is `1 / E(wo)`. The tables of `E` and of the Fresnel-weighted albedo are computed
+//!   here once (VNDF quadrature), not taken from Cycles.
+//!
+//! Roughness is clamped to `[MIN_ROUGHNESS, 1]`. Cycles treats `alpha^2 <= 1e-7`
+//! (roughness below about 0.018) as a perfect mirror, which point lights cannot light at
+//! all; here such a surface keeps a (very sharp) GGX highlight instead.
+//!
+//! Everything is evaluated in f64 from the f32 inputs (renormalised), so the bounds,
+//! also in f64, need only a small slack for the f32 rounding of the light directions.
+
+use std::f64::consts::{FRAC_1_PI, PI};
+use std::sync::OnceLock;
+
+use crate::bounds::{cos_bound_box_f64, Aabb};
+use crate::vec3::{Rgb, Vec3};
+
+/// Smallest roughness (Blender's slider value; GGX alpha = roughness^2 = 1e-6).
+pub const MIN_ROUGHNESS: f32 = 1e-3;
+/// Smallest Ward alpha.
+pub const MIN_WARD_ALPHA: f32 = 1e-3;
+/// Largest Phong exponent.
+pub const MAX_PHONG_EXPONENT: f32 = 1e6;
+
+/// Slack on cosines (absolute) covering the f32 rounding of light directions.
+const COS_SLACK: f64 = 2e-6;
+/// Relative widening of every returned bound.
+const REL_SLACK: f64 = 1e-5;
+
+/// A surface material at a shading point, in Blender's parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Material {
+    /// Lambert.
+    Diffuse { albedo: Rgb },
+    /// Principled BSDF without transmission, coat, sheen, subsurface, emission.
+    Principled {
+        base_color: Rgb,
+        metallic: f32,
+        roughness: f32,
+        specular_ior_level: f32,
+        ior: f32,
+        specular_tint: Rgb,
+        /// Blender's "Multiscatter GGX" distribution (the default) instead of "GGX".
+        multiscatter: bool,
+    },
+    /// Glossy BSDF, GGX or Multiscatter GGX (no Fresnel: `color` is the reflectance).
+    Glossy { color: Rgb, roughness: f32, multiscatter: bool },
+    /// Normalised Phong: `kd / pi + ks (e + 2) / (2 pi) max(0, R.wi)^e`, R the mirror of wo.
+    Phong { kd: Rgb, ks: Rgb, exponent: f32 },
+    /// Isotropic Ward: `kd / pi + ks exp(-tan^2(h) / a^2) / (4 pi a^2 sqrt(cos_i cos_o))`.
+    Ward { kd: Rgb, ks: Rgb, alpha: f32 },
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Material::Diffuse { albedo: [0.8; 3] }
+    }
+}
+
+fn rgb_ok(c: &Rgb) -> bool {
+    c.iter().all(|v| v.is_finite())
+}
+fn clamp01(c: Rgb) -> Rgb {
+    [c[0].clamp(0.0, 1.0), c[1].clamp(0.0, 1.0), c[2].clamp(0.0, 1.0)]
+}
+fn clamp0(c: Rgb) -> Rgb {
+    [c[0].max(0.0), c[1].max(0.0), c[2].max(0.0)]
+}
+
+impl Material {
+    /// Rejects NaN/inf parameters; clamps the rest to the documented ranges:
+    /// colours >= 0 (tints and metal colours to [0, 1]), metallic to [0, 1], roughness to
+    /// [MIN_ROUGHNESS, 1], specular_ior_level >= 0, ior > 0 (below 1 it is inverted),
+    /// Phong exponent to [0, MAX_PHONG_EXPONENT], Ward alpha >= MIN_WARD_ALPHA.
+    pub fn sanitized(self) -> Result<Material, String> {
+        let fin = |v: f32, name: &str| if v.is_finite() { Ok(v) } else { Err(format!("{name} must be finite, got {v}")) };
+        match self {
+            Material::Diffuse { albedo } => {
+                if !rgb_ok(&albedo) {
+                    return Err("albedo must be finite".into());
+                }
+                Ok(Material::Diffuse { albedo: clamp0(albedo) })
+            }
+            Material::Principled { base_color, metallic, roughness, specular_ior_level, ior, specular_tint, multiscatter } => {
+                if !rgb_ok(&base_color) || !rgb_ok(&specular_tint) {
+                    return Err("base_color and specular_tint must be finite".into());
+                }
+                let ior = fin(ior, "ior")?;
+                if ior <= 0.0 {
+                    return Err(format!("ior must be > 0, got {ior}"));
+                }
+                Ok(Material::Principled {
+                    base_color: clamp01(base_color),
+                    metallic: fin(metallic, "metallic")?.clamp(0.0, 1.0),
+                    roughness: fin(roughness, "roughness")?.clamp(MIN_ROUGHNESS, 1.0),
+                    specular_ior_level: fin(specular_ior_level, "specular_ior_level")?.max(0.0),
+                    ior: if ior < 1.0 { 1.0 / ior } else { ior },
+                    specular_tint: clamp01(specular_tint),
+                    multiscatter,
+                })
+            }
+            Material::Glossy { color, roughness, multiscatter } => {
+                if !rgb_ok(&color) {
+                    return Err("color must be finite".into());
+                }
+                Ok(Material::Glossy { color: clamp0(color), roughness: fin(roughness, "roughness")?.clamp(MIN_ROUGHNESS, 1.0), multiscatter })
+            }
+            Material::Phong { kd, ks, exponent } => {
+                if !rgb_ok(&kd) || !rgb_ok(&ks) {
+                    return Err("kd and ks must be finite".into());
+                }
+                Ok(Material::Phong { kd: clamp0(kd), ks: clamp0(ks), exponent: fin(exponent, "exponent")?.clamp(0.0, MAX_PHONG_EXPONENT) })
+            }
+            Material::Ward { kd, ks, alpha } => {
+                if !rgb_ok(&kd) || !rgb_ok(&ks) {
+                    return Err("kd and ks must be finite".into());
+                }
+                Ok(Material::Ward { kd: clamp0(kd), ks: clamp0(ks), alpha: fin(alpha, "alpha")?.max(MIN_WARD_ALPHA) })
+            }
+        }
+    }
+
+    pub fn is_diffuse(&self) -> bool {
+        matches!(self, Material::Diffuse { .. })
+    }
+
+    /// `M = f(wo, wi) cos(n, wi)` (the seed's material term), RGB. `wo`: unit vector from
+    /// the point towards the eye; `wi`: towards the light; `n`: shading normal.
+    pub fn eval(&self, wo: Vec3, wi: Vec3, n: Vec3) -> Rgb {
+        Bsdf::new(self, wo, n).eval(wi)
+    }
+}
+
+/// Number of `material_params` columns of the Python bindings (see `python.rs`).
+pub const MATERIAL_PARAMS: usize = 11;
+
+/// Material kind codes of the Python bindings.
+pub mod kind {
+    pub const DIFFUSE: u8 = 0;
+    pub const PRINCIPLED: u8 = 1;
+    pub const GLOSSY: u8 = 2;
+    pub const PHONG: u8 = 3;
+    pub const WARD: u8 = 4;
+}
+
+impl Material {
+    /// From a kind code and a row of `MATERIAL_PARAMS` floats (layout in `python.rs`),
+    /// validated and clamped (`sanitized`).
+    pub fn from_params(kind_code: u8, p: &[f32]) -> Result<Material, String> {
+        if p.len() < MATERIAL_PARAMS {
+            return Err(format!("material_params needs {MATERIAL_PARAMS} columns, got {}", p.len()));
+        }
+        if let Some(v) = p.iter().find(|v| v.is_nan()) {
+            return Err(format!("material_params contains {v}"));
+        }
+        let c = |i: usize| [p[i], p[i + 1], p[i + 2]];
+        let m = match kind_code {
+            kind::DIFFUSE => Material::Diffuse { albedo: c(0) },
+            kind::PRINCIPLED => Material::Principled {
+                base_color: c(0),
+                metallic: p[3],
+                roughness: p[4],
+                specular_ior_level: p[5],
+                ior: p[6],
+                specular_tint: c(7),
+                multiscatter: p[10] != 0.0,
+            },
+            kind::GLOSSY => Material::Glossy { color: c(0), roughness: p[3], multiscatter: p[4] != 0.0 },
+            kind::PHONG => Material::Phong { kd: c(0), ks: c(3), exponent: p[6] },
+            kind::WARD => Material::Ward { kd: c(0), ks: c(3), alpha: p[6] },
+            k => return Err(format!("unknown material kind {k}")),
+        };
+        m.sanitized()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Small f64 vector helpers.
+
+type V = [f64; 3];
+
+#[inline]
+fn v64(v: Vec3) -> V {
+    [v.x as f64, v.y as f64, v.z as f64]
+}
+#[inline]
+fn dot(a: V, b: V) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline]
+fn norm(a: V) -> V {
+    let l = dot(a, a).sqrt();
+    if l > 0.0 {
+        [a[0] / l, a[1] / l, a[2] / l]
+    } else {
+        [0.0; 3]
+    }
+}
+#[inline]
+fn neg(a: V) -> V {
+    [-a[0], -a[1], -a[2]]
+}
+
+// ---------------------------------------------------------------------------------------
+// Fresnel.
+
+/// Exact unpolarised Fresnel reflectance of a dielectric interface, relative IOR `eta`,
+/// cosine `c` of the incident angle (Cycles' `fresnel_dielectric_cos`).
+pub fn fresnel_dielectric(c: f64, eta: f64) -> f64 {
+    let c = c.abs().min(1.0);
+    let g2 = eta * eta - 1.0 + c * c;
+    if g2 <= 0.0 {
+        return 1.0;
+    }
+    let g = g2.sqrt();
+    let a = (g - c) / (g + c);
+    let b = (c * (g + c) - 1.0) / (c * (g - c) + 1.0);
+    (0.5 * a * a * (1.0 + b * b)).clamp(0.0, 1.0)
+}
+
+#[inline]
+pub fn f0_from_ior(eta: f64) -> f64 {
+    let r = (eta - 1.0) / (eta + 1.0);
+    r * r
+}
+
+/// Largest f0 of the dielectric layer (keeps the IOR finite).
+const MAX_F0: f64 = 0.96;
+
+#[inline]
+pub fn ior_from_f0(f0: f64) -> f64 {
+    let s = f0.clamp(0.0, MAX_F0).sqrt();
+    (1.0 + s) / (1.0 - s)
+}
+
+#[inline]
+fn schlick(f0: f64, c: f64) -> f64 {
+    let m = (1.0 - c).clamp(0.0, 1.0);
+    let m2 = m * m;
+    f0 + (1.0 - f0) * m2 * m2 * m
+}
+
+// ---------------------------------------------------------------------------------------
+// GGX.
+
+#[inline]
+fn ggx_d(a2: f64, cos_h: f64) -> f64 {
+    if cos_h <= 0.0 {
+        return 0.0;
+    }
+    // 1 + (a2 - 1) c^2 written as a2 + (1 - c^2)(1 - a2): never below a2, so D never
+    // exceeds its peak 1 / (pi a2) through rounding (a2 can be 1e-12).
+    let s2 = (1.0 - cos_h * cos_h).max(0.0);
+    let t = a2 + s2 * (1.0 - a2);
+    a2 / (PI * t * t)
+}
+
+#[inline]
+fn ggx_lambda(a2: f64, c: f64) -> f64 {
+    let c2 = c * c;
+    if c2 <= 0.0 {
+        return f64::INFINITY;
+    }
+    let tan2 = ((1.0 - c2) / c2).max(0.0);
+    0.5 * ((1.0 + a2 * tan2).sqrt() - 1.0)
+}
+
+// ---------------------------------------------------------------------------------------
+// Albedo tables: white GGX directional albedo E(mu, r) and the Fresnel-weighted albedo
+// S(mu, r, f0) = int F_dielectric(wo.h; ior(f0)) f_white cos dwi, by VNDF quadrature.
+
+const NMU: usize = 32;
+const NR: usize = 32;
+const NF: usize = 17;
+const NFAVG: usize = 257;
+const QUAD: usize = 48;
+
+struct Tables {
+    e: Vec<f64>,
+    eavg: Vec<f64>,
+    s: Vec<f64>,
+    favg: Vec<f64>,
+}
+
+fn grid_mu(i: usize) -> f64 {
+    (i as f64 / (NMU - 1) as f64).max(1e-3)
+}
+fn grid_r(j: usize) -> f64 {
+    (j as f64 / (NR - 1) as f64).max(MIN_ROUGHNESS as f64)
+}
+/// f0 grid of the dielectric table: quadratic spacing (dense where real materials are,
+/// f0 = 0.02 .. 0.1), starting just above 0 where the remapped albedo has a finite limit.
+fn grid_f0(k: usize) -> f64 {
+    let t = k as f64 / (NF - 1) as f64;
+    (t * t * MAX_F0).max(1e-4)
+}
+fn f0_cell(f0: f64) -> (usize, f64) {
+    let t = (f0.clamp(0.0, MAX_F0) / MAX_F0).sqrt() * (NF - 1) as f64;
+    let k = (t.floor() as usize).min(NF - 2);
+    let (a, b) = (grid_f0(k), grid_f0(k + 1));
+    (k, ((f0 - a) / (b - a)).clamp(0.0, 1.0))
+}
+
+/// Sample a visible normal (Heitz 2018) in the frame n = +z.
+fn sample_vndf(wo: V, alpha: f64, u1: f64, u2: f64) -> V {
+    let vh = norm([alpha * wo[0], alpha * wo[1], wo[2]]);
+    let lensq = vh[0] * vh[0] + vh[1] * vh[1];
+    let t1 = if lensq > 1e-14 { [-vh[1] / lensq.sqrt(), vh[0] / lensq.sqrt(), 0.0] } else { [1.0, 0.0, 0.0] };
+    let t2 = [vh[1] * t1[2] - vh[2] * t1[1], vh[2] * t1[0] - vh[0] * t1[2], vh[0] * t1[1] - vh[1] * t1[0]];
+    let r = u1.sqrt();
+    let phi = 2.0 * PI * u2;
+    let (p1, mut p2) = (r * phi.cos(), r * phi.sin());
+    let s = 0.5 * (1.0 + vh[2]);
+    p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * p2;
+    let pz = (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
+    let nh = [p1 * t1[0] + p2 * t2[0] + pz * vh[0], p1 * t1[1] + p2 * t2[1] + pz * vh[1], p1 * t1[2] + p2 * t2[2] + pz * vh[2]];
+    norm([alpha * nh[0], alpha * nh[1], nh[2].max(0.0)])
+}
+
+fn build_tables() -> Tables {
+    use rayon::prelude::*;
+    let cells: Vec<(f64, Vec<f64>)> = (0..NR * NMU)
+        .into_par_iter()
+        .map(|idx| {
+            let (j, i) = (idx / NMU, idx % NMU);
+            let (mu, r) = (grid_mu(i), grid_r(j));
+            let alpha = r * r;
+            let a2 = alpha * alpha;
+            let wo = [(1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu];
+            let lo = ggx_lambda(a2, mu);
+            let g1o = 1.0 / (1.0 + lo);
+            let etas: Vec<f64> = (0..NF).map(|k| ior_from_f0(grid_f0(k))).collect();
+            let mut e = 0.0;
+            let mut s = vec![0.0; NF];
+            for a in 0..QUAD {
+                for b in 0..QUAD {
+                    let h = sample_vndf(wo, alpha, (a as f64 + 0.5) / QUAD as f64, (b as f64 + 0.5) / QUAD as f64);
+                    let d = dot(wo, h);
+                    let wi = [2.0 * d * h[0] - wo[0], 2.0 * d * h[1] - wo[1], 2.0 * d * h[2] - wo[2]];
+                    if wi[2] <= 0.0 {
+                        continue;
+                    }
+                    let w = (1.0 / (1.0 + lo + ggx_lambda(a2, wi[2]))) / g1o;
+                    e += w;
+                    for k in 0..NF {
+                        // Remapped Fresnel (F - f0) / (1 - f0): smooth in f0 down to 0.
+                        let f0 = grid_f0(k);
+                        s[k] += w * (fresnel_dielectric(d, etas[k]) - f0) / (1.0 - f0);
+                    }
+                }
+            }
+            let q = (QUAD * QUAD) as f64;
+            (e / q, s.into_iter().map(|v| v / q).collect())
+        })
+        .collect();
+    let e: Vec<f64> = cells.iter().map(|c| c.0).collect();
+    let mut s = vec![0.0; NF * NR * NMU];
+    for (idx, c) in cells.iter().enumerate() {
+        for k in 0..NF {
+            s[k * NR * NMU + idx] = c.1[k];
+        }
+    }
+    // E_avg(r) = 2 int E(mu) mu dmu (trapezoid on the mu grid, mu = 0 -> E = E(1e-3)).
+    let eavg = (0..NR)
+        .map(|j| {
+            let mut acc = 0.0;
+            for i in 0..NMU - 1 {
+                let (m0, m1) = (i as f64 / (NMU - 1) as f64, (i + 1) as f64 / (NMU - 1) as f64);
+                acc += 0.5 * (e[j * NMU + i] * m0 + e[j * NMU + i + 1] * m1) * (m1 - m0);
+            }
+            (2.0 * acc).clamp(1e-6, 1.0)
+        })
+        .collect();
+    // F_avg(f0) = 2 int F(mu) mu dmu of the exact dielectric Fresnel.
+    let favg = (0..NFAVG)
+        .map(|k| {
+            let eta = ior_from_f0(k as f64 / (NFAVG - 1) as f64 * MAX_F0);
+            let n = 512;
+            (0..n).map(|i| (i as f64 + 0.5) / n as f64).map(|m| 2.0 * m * fresnel_dielectric(m, eta) / n as f64).sum()
+        })
+        .collect();
+    Tables { e, eavg, s, favg }
+}
+
+fn tables() -> &'static Tables {
+    static T: OnceLock<Tables> = OnceLock::new();
+    T.get_or_init(build_tables)
+}
+
+/// (index, fraction) of `x` on a uniform grid of `n` points over [0, max].
+#[inline]
+fn cell(x: f64, max: f64, n: usize) -> (usize, f64) {
+    let t = (x / max).clamp(0.0, 1.0) * (n - 1) as f64;
+    let i = (t.floor() as usize).min(n - 2);
+    (i, t - i as f64)
+}
+
+fn lerp2(tab: &[f64], mu: f64, r: f64) -> f64 {
+    let (i, fi) = cell(mu, 1.0, NMU);
+    let (j, fj) = cell(r, 1.0, NR);
+    let at = |j: usize, i: usize| tab[j * NMU + i];
+    let a = at(j, i) * (1.0 - fi) + at(j, i + 1) * fi;
+    let b = at(j + 1, i) * (1.0 - fi) + at(j + 1, i + 1) * fi;
+    a * (1.0 - fj) + b * fj
+}
+
+/// White GGX directional albedo (single scattering) seen from cosine `mu`.
+pub fn ggx_albedo(mu: f64, roughness: f64) -> f64 {
+    lerp2(&tables().e, mu, roughness).clamp(1e-6, 1.0)
+}
+
+/// Cosine-weighted average over directions of `ggx_albedo`.
+pub fn ggx_albedo_avg(roughness: f64) -> f64 {
+    let t = tables();
+    let (j, fj) = cell(roughness, 1.0, NR);
+    t.eavg[j] * (1.0 - fj) + t.eavg[j + 1] * fj
+}
+
+/// Single-scattering albedo of GGX with the remapped dielectric Fresnel
+/// `(F(wo.h; ior_from_f0(f0)) - f0) / (1 - f0)` (0 at normal incidence, 1 at grazing).
+pub fn ggx_dielectric_albedo_remapped(mu: f64, roughness: f64, f0: f64) -> f64 {
+    let t = tables();
+    let (k, fk) = f0_cell(f0);
+    let sl = NR * NMU;
+    let a = lerp2(&t.s[k * sl..(k + 1) * sl], mu, roughness);
+    let b = lerp2(&t.s[(k + 1) * sl..(k + 2) * sl], mu, roughness);
+    (a * (1.0 - fk) + b * fk).max(0.0)
+}
+
+/// Cosine-weighted hemispherical average of the exact dielectric Fresnel.
+pub fn dielectric_fresnel_avg(f0: f64) -> f64 {
+    let t = tables();
+    let (k, fk) = cell(f0, MAX_F0, NFAVG);
+    t.favg[k] * (1.0 - fk) + t.favg[k + 1] * fk
+}
+
+/// Kulla-Conty multiscatter factor of a lobe whose single-scattering Fresnel average is `fss`.
+fn ms_factor(fss: f64, e: f64, eavg: f64) -> f64 {
+    let fms = fss * eavg / (1.0 - fss * (1.0 - eavg)).max(1e-12);
+    1.0 + fms * (1.0 - e) / e
+}
+
+// ---------------------------------------------------------------------------------------
+// Prepared material: everything that depends on (material, wo, n) only.
+
+#[derive(Clone, Copy, Debug)]
+struct Dielectric {
+    eta: f64,
+    /// f0 of the exact Fresnel (`F0(eta)`), and the tinted f0 it is remapped to.
+    f0r: f64,
+    f0: [f64; 3],
+    /// Mixture weight times multiscatter factor, per channel.
+    w: [f64; 3],
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Metal {
+    f0: [f64; 3],
+    b: [f64; 3],
+    w: [f64; 3],
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Ggx {
+    a2: f64,
+    lambda_o: f64,
+    diel: Option<Dielectric>,
+    metal: Option<Metal>,
+    /// Fresnel-free lobe (Glossy BSDF): reflectance times multiscatter factor.
+    plain: Option<[f64; 3]>,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Lobe {
+    None,
+    Ggx(Ggx),
+    Phong { ks: [f64; 3], e: f64, r: V },
+    Ward { ks: [f64; 3], a2: f64 },
+}
+
+/// A material prepared for one view direction and normal: `eval` and `bound_rgb` are
+/// then cheap. 
+#[derive(Clone, Copy, Debug)]
+pub struct Bsdf {
+    n: V,
+    wo: V,
+    cos_o: f64,
+    /// Lambert coefficient (already including layering weights), times 1/pi.
+    kd: [f64; 3],
+    lobe: Lobe,
+    /// The material was `Diffuse`: the integrators keep their exact diffuse path.
+    diffuse_only: bool,
+    albedo: Rgb,
+}
+
+impl Bsdf {
+    /// `material` should be `sanitized`; `wo` and `n` need not be exactly unit.
+    pub fn new(material: &Material, wo: Vec3, n: Vec3) -> Bsdf {
+        let n = norm(v64(n));
+        let wo = norm(v64(wo));
+        let cos_o = dot(n, wo);
+        let f3 = |c: Rgb| [c[0] as f64, c[1] as f64, c[2] as f64];
+        let mut b = Bsdf { n, wo, cos_o, kd: [0.0; 3], lobe: Lobe::None, diffuse_only: false, albedo: [0.0; 3] };
+        match *material {
+            Material::Diffuse { albedo } => {
+                b.kd = f3(albedo).map(|v| v * FRAC_1_PI);
+                b.diffuse_only = true;
+                b.albedo = albedo;
+            }
+            Material::Principled { base_color, metallic, roughness, specular_ior_level, ior, specular_tint, multiscatter } => {
+                let (m, r) = (metallic as f64, roughness as f64);
+                let alpha = r * r;
+                let a2 = alpha * alpha;
+                let mu = cos_o.clamp(0.0, 1.0);
+                let (e, eavg) = if multiscatter { (ggx_albedo(mu, r), ggx_albedo_avg(r)) } else { (1.0, 1.0) };
+                let base = f3(base_color);
+                let tint = f3(specular_tint);
+                let mut g = Ggx { a2, lambda_o: ggx_lambda(a2, mu), diel: None, metal: None, plain: None };
+                if m < 1.0 {
+                    let f0r = (f0_from_ior(ior as f64) * 2.0 * specular_ior_level as f64).clamp(0.0, MAX_F0);
+                    let eta = ior_from_f0(f0r);
+                    let f0 = tint.map(|t| f0r * t);
+                    // Albedo of the remapped Fresnel: f0 E + (1 - f0) (S - f0r E) / (1 - f0r).
+                    let ew = ggx_albedo(mu, r);
+                    let s_rem = ggx_dielectric_albedo_remapped(mu, r, f0r);
+                    let favg = dielectric_fresnel_avg(f0r);
+                    let favg_rem = ((favg - f0r) / (1.0 - f0r)).max(0.0);
+                    let mut w = [0.0; 3];
+                    let mut alb_max: f64 = 0.0;
+                    for c in 0..3 {
+                        let ms = if multiscatter { ms_factor(f0[c] + (1.0 - f0[c]) * favg_rem, e, eavg) } else { 1.0 };
+                        w[c] = (1.0 - m) * ms;
+                        let alb = (f0[c] * ew + (1.0 - f0[c]) * s_rem) * ms;
+                        alb_max = alb_max.max(alb);
+                    }
+                    if f0r > 0.0 {
+                        g.diel = Some(Dielectric { eta, f0r, f0, w });
+                    }
+                    let layer = (1.0 - alb_max).clamp(0.0, 1.0);
+                    b.kd = base.map(|v| (1.0 - m) * layer * v * FRAC_1_PI);
+                }
+                if m > 0.0 {
+                    // F82-tint: F(1/7) = Schlick(1/7) * tint.
+                    let (f, f5) = (6.0f64 / 7.0, (6.0f64 / 7.0).powi(5));
+                    let mut bb = [0.0; 3];
+                    let mut w = [0.0; 3];
+                    for c in 0..3 {
+                        let fs = base[c] + (1.0 - base[c]) * f5;
+                        bb[c] = fs * 7.0 / (f5 * f) * (1.0 - tint[c]);
+                        let fss = (base[c] + (1.0 - base[c]) / 21.0 - bb[c] / 126.0).clamp(0.0, 1.0);
+                        w[c] = m * if multiscatter { ms_factor(fss, e, eavg) } else { 1.0 };
+                    }
+                    g.metal = Some(Metal { f0: base, b: bb, w });
+                }
+                b.lobe = Lobe::Ggx(g);
+            }
+            Material::Glossy { color, roughness, multiscatter } => {
+                let r = roughness as f64;
+                let a2 = (r * r) * (r * r);
+                let mu = cos_o.clamp(0.0, 1.0);
+                let s = if multiscatter { 1.0 / ggx_albedo(mu, r) } else { 1.0 };
+                b.lobe = Lobe::Ggx(Ggx { a2, lambda_o: ggx_lambda(a2, mu), diel: None, metal: None, plain: Some(f3(color).map(|v| v * s)) });
+            }
+            Material::Phong { kd, ks, exponent } => {
+                b.kd = f3(kd).map(|v| v * FRAC_1_PI);
+                let e = exponent as f64;
+                let r = norm([2.0 * cos_o * n[0] - wo[0], 2.0 * cos_o * n[1] - wo[1], 2.0 * cos_o * n[2] - wo[2]]);
+                b.lobe = Lobe::Phong { ks: f3(ks).map(|v| v * (e + 2.0) * 0.5 * FRAC_1_PI), e, r };
+            }
+            Material::Ward { kd, ks, alpha } => {
+                b.kd = f3(kd).map(|v| v * FRAC_1_PI);
+                let a2 = (alpha as f64) * (alpha as f64);
+                b.lobe = Lobe::Ward { ks: f3(ks).map(|v| v / (4.0 * PI * a2)), a2 };
+            }
+        }
+        b
+    }
+
+    /// A Lambertian material: the integrators use their original diffuse code.
+    #[inline]
+    pub fn is_diffuse(&self) -> bool {
+        self.diffuse_only
+    }
+    /// Albedo of a diffuse material (zero otherwise).
+    #[inline]
+    pub fn albedo(&self) -> Rgb {
+        self.albedo
+    }
+
+    /// `f(wo, wi) cos(n, wi)` in f64; zero below the shading horizon.
+    pub fn eval64(&self, wi: Vec3) -> [f64; 3] {
+        let wi = norm(v64(wi));
+        let ci = dot(self.n, wi);
+        if ci <= 0.0 {
+            return [0.0; 3];
+        }
+        let mut out = self.kd.map(|k| k * ci);
+        if self.cos_o <= 0.0 {
+            return out;
+        }
+        match self.lobe {
+            Lobe::None => {}
+            Lobe::Ggx(g) => {
+                let h = norm([wi[0] + self.wo[0], wi[1] + self.wo[1], wi[2] + self.wo[2]]);
+                let ch = dot(self.n, h);
+                let common = ggx_d(g.a2, ch) / (1.0 + g.lambda_o + ggx_lambda(g.a2, ci)) / (4.0 * self.cos_o);
+                if common > 0.0 {
+                    let cd = dot(self.wo, h).clamp(0.0, 1.0);
+                    if let Some(d) = g.diel {
+                        let fr = fresnel_dielectric(cd, d.eta);
+                        let s = ((fr - d.f0r) / (1.0 - d.f0r)).clamp(0.0, 1.0);
+                        for c in 0..3 {
+                            out[c] += d.w[c] * (d.f0[c] + (1.0 - d.f0[c]) * s) * common;
+                        }
+                    }
+                    if let Some(m) = g.metal {
+                        let x = 1.0 - cd;
+                        let x6 = x * x * x * x * x * x;
+                        for c in 0..3 {
+                            let f = (schlick(m.f0[c], cd) - m.b[c] * cd * x6).clamp(0.0, 1.0);
+                            out[c] += m.w[c] * f * common;
+                        }
+                    }
+                    if let Some(w) = g.plain {
+                        for c in 0..3 {
+                            out[c] += w[c] * common;
+                        }
+                    }
+                }
+            }
+            Lobe::Phong { ks, e, r } => {
+                let cr = dot(r, wi);
+                if cr > 0.0 {
+                    let p = cr.powf(e) * ci;
+                    for c in 0..3 {
+                        out[c] += ks[c] * p;
+                    }
+                }
+            }
+            Lobe::Ward { ks, a2 } => {
+                let h = norm([wi[0] + self.wo[0], wi[1] + self.wo[1], wi[2] + self.wo[2]]);
+                let ch = dot(self.n, h);
+                if ch > 0.0 {
+                    let tan2 = (1.0 / (ch * ch) - 1.0).max(0.0);
+                    let v = (-tan2 / a2).exp() * (ci / self.cos_o).sqrt();
+                    for c in 0..3 {
+                        out[c] += ks[c] * v;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// `f(wo, wi) cos(n, wi)`, RGB f32.
+    #[inline]
+    pub fn eval(&self, wi: Vec3) -> Rgb {
+        let v = self.eval64(wi);
+        [v[0] as f32, v[1] as f32, v[2] as f32]
+    }
+
+    /// Per-channel upper bound of `eval(wi)` over every direction `wi = v / |v|`, `v` in
+    /// the box `[lo, hi]` of vectors from the shading point (for directional clusters the
+    /// box of directions itself). Widened for the f32 rounding of directions and values.
+    pub fn bound_rgb(&self, lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
+        // Upper bound of cos(n, wi): 0 means the whole box is below the horizon.
+        let cn = cos_bound_box_f64(self.n, lo, hi);
+        if cn <= 0.0 {
+            return [0.0; 3];
+        }
+        let cn = (cn + COS_SLACK).min(1.0);
+        let mut out = self.kd.map(|k| k * cn);
+        if self.cos_o > 0.0 {
+            match self.lobe {
+                Lobe::None => {}
+                Lobe::Ggx(g) => {
+                    let (ch, cd_min) = self.half_vector_bounds(cn, lo, hi);
+                    let d = ggx_d(g.a2, ch.min(1.0)).max(if ch >= 1.0 { 1.0 / (PI * g.a2) } else { 0.0 });
+                    let common = d / (1.0 + g.lambda_o + ggx_lambda(g.a2, cn)) / (4.0 * self.cos_o);
+                    if let Some(dl) = g.diel {
+                        // The exact Fresnel decreases with the cosine; the remap is increasing.
+                        let fr = fresnel_dielectric(cd_min, dl.eta);
+                        let s = ((fr - dl.f0r) / (1.0 - dl.f0r)).clamp(0.0, 1.0);
+                        for c in 0..3 {
+                            out[c] += dl.w[c] * (dl.f0[c] + (1.0 - dl.f0[c]) * s) * common;
+                        }
+                    }
+                    if let Some(m) = g.metal {
+                        // F82-tint <= Schlick (b >= 0 as tint <= 1), decreasing in the cosine.
+                        for c in 0..3 {
+                            out[c] += m.w[c] * schlick(m.f0[c], cd_min).min(1.0) * common;
+                        }
+                    }
+                    if let Some(w) = g.plain {
+                        for c in 0..3 {
+                            out[c] += w[c] * common;
+                        }
+                    }
+                }
+                Lobe::Phong { ks, e, r } => {
+                    let cr = cos_bound_box_f64(r, lo, hi);
+                    if cr > 0.0 {
+                        let p = (cr + COS_SLACK).min(1.0).powf(e) * cn;
+                        for c in 0..3 {
+                            out[c] += ks[c] * p;
+                        }
+                    }
+                }
+                Lobe::Ward { ks, a2 } => {
+                    let (ch, _) = self.half_vector_bounds(cn, lo, hi);
+                    if ch > 0.0 {
+                        let ch = ch.min(1.0);
+                        let tan2 = (1.0 / (ch * ch) - 1.0).max(0.0);
+                        let v = (-tan2 / a2).exp() * (cn / self.cos_o).sqrt();
+                        for c in 0..3 {
+                            out[c] += ks[c] * v;
+                        }
+                    }
+                }
+            }
+        }
+        out.map(|v| if v.is_finite() { v * (1.0 + REL_SLACK) } else { f64::MAX })
+    }
+
+    /// Upper bound of `cos(n, h)` and lower bound of `cos(wo, h)`, `h = (wo + wi)/|wo + wi|`,
+    /// over the box: with `c = n.wi <= cn` and `t = wo.wi >= t_min`,
+    /// `n.h = (n.wo + c) / sqrt(2 + 2t)` and `wo.h = sqrt((1 + t) / 2)`.
+    fn half_vector_bounds(&self, cn: f64, lo: [f64; 3], hi: [f64; 3]) -> (f64, f64) {
+        let t_min = (-(cos_bound_box_f64(neg(self.wo), lo, hi)) - COS_SLACK).max(-1.0);
+        let num = self.cos_o + cn;
+        let den2 = 2.0 + 2.0 * t_min;
+        let ch = if num <= 0.0 {
+            0.0
+        } else if den2 <= 0.0 {
+            1.0
+        } else {
+            (num / den2.sqrt()).min(1.0)
+        };
+        // Near the peak, f32 directions can land exactly on the mirror direction.
+        let ch = if ch >= 1.0 - 4.0 * COS_SLACK * COS_SLACK { 1.0 } else { ch };
+        let cd_min = (0.5 * (1.0 + t_min)).max(0.0).sqrt();
+        (ch, cd_min)
+    }
+
+    /// Max over channels of `bound_rgb` for a cluster box; `p = None` for directional
+    /// clusters (the box holds directions).
+    pub fn bound_box(&self, bbox: &Aabb, p: Option<Vec3>) -> [f64; 3] {
+        let (lo, hi) = match p {
+            Some(p) => {
+                let q = v64(p);
+                let (a, b) = (v64(bbox.min), v64(bbox.max));
+                ([a[0] - q[0], a[1] - q[1], a[2] - q[2]], [b[0] - q[0], b[1] - q[1], b[2] - q[2]])
+            }
+            None => (v64(bbox.min), v64(bbox.max)),
+        };
+        self.bound_rgb(lo, hi)
+    }
+}
+
+/// Upper bound, as the max over RGB channels, of `Material::eval(wo, wi, n)` over every
+/// `wi` from `p` towards a point of `bbox` (`p = None`: `bbox` is a box of directions).
+pub fn material_bound(m: &Material, wo: Vec3, n: Vec3, bbox: &Aabb, p: Option<Vec3>) -> f64 {
+    let b = Bsdf::new(m, wo, n).bound_box(bbox, p);
+    b[0].max(b[1]).max(b[2])
+}
+
+/// Copies the albedo of diffuse materials into their shading points (the integrators'
+/// diffuse path reads `ShadingPoint::albedo`).
+pub fn apply_diffuse_albedo(points: &mut [crate::shading::ShadingPoint], bsdfs: &[Bsdf]) {
+    for (p, b) in points.iter_mut().zip(bsdfs) {
+        if b.is_diffuse() {
+            p.albedo = b.albedo();
+        }
+    }
+}
+
+/// Clamp hook for virtual point lights (instant radiosity; VPLs do not exist yet).
+/// A VPL's unshadowed contribution `M G I` is clamped per channel to `clamp` (radiance
+/// units), glossy or not, so glossy receivers of a VPL do not spike where `D` or `1/d^2`
+/// does. The indirect integrator must apply the same clamp in its estimate and bound
+/// (the bound becomes `min(bound, clamp * cluster light count)`) and report the energy
+/// it removed. `clamp = inf` disables it.
+#[inline]
+pub fn clamp_vpl_contribution(value: Rgb, clamp: f32) -> Rgb {
+    [value[0].min(clamp), value[1].min(clamp), value[2].min(clamp)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(theta: f64, phi: f64) -> Vec3 {
+        Vec3::new((theta.sin() * phi.cos()) as f32, (theta.sin() * phi.sin()) as f32, theta.cos() as f32)
+    }
+
+    /// Cosine-weighted hemisphere integral of eval (the directional albedo) by midpoint rule.
+    fn albedo(m: &Material, wo: Vec3) -> [f64; 3] {
+        let b = Bsdf::new(m, wo, Vec3::new(0.0, 0.0, 1.0));
+        let (nt, np) = (400, 200);
+        let mut acc = [0.0; 3];
+        for i in 0..nt {
+            let t = (i as f64 + 0.5) / nt as f64 * 0.5 * PI;
+            for j in 0..np {
+                let p = (j as f64 + 0.5) / np as f64 * 2.0 * PI;
+                let v = b.eval64(dir(t, p));
+                let dw = t.sin() * (0.5 * PI / nt as f64) * (2.0 * PI / np as f64);
+                for c in 0..3 {
+                    acc[c] += v[c] * dw;
+                }
+            }
+        }
+        acc
+    }
+
+    #[test]
+    fn fresnel_limits() {
+        assert!((fresnel_dielectric(1.0, 1.5) - 0.04).abs() < 1e-12);
+        assert!((fresnel_dielectric(0.0, 1.5) - 1.0).abs() < 1e-12);
+        assert!((ior_from_f0(f0_from_ior(1.45)) - 1.45).abs() < 1e-12);
+    }
+
+    #[test]
+    fn white_ggx_albedo_table_matches_brute_force_and_multiscatter_conserves_energy() {
+        for &r in &[0.3f32, 0.7, 1.0] {
+            for &t in &[0.2f64, 0.8, 1.3] {
+                let wo = dir(t, 0.0);
+                let ss = albedo(&Material::Glossy { color: [1.0; 3], roughness: r, multiscatter: false }, wo)[0];
+                let e = ggx_albedo(t.cos(), r as f64);
+                assert!((ss - e).abs() < 6e-3, "r {r} t {t}: {ss} vs table {e}");
+                let ms = albedo(&Material::Glossy { color: [1.0; 3], roughness: r, multiscatter: true }, wo)[0];
+                assert!((ms - 1.0).abs() < 6e-3, "multiscatter albedo {ms}");
+            }
+        }
+    }
+
+    #[test]
+    fn principled_is_energy_conserving_and_dielectric_table_matches() {
+        let m = Material::Principled {
+            base_color: [1.0; 3],
+            metallic: 0.0,
+            roughness: 0.5,
+            specular_ior_level: 0.5,
+            ior: 1.5,
+            specular_tint: [1.0; 3],
+            multiscatter: true,
+        };
+        for &t in &[0.1f64, 0.7, 1.2] {
+            let a = albedo(&m, dir(t, 0.3))[0];
+            assert!(a <= 1.0 + 6e-3 && a > 0.9, "t {t} albedo {a}");
+        }
+        let g = Material::Principled {
+            base_color: [0.0; 3],
+            metallic: 0.0,
+            roughness: 0.5,
+            specular_ior_level: 0.5,
+            ior: 1.5,
+            specular_tint: [1.0; 3],
+            multiscatter: false,
+        };
+        let a = albedo(&g, dir(0.7, 0.0))[0];
+        let (e, f0) = (ggx_albedo(0.7f64.cos(), 0.5), 0.04);
+        let want = f0 * e + (1.0 - f0) * ggx_dielectric_albedo_remapped(0.7f64.cos(), 0.5, f0);
+        assert!((a - want).abs() < 3e-3, "{a} vs {want}");
+    }
+
+}
