@@ -22,6 +22,7 @@ import json
 import math
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -122,30 +123,60 @@ def classify(world):
 
 
 _BAKE_SCRIPT = r'''
-import math, sys, bpy
-src, name, out, w, h, samples, frame = sys.argv[sys.argv.index("--") + 1:]
+import json, math, sys, bpy
+import numpy as np
+from mathutils import Vector
+src, name, out_dir, w, h, samples, frame, patch_res, patch_fov = sys.argv[sys.argv.index("--") + 1:]
+w, h, samples, patch_res, patch_fov = int(w), int(h), int(samples), int(patch_res), float(patch_fov)
 bpy.ops.wm.read_factory_settings(use_empty=True)
 with bpy.data.libraries.load(src) as (data_from, data_to):
     data_to.worlds = [name]
 sc = bpy.context.scene
 sc.world = data_to.worlds[0]
 sc.frame_set(int(frame))
-cam = bpy.data.cameras.new("EquirectCamera")
-cam.type = 'PANO'
-cam.panorama_type = 'EQUIRECTANGULAR'
-ob = bpy.data.objects.new("EquirectCamera", cam)
+cam = bpy.data.cameras.new("BakeCamera")
+ob = bpy.data.objects.new("BakeCamera", cam)
 sc.collection.objects.link(ob)
-ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)  # Blender's equirectangular convention
 sc.camera = ob
 sc.render.engine = 'CYCLES'
 c = sc.cycles
-c.device = 'CPU'; c.samples = int(samples); c.use_denoising = False; c.use_adaptive_sampling = False
-c.seed = 0
-sc.render.resolution_x, sc.render.resolution_y, sc.render.resolution_percentage = int(w), int(h), 100
+c.device = 'CPU'; c.use_denoising = False; c.use_adaptive_sampling = False; c.seed = 0
+sc.render.resolution_percentage = 100
 sc.render.image_settings.file_format = 'OPEN_EXR'
 sc.render.image_settings.color_depth = '32'
-sc.render.filepath = out
-bpy.ops.render.render(write_still=True)
+
+def render(path, rx, ry, spp):
+    sc.render.resolution_x, sc.render.resolution_y = rx, ry
+    c.samples = spp
+    sc.render.filepath = path
+    bpy.ops.render.render(write_still=True)
+    img = bpy.data.images.load(path)
+    a = np.empty(rx * ry * 4, np.float32)
+    img.pixels.foreach_get(a)
+    return a.reshape(ry, rx, 4)[::-1, :, :3]  # row 0 = top
+
+cam.type = 'PANO'
+cam.panorama_type = 'EQUIRECTANGULAR'
+ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)  # Blender's equirectangular convention
+env = render(out_dir + "/env.exr", w, h, samples)
+# A hot spot (a sun disc, a bright lamp in an HDRI) is smaller than a map pixel and its
+# energy would be at the mercy of pixel sampling: render it again, zoomed in.
+lum = env.sum(-1)
+r, col = np.unravel_index(int(np.argmax(lum)), lum.shape)
+el = (0.5 - (r + 0.5) / h) * math.pi
+phi = 2 * math.pi * (0.5 - (col + 0.5) / w)
+info = {"patch": False}
+if lum[r, col] > 100.0 * max(float(np.median(lum)), 1e-12):
+    d = Vector((math.cos(el) * math.cos(phi), math.cos(el) * math.sin(phi), math.sin(el)))
+    cam.type = 'PERSP'
+    cam.sensor_fit = 'AUTO'
+    cam.angle = math.radians(patch_fov)
+    ob.rotation_euler = d.to_track_quat('-Z', 'Y').to_euler()
+    bpy.context.view_layer.update()
+    render(out_dir + "/patch.exr", patch_res, patch_res, max(samples, 16))
+    info = {"patch": True, "fov": math.radians(patch_fov), "matrix": [list(v) for v in ob.matrix_world.to_3x3()]}
+with open(out_dir + "/info.json", "w") as f:
+    json.dump(info, f)
 '''
 
 
@@ -158,8 +189,37 @@ def _blender_command(script_path, args):
     return [sys.executable, script_path, "--"] + args
 
 
-def bake_world(world, frame, width=1024, height=512, samples=16, cache_dir=None):
-    """Equirectangular radiance map of `world` rendered by Cycles, (h, w, 3), row 0 = top.
+@dataclass
+class Patch:
+    """A zoomed-in render around the map's hot spot (perspective camera)."""
+    radiance: np.ndarray  # (p, p, 3), row 0 = top
+    matrix: np.ndarray  # (3, 3) camera to world rotation
+    fov: float  # full angle (radians)
+
+    def directions_and_solid_angles(self):
+        p = self.radiance.shape[0]
+        t = math.tan(self.fov / 2.0)
+        x = ((np.arange(p) + 0.5) / p - 0.5) * 2.0 * t
+        y = (0.5 - (np.arange(p) + 0.5) / p) * 2.0 * t
+        X, Y = np.meshgrid(x, y)
+        local = np.stack([X, Y, -np.ones_like(X)], -1)
+        norm = np.linalg.norm(local, axis=-1)
+        d = (local / norm[..., None]) @ self.matrix.T
+        omega = (2.0 * t / p) ** 2 / norm ** 3  # pixel area x cos^3 / f^2 with f = 1
+        return d, omega
+
+    def covers(self, directions):
+        """Which unit directions fall inside the patch's view."""
+        local = directions @ self.matrix  # world -> camera (orthonormal)
+        t = math.tan(self.fov / 2.0)
+        z = -local[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (z > 0) & (np.abs(local[..., 0] / z) < t) & (np.abs(local[..., 1] / z) < t)
+
+
+def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, patch_fov=3.0, cache_dir=None):
+    """(equirectangular radiance map (h, w, 3) row 0 = top, Patch or None, seconds, cached)
+    of `world` as rendered by Cycles.
 
     Runs Blender in a child process (a render cannot start inside a render); the result is
     cached under `cache_dir` by the world's fingerprint and the frame."""
@@ -168,29 +228,40 @@ def bake_world(world, frame, width=1024, height=512, samples=16, cache_dir=None)
     import bpy
     from .exr import read_rgb
 
-    key = hashlib.sha256(json.dumps([_node_fingerprint(world.node_tree), frame, width, height, samples,
-                                     bpy.app.version_string], sort_keys=True, default=str).encode()).hexdigest()[:24]
-    cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache"))
-    cache.mkdir(parents=True, exist_ok=True)
-    out = cache / f"{key}.exr"
+    key = hashlib.sha256(json.dumps([_node_fingerprint(world.node_tree), frame, width, height, samples, patch_res,
+                                     patch_fov, bpy.app.version_string], sort_keys=True, default=str).encode()
+                         ).hexdigest()[:24]
+    cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
     t0 = time.perf_counter()
-    if out.exists():
-        return read_rgb(out), time.perf_counter() - t0, True
-    with tempfile.TemporaryDirectory(prefix="lightcuts-world-") as tmp:
-        src = os.path.join(tmp, "world.blend")
-        bpy.data.libraries.write(src, {world}, path_remap='ABSOLUTE', fake_user=True)
-        script = os.path.join(tmp, "bake.py")
-        with open(script, "w") as f:
-            f.write(_BAKE_SCRIPT)
-        part = os.path.join(tmp, "env.exr")
-        cmd = _blender_command(script, [src, world.name, part, str(width), str(height), str(samples), str(frame)])
-        env = dict(os.environ)
-        r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-        if r.returncode != 0 or not os.path.exists(part):
-            tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
-            raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
-        os.replace(part, out)
-    return read_rgb(out), time.perf_counter() - t0, False
+    cached = (cache / "info.json").exists()
+    if not cached:
+        with tempfile.TemporaryDirectory(prefix="lightcuts-world-") as tmp:
+            src = os.path.join(tmp, "world.blend")
+            bpy.data.libraries.write(src, {world}, path_remap='ABSOLUTE', fake_user=True)
+            script = os.path.join(tmp, "bake.py")
+            with open(script, "w") as f:
+                f.write(_BAKE_SCRIPT)
+            out = os.path.join(tmp, "out")
+            os.makedirs(out)
+            cmd = _blender_command(script, [src, world.name, out, str(width), str(height), str(samples), str(frame),
+                                            str(patch_res), str(patch_fov)])
+            # The child gets a user directory of its own: starting Blender with factory settings
+            # in the user's directory would make it tidy away the wheels of extensions it does
+            # not have enabled, this one included.
+            env = dict(os.environ, BLENDER_USER_RESOURCES=os.path.join(tmp, "user"))
+            r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+            if r.returncode != 0 or not os.path.exists(os.path.join(out, "info.json")):
+                tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
+                raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            shutil.rmtree(cache, ignore_errors=True)
+            shutil.copytree(out, cache)
+    env_map = read_rgb(cache / "env.exr")
+    info = json.loads((cache / "info.json").read_text())
+    patch = None
+    if info.get("patch"):
+        patch = Patch(read_rgb(cache / "patch.exr"), np.array(info["matrix"], np.float64), float(info["fov"]))
+    return env_map, patch, time.perf_counter() - t0, cached
 
 
 def pixel_directions(h, w):
@@ -229,14 +300,20 @@ def lookup(env_map, directions):
     return out.astype(np.float32)
 
 
-def median_cut(env_map, n):
+def median_cut(env_map, n, dirs=None, omega=None):
     """Split the map into `n` (a power of two) regions of equal power; per region the
     power-weighted mean direction and the irradiance it carries (RGB, W/m^2 at normal
-    incidence). Level-synchronous: every level splits all regions at once (numpy)."""
+    incidence). Level-synchronous: every level splits all regions at once (numpy).
+
+    Without `dirs`/`omega` the map is equirectangular; otherwise they give each pixel's
+    direction (h, w, 3) and solid angle (h, w) (a perspective patch)."""
     h, w, _ = env_map.shape
-    dirs, omega = pixel_directions(h, w)
+    equirect = dirs is None
+    if equirect:
+        dirs, omega = pixel_directions(h, w)
+        omega = np.broadcast_to(omega[:, None], (h, w))
     rad = np.maximum(env_map.astype(np.float64), 0.0)
-    flux = rad * omega[:, None, None]  # irradiance contribution of each pixel, RGB
+    flux = rad * omega[:, :, None]  # irradiance contribution of each pixel, RGB
     weight = flux.sum(-1)  # scalar power (sum of channels, as the core clusters)
     # Summed-area tables with a zero border: S[r, c] = sum of weight[:r, :c].
     sat = np.zeros((h + 1, w + 1))
@@ -252,8 +329,11 @@ def median_cut(env_map, n):
     for _ in range(levels):
         r0, r1, c0, c1 = regions.T
         # Split across the longer side, measuring width on the sphere (cos of latitude).
-        mid_lat = (0.5 - (r0 + r1) / (2.0 * h)) * math.pi
-        wide = (c1 - c0) * np.cos(mid_lat) * 2.0 >= (r1 - r0)  # columns span 2 pi, rows pi
+        if equirect:
+            mid_lat = (0.5 - (r0 + r1) / (2.0 * h)) * math.pi
+            wide = (c1 - c0) * np.cos(mid_lat) * 2.0 >= (r1 - r0)  # columns span 2 pi, rows pi
+        else:
+            wide = (c1 - c0) >= (r1 - r0)
         can_c, can_r = (c1 - c0) >= 2, (r1 - r0) >= 2
         split_c = (wide & can_c) | (~can_r & can_c)
         ok = np.where(split_c, can_c, can_r)
@@ -319,9 +399,21 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
         irr = np.broadcast_to(constant * (4.0 * math.pi / n), (n, 3))
         return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what),
                 directional_lights(d, irr))
-    env, secs, cached = bake_world(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
-    d, irr = median_cut(env, n)
+    env, patch, secs, cached = bake_world(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
+    note = ""
+    if patch is None:
+        d, irr = median_cut(env, n)
+    else:
+        # The hot spot comes from the zoomed render; the map loses what the patch covers.
+        pdirs, pomega = patch.directions_and_solid_angles()
+        dirs, _ = pixel_directions(*env.shape[:2])
+        coarse = np.where(patch.covers(dirs)[..., None], 0.0, env)
+        n_patch = max(16, n // 8)
+        d1, i1 = median_cut(coarse, max(1, n - n_patch))
+        d2, i2 = median_cut(patch.radiance, n_patch, pdirs, pomega)
+        d, irr = np.concatenate([d1, d2]), np.concatenate([i1, i2])
+        note = f", its hot spot (a sun) from a {math.degrees(patch.fov):.0f} degree zoomed render"
     we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached,
                      warnings=[f"world ({what}) evaluated by Cycles into a {bake_width}x{bake_width // 2} "
-                               f"equirectangular map and split into {len(d)} directional lights"])
+                               f"equirectangular map{note}, split into {len(d)} directional lights"])
     return we, directional_lights(d, irr)
