@@ -251,11 +251,41 @@ pub fn cos_bound_box(axis: Vec3, vmin: Vec3, vmax: Vec3) -> f64 {
     cos_bound_box_d(D3::from(axis).normalized(), D3::from(vmin), D3::from(vmax))
 }
 
-/// `cos_bound_box` with an f64 axis and box (used by the glossy material bounds, whose
-/// axes such as the reflection vector are computed in f64).
-pub(crate) fn cos_bound_box_f64(axis: [f64; 3], vmin: [f64; 3], vmax: [f64; 3]) -> f64 {
+/// Lower bound of the angle between `axis` and any non-zero `v` in the box, in radians
+/// (0 when the box holds the zero vector; pi, meaning only "cos <= 0 everywhere", when the
+/// box is entirely at or beyond a right angle). Unlike `cos_bound_box` there is no slack in the cosine (which near 1 is
+/// an angular slack of ~sqrt(2 slack)); the re-boxed intervals are widened by `rel`
+/// relative to the box coordinates, i.e. about `rel` radians. For sharp glossy lobes.
+pub(crate) fn min_angle_box_f64(axis: [f64; 3], vmin: [f64; 3], vmax: [f64; 3], rel: f64) -> f64 {
     let d = |a: [f64; 3]| D3::new(a[0], a[1], a[2]);
-    cos_bound_box_d(d(axis).normalized(), d(vmin), d(vmax))
+    let n = d(axis).normalized();
+    if n.dot(n) == 0.0 {
+        return 0.0;
+    }
+    let (vmin, vmax) = (d(vmin), d(vmax));
+    let (t, b) = frame(n);
+    let c = vmin.add(vmax).scale(0.5);
+    let h = vmax.sub(vmin).scale(0.5);
+    let (ca, ha) = (c.abs(), h.abs());
+    let iv = |u: D3| {
+        let ua = u.abs();
+        let mid = u.dot(c);
+        let rad = ua.dot(ha);
+        let e = rel * (ua.dot(ca) + rad) + 1e-300;
+        (mid - rad - e, mid + rad + e)
+    };
+    let (x, y, z) = (iv(t), iv(b), iv(n));
+    let holds0 = |(lo, hi): (f64, f64)| lo <= 0.0 && hi >= 0.0;
+    if holds0(x) && holds0(y) && holds0(z) {
+        return 0.0;
+    }
+    let z_max = z.1;
+    if z_max <= 0.0 {
+        return PI;
+    }
+    let mn = |(lo, hi): (f64, f64)| if lo <= 0.0 && hi >= 0.0 { 0.0 } else { lo.abs().min(hi.abs()) };
+    let (xm, ym) = (mn(x), mn(y));
+    (xm * xm + ym * ym).sqrt().atan2(z_max)
 }
 
 fn cos_bound_box_d(n: D3, vmin: D3, vmax: D3) -> f64 {

@@ -30,7 +30,7 @@
 use std::f64::consts::{FRAC_1_PI, PI};
 use std::sync::OnceLock;
 
-use crate::bounds::{cos_bound_box_f64, Aabb};
+use crate::bounds::{min_angle_box_f64, Aabb};
 use crate::vec3::{Rgb, Vec3};
 
 /// Smallest roughness (Blender's slider value; GGX alpha = roughness^2 = 1e-6).
@@ -40,8 +40,11 @@ pub const MIN_WARD_ALPHA: f32 = 1e-3;
 /// Largest Phong exponent.
 pub const MAX_PHONG_EXPONENT: f32 = 1e6;
 
-/// Slack on cosines (absolute) covering the f32 rounding of light directions.
-const COS_SLACK: f64 = 2e-6;
+/// Angular slack (radians) covering the f32 rounding of light directions: `x - p` and its
+/// normalisation in f32 move a direction by a few 1e-8 rad.
+const ANGLE_SLACK: f64 = 3e-7;
+/// Relative widening of the re-boxed intervals (f32 rounding of `x - p`, 6e-8 relative).
+const BOX_REL: f64 = 2e-7;
 /// Relative widening of every returned bound.
 const REL_SLACK: f64 = 1e-5;
 
@@ -682,11 +685,10 @@ impl Bsdf {
     /// box of directions itself). Widened for the f32 rounding of directions and values.
     pub fn bound_rgb(&self, lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
         // Upper bound of cos(n, wi): 0 means the whole box is below the horizon.
-        let cn = cos_bound_box_f64(self.n, lo, hi);
+        let cn = self.max_cos(self.n, lo, hi);
         if cn <= 0.0 {
             return [0.0; 3];
         }
-        let cn = (cn + COS_SLACK).min(1.0);
         let mut out = self.kd.map(|k| k * cn);
         if self.cos_o > 0.0 {
             match self.lobe {
@@ -716,9 +718,9 @@ impl Bsdf {
                     }
                 }
                 Lobe::Phong { ks, e, r } => {
-                    let cr = cos_bound_box_f64(r, lo, hi);
+                    let cr = self.max_cos(r, lo, hi);
                     if cr > 0.0 {
-                        let p = (cr + COS_SLACK).min(1.0).powf(e) * cn;
+                        let p = cr.powf(e) * cn;
                         for c in 0..3 {
                             out[c] += ks[c] * p;
                         }
@@ -744,7 +746,7 @@ impl Bsdf {
     /// over the box: with `c = n.wi <= cn` and `t = wo.wi >= t_min`,
     /// `n.h = (n.wo + c) / sqrt(2 + 2t)` and `wo.h = sqrt((1 + t) / 2)`.
     fn half_vector_bounds(&self, cn: f64, lo: [f64; 3], hi: [f64; 3]) -> (f64, f64) {
-        let t_min = (-(cos_bound_box_f64(neg(self.wo), lo, hi)) - COS_SLACK).max(-1.0);
+        let t_min = -self.max_cos(neg(self.wo), lo, hi);
         let num = self.cos_o + cn;
         let den2 = 2.0 + 2.0 * t_min;
         let ch = if num <= 0.0 {
@@ -754,10 +756,36 @@ impl Bsdf {
         } else {
             (num / den2.sqrt()).min(1.0)
         };
-        // Near the peak, f32 directions can land exactly on the mirror direction.
-        let ch = if ch >= 1.0 - 4.0 * COS_SLACK * COS_SLACK { 1.0 } else { ch };
+        // Second bound, tight near the highlight: wi is wo turned by a half-turn about h, and
+        // half-turns about axes delta apart differ by a rotation of 2 delta, so
+        // angle(h, n) >= angle(wi, r) / 2 with r the mirror direction (h = n).
+        let r = self.mirror();
+        // (`min_angle_box_f64` says pi for "beyond a right angle": then psi >= pi/2.)
+        let psi = (min_angle_box_f64(r, lo, hi, BOX_REL).min(0.5 * PI) - ANGLE_SLACK).max(0.0);
+        let ch = ch.min((0.5 * psi).cos());
         let cd_min = (0.5 * (1.0 + t_min)).max(0.0).sqrt();
         (ch, cd_min)
+    }
+
+    /// Mirror direction of wo about n.
+    #[inline]
+    fn mirror(&self) -> V {
+        let (n, wo, c) = (self.n, self.wo, self.cos_o);
+        norm([2.0 * c * n[0] - wo[0], 2.0 * c * n[1] - wo[1], 2.0 * c * n[2] - wo[2]])
+    }
+
+    /// Upper bound of `cos(axis, wi)` over the box, from the smallest angle minus the slack
+    /// (exact to ~1e-8 rad near 0, where sharp lobes need it); may be negative.
+    fn max_cos(&self, axis: V, lo: [f64; 3], hi: [f64; 3]) -> f64 {
+        let a = min_angle_box_f64(axis, lo, hi, BOX_REL) - ANGLE_SLACK;
+        if a <= 0.0 {
+            1.0
+        } else if a >= std::f64::consts::FRAC_PI_2 {
+            // At or beyond a right angle (the lower bound of the angle is capped at pi/2).
+            if a >= std::f64::consts::FRAC_PI_2 + 0.5 * ANGLE_SLACK { 0.0 } else { a.cos() }
+        } else {
+            a.cos()
+        }
     }
 
     /// Max over channels of `bound_rgb` for a cluster box; `p = None` for directional

@@ -7,6 +7,7 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArra
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
+use crate::brdf::{Bsdf, Material, MATERIAL_PARAMS};
 use crate::cut::LightcutIntegrator;
 use crate::light_tree::LightTree;
 use crate::lights::{LightKind, LightSet, PointLight, Spot};
@@ -160,6 +161,90 @@ pub(crate) fn shading_points(
     Ok(out)
 }
 
+/// Per-point materials from the optional keyword arrays. `None` when no material array
+/// is given (every point diffuse with `albedo`, the original path).
+///
+/// `view` (n,3) float32: unit vector from the point towards the eye; `material_kind` (n,)
+/// uint8; `material_params` (n, 11) float32, columns per kind:
+///   0 diffuse:    (ignored: the `albedo` array is the reflectance)
+///   1 principled: base_color r g b, metallic, roughness, specular_ior_level, ior,
+///                 specular_tint r g b, multiscatter (0 = GGX, else Multiscatter GGX)
+///   2 glossy:     color r g b, roughness, multiscatter, (unused)
+///   3 phong:      kd r g b, ks r g b, exponent, (unused)
+///   4 ward:       kd r g b, ks r g b, alpha, (unused)
+/// Roughness is clamped to [1e-3, 1], metallic to [0, 1], tints to [0, 1]; NaN anywhere
+/// raises ValueError.
+pub(crate) fn materials(
+    pts: &[ShadingPoint],
+    view: Option<PyReadonlyArray2<f32>>,
+    material_kind: Option<PyReadonlyArray1<u8>>,
+    material_params: Option<PyReadonlyArray2<f32>>,
+) -> PyResult<Option<Vec<Bsdf>>> {
+    let n = pts.len();
+    let (view, kind, prm) = match (view, material_kind, material_params) {
+        (None, None, None) => return Ok(None),
+        (Some(v), Some(k), Some(p)) => (v, k, p),
+        _ => {
+            return Err(PyValueError::new_err(
+                "view, material_kind and material_params must be given together (or none of them)",
+            ))
+        }
+    };
+    check_rows("view", &view, n, 3)?;
+    check_len("material_kind", &kind, n)?;
+    check_rows("material_params", &prm, n, MATERIAL_PARAMS)?;
+    let wo = rows(&view)?;
+    let kinds = kind.as_slice()?;
+    let ps = prm.as_slice().map_err(|_| PyValueError::new_err("material_params must be C-contiguous float32"))?;
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let row = &ps[i * MATERIAL_PARAMS..(i + 1) * MATERIAL_PARAMS];
+        let m = if kinds[i] == crate::brdf::kind::DIFFUSE {
+            Material::Diffuse { albedo: pts[i].albedo }
+        } else {
+            Material::from_params(kinds[i], row).map_err(|e| PyValueError::new_err(format!("shading point {i}: {e}")))?
+        };
+        if !wo[i].is_finite() || wo[i] == Vec3::ZERO {
+            return Err(PyValueError::new_err(format!("shading point {i}: view must be finite and non-zero")));
+        }
+        out.push(Bsdf::new(&m, wo[i].normalized(), pts[i].normal));
+    }
+    Ok(Some(out))
+}
+
+/// `M = f(wo, wi) cos(n, wi)` per row, (n,3) float32: the material term the integrators use.
+/// `material_kind` (n,) uint8 and `material_params` (n,11) float32 as in
+/// `Integrator.reference` (kind 0 reads its albedo from columns 0..2); `wo`, `wi`, `n`
+/// (n,3) float32 (normalised here).
+#[pyfunction]
+pub fn eval_brdf<'py>(
+    py: Python<'py>,
+    material_kind: PyReadonlyArray1<u8>,
+    material_params: PyReadonlyArray2<f32>,
+    wo: PyReadonlyArray2<f32>,
+    wi: PyReadonlyArray2<f32>,
+    n: PyReadonlyArray2<f32>,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let k = material_kind.len();
+    check_rows("material_params", &material_params, k, MATERIAL_PARAMS)?;
+    check_rows("wo", &wo, k, 3)?;
+    check_rows("wi", &wi, k, 3)?;
+    check_rows("n", &n, k, 3)?;
+    let kinds = material_kind.as_slice()?;
+    let ps = material_params.as_slice().map_err(|_| PyValueError::new_err("material_params must be C-contiguous float32"))?;
+    let (wo, wi, nn) = (rows(&wo)?, rows(&wi)?, rows(&n)?);
+    let mut out = Vec::with_capacity(3 * k);
+    for i in 0..k {
+        if !wo[i].is_finite() || !wi[i].is_finite() || !nn[i].is_finite() {
+            return Err(PyValueError::new_err(format!("row {i}: wo, wi and n must be finite")));
+        }
+        let m = Material::from_params(kinds[i], &ps[i * MATERIAL_PARAMS..(i + 1) * MATERIAL_PARAMS])
+            .map_err(|e| PyValueError::new_err(format!("row {i}: {e}")))?;
+        out.extend_from_slice(&m.eval(wo[i], wi[i], nn[i]));
+    }
+    Ok(PyArray1::from_vec(py, out).reshape([k, 3])?)
+}
+
 pub(crate) fn params(min_distance: f32, ray_epsilon: f32, far: f32) -> PyResult<ShadingParams> {
     if !(min_distance > 0.0 && min_distance.is_finite()) {
         return Err(PyValueError::new_err("min_distance must be positive and finite"));
@@ -182,8 +267,18 @@ pub struct Integrator {
 #[pymethods]
 impl Integrator {
     /// The exact sum over every light with one shadow ray each.
+    ///
+    /// Optional materials (all three or none; default: diffuse with `albedo`):
+    /// `view` (n,3) float32, unit vector from the point towards the eye;
+    /// `material_kind` (n,) uint8: 0 diffuse (uses `albedo`), 1 principled, 2 glossy,
+    /// 3 phong, 4 ward; `material_params` (n,11) float32, columns per kind:
+    /// principled: base_color rgb, metallic, roughness, specular_ior_level, ior,
+    /// specular_tint rgb, multiscatter (0 GGX / 1 Multiscatter GGX);
+    /// glossy: color rgb, roughness, multiscatter; phong: kd rgb, ks rgb, exponent;
+    /// ward: kd rgb, ks rgb, alpha; unused columns are ignored. Roughness is clamped to
+    /// [1e-3, 1]; NaN raises ValueError.
     #[staticmethod]
-    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, min_distance=1e-4, ray_epsilon=1e-5, far=1e7))]
+    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
     #[allow(clippy::too_many_arguments)]
     fn reference(
         lights: &Lights,
@@ -194,18 +289,28 @@ impl Integrator {
         min_distance: f32,
         ray_epsilon: f32,
         far: f32,
+        view: Option<PyReadonlyArray2<f32>>,
+        material_kind: Option<PyReadonlyArray1<u8>>,
+        material_params: Option<PyReadonlyArray2<f32>>,
     ) -> PyResult<Self> {
         let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
         let p = params(min_distance, ray_epsilon, far)?;
-        Ok(Integrator { inner: Box::new(ReferenceIntegrator::new(lights.inner.clone(), pts, p)), in_flight: 0 })
+        let mats = materials(&pts, view, material_kind, material_params)?;
+        let mut integ = ReferenceIntegrator::new(lights.inner.clone(), pts, p);
+        if let Some(m) = mats {
+            integ = integ.with_materials(m);
+        }
+        Ok(Integrator { inner: Box::new(integ), in_flight: 0 })
     }
 
     /// Lightcuts (Walter et al. 2005) over a prebuilt `LightTree`: refines a cut per point
     /// until every cluster's error bound is below `error_ratio` times the point's
     /// estimate or the cut has `max_cut_size` nodes. `error_ratio=0` with a huge
-    /// `max_cut_size` is the exact sum.
+    /// `max_cut_size` is the exact sum. `view`, `material_kind`, `material_params`: as
+    /// in `reference` (estimates use the material, error bounds its conservative bound,
+    /// the error criterion stays the sum of RGB).
     #[staticmethod]
-    #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7))]
+    #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
     #[allow(clippy::too_many_arguments)]
     fn lightcuts(
         py: Python<'_>,
@@ -219,6 +324,9 @@ impl Integrator {
         min_distance: f32,
         ray_epsilon: f32,
         far: f32,
+        view: Option<PyReadonlyArray2<f32>>,
+        material_kind: Option<PyReadonlyArray1<u8>>,
+        material_params: Option<PyReadonlyArray2<f32>>,
     ) -> PyResult<Self> {
         if !(error_ratio >= 0.0 && error_ratio.is_finite()) {
             return Err(PyValueError::new_err(format!("error_ratio must be finite and >= 0, got {error_ratio}")));
@@ -228,9 +336,16 @@ impl Integrator {
         }
         let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
         let p = params(min_distance, ray_epsilon, far)?;
+        let mats = materials(&pts, view, material_kind, material_params)?;
         let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
         let (ls, tr) = (tree.lights.clone(), tree.tree.clone());
-        let integ = py.detach(|| LightcutIntegrator::new(ls, tr, pts, p, error_ratio, max_cut));
+        let integ = py.detach(|| {
+            let i = LightcutIntegrator::new(ls, tr, pts, p, error_ratio, max_cut);
+            match mats {
+                Some(m) => i.with_materials(m),
+                None => i,
+            }
+        });
         Ok(Integrator { inner: Box::new(integ), in_flight: 0 })
     }
 
@@ -344,6 +459,7 @@ fn lightcuts_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Lights>()?;
     m.add_class::<Integrator>()?;
     m.add_class::<LightTreePy>()?;
+    m.add_function(wrap_pyfunction!(eval_brdf, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -278,6 +278,6 @@ fn lightcuts_on_glossy_points_match_the_reference() {
             rays += lc.estimate().shadow_rays[j] as u64;
         }
         eprintln!("ratio {ratio}: mean relative error {mean:.2e}, worst {worst:.2e}, {:.1} shadow rays per point", rays as f64 / pts.len() as f64);
-        assert!(mean <= tol.max(1e-4) * 0.2, "mean error {mean}");
+        assert!(mean <= if ratio == 0.0 { 1e-5 } else { 0.025 }, "mean error {mean}");
     }
 }
