@@ -166,13 +166,24 @@ class Renderer:
             tuv = mesh.uvs[p].astype(np.float64)
             uv = ww * tuv[:, 0] + uu * tuv[:, 1] + vv * tuv[:, 2]
             albedo = albedo.copy()
+        # Glossy materials: per-point kind and parameters for the core (None: all diffuse).
+        material = None
+        if len(mesh.material_kind) and mesh.material_kind.max() > 0:
+            material = (np.ascontiguousarray(-d, np.float32), mesh.material_kind[mat].copy(),
+                        mesh.material_params[mat].copy())
         for m in textured:
             sel = mat == m
             if not sel.any():
                 continue
             info = mesh.materials[m]
             if info.albedo_texture is not None:
-                albedo[sel] = np.clip(info.albedo_texture.sample(uv[sel]), 0.0, 1.0)
+                base = np.clip(info.albedo_texture.sample(uv[sel]), 0.0, 1.0)
+                if info.kind == 0:
+                    albedo[sel] = base
+                else:
+                    material[2][sel, :3] = base
+                    metallic = info.params[3] if info.kind == 1 else 1.0
+                    albedo[sel] = base * (1.0 - metallic)
         # Emission seen directly by the camera, on the sides the material emits from.
         if len(mesh.emission) and mesh.emission.max() > 0:
             em = mesh.emission[mat].astype(np.float32)
@@ -187,12 +198,14 @@ class Renderer:
             emitted = np.where(((sides == 2) | ((sides == 1) & front) | ((sides == -1) & ~front))[:, None], em, 0.0)
         return hit, t, (np.ascontiguousarray(pos, np.float32), np.ascontiguousarray(ns, np.float32),
                         np.ascontiguousarray(ng, np.float32), np.ascontiguousarray(albedo, np.float32)), \
-            emitted.astype(np.float32)
+            emitted.astype(np.float32), material
 
-    def _integrator(self, pos, ns, ng, albedo):
+    def _integrator(self, pos, ns, ng, albedo, material=None):
         core = _core()
         s = self.settings
         common = dict(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far)
+        if material is not None:
+            common.update(view=material[0], material_kind=material[1], material_params=material[2])
         if s.integrator == "LIGHTCUTS":
             return core.Integrator.lightcuts(self.tree, pos, ns, ng, albedo, error_ratio=s.error_ratio,
                                              max_cut_size=s.max_cut_size, **common)
@@ -209,7 +222,7 @@ class Renderer:
         self.stats.trace_seconds += time.perf_counter() - t0
         return vis
 
-    def _run_wavefront(self, pos, ns, ng, albedo, should_stop, on_progress):
+    def _run_wavefront(self, pos, ns, ng, albedo, material, should_stop, on_progress):
         """Drive the core's integrators to completion with Embree visibility.
 
         The points are split in two groups whose waves alternate: while Embree traces one
@@ -219,7 +232,9 @@ class Renderer:
         n = len(pos)
         groups = 2 if n >= 2 * self.PIPELINE_MIN_POINTS else 1
         cuts = np.linspace(0, n, groups + 1).astype(np.int64)
-        integs = [self._integrator(pos[a:b], ns[a:b], ng[a:b], albedo[a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+        integs = [self._integrator(pos[a:b], ns[a:b], ng[a:b], albedo[a:b],
+                                   None if material is None else tuple(np.ascontiguousarray(x[a:b]) for x in material))
+                  for a, b in zip(cuts[:-1], cuts[1:])]
         budget = max(1, self.settings.rays_per_batch // groups)
         inflight = {}
 
@@ -257,7 +272,7 @@ class Renderer:
         `wanted`: pass names to compute (None = all); the others are not computed.
         Raises Cancelled when `should_stop()` turns true (checked after every batch)."""
         want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
-        hit, t, (pos, ns, ng, albedo), emitted = self.shading_points(cam)
+        hit, t, (pos, ns, ng, albedo), emitted, material = self.shading_points(cam)
         n_samples = len(hit)
         radiance = np.zeros((n_samples, 3), np.float32)
         environment = np.zeros((n_samples, 3), np.float32)
@@ -265,7 +280,7 @@ class Renderer:
         lights = np.zeros(n_samples, np.float64)
         cut = np.zeros(n_samples, np.float64)
         if len(pos) and len(self.scene.lights):
-            rad, sr, ln, cs, env = self._run_wavefront(pos, ns, ng, albedo, should_stop, on_progress)
+            rad, sr, ln, cs, env = self._run_wavefront(pos, ns, ng, albedo, material, should_stop, on_progress)
             radiance[hit] = rad
             environment[hit] = env
             rays[hit], lights[hit], cut[hit] = sr, ln, cs

@@ -1,8 +1,10 @@
-"""Materials -> what the engine shades with: a diffuse colour (constant or an image
-texture on the UV map), and emission (colour x strength, constant or textured).
+"""Materials -> what the engine shades with: a BSDF kind with its parameters (the core's
+`material_params` layout), a base colour (constant or an image texture on the UV map),
+and emission (colour x strength, constant or textured).
 
-Principled BSDF and Diffuse BSDF reflect; Emission and the Principled BSDF's emission
-emit. Anything else gets a grey fallback and a warning that names the material."""
+Principled BSDF (diffuse + GGX specular, metallic), Glossy BSDF (GGX) and Diffuse BSDF
+reflect; Emission and the Principled BSDF's emission emit. Anything else gets a grey
+diffuse fallback and a warning that names the material."""
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,6 +12,11 @@ import numpy as np
 from .textures import image_texture
 
 FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
+
+#: Material kinds of the core (core/src/python.rs): 0 diffuse, 1 principled, 2 glossy.
+DIFFUSE, PRINCIPLED, GLOSSY = 0, 1, 2
+#: Columns of `material_params`; columns 0-2 are the base colour for every kind.
+N_PARAMS = 11
 
 
 def _output_surface_shader(ntree):
@@ -33,7 +40,9 @@ def _through_reroutes(node):
 
 @dataclass
 class MaterialInfo:
-    albedo: tuple = FALLBACK_ALBEDO
+    kind: int = DIFFUSE
+    params: tuple = ()  # material_params row (base colour first), for PRINCIPLED / GLOSSY
+    albedo: tuple = FALLBACK_ALBEDO  # the diffuse colour (DiffCol): base colour x (1 - metallic)
     albedo_texture: object = None  # textures.Texture or None
     emission: tuple = (0.0, 0.0, 0.0)  # radiance = colour x strength (before texture)
     emission_texture: object = None
@@ -72,6 +81,13 @@ def _colour_input(mat, sock, info, what):
     return rgb, None
 
 
+def _scalar_input(mat, node, name, info):
+    sock = node.inputs[name]
+    if sock.is_linked:
+        info.warnings.append(f"material '{mat.name}': linked {name} is not supported, using its value")
+    return float(sock.default_value)
+
+
 def material_info(mat):
     """MaterialInfo for one Blender material (or None: Blender's default grey)."""
     info = MaterialInfo()
@@ -89,10 +105,18 @@ def material_info(mat):
         return info
     kind = node.bl_idname
     if kind == 'ShaderNodeBsdfPrincipled':
-        info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Base Color'], info, "Base Color")
-        metallic = node.inputs['Metallic']
-        if metallic.is_linked or metallic.default_value > 0.0:
-            info.warnings.append(f"material '{mat.name}': metallic and specular parts are approximated as diffuse")
+        base, info.albedo_texture = _colour_input(mat, node.inputs['Base Color'], info, "Base Color")
+        value = lambda name: _scalar_input(mat, node, name, info)  # noqa: E731
+        metallic, roughness = value('Metallic'), value('Roughness')
+        tint = tuple(node.inputs['Specular Tint'].default_value[:3])
+        info.kind = PRINCIPLED
+        info.params = (*base, metallic, roughness, value('Specular IOR Level'), value('IOR'), *tint,
+                       1.0 if node.distribution == 'MULTI_GGX' else 0.0)
+        info.albedo = tuple(c * (1.0 - metallic) for c in base)
+        unsupported = [n for n in ('Transmission Weight', 'Coat Weight', 'Sheen Weight', 'Subsurface Weight')
+                       if n in node.inputs and (node.inputs[n].is_linked or node.inputs[n].default_value > 0.0)]
+        if unsupported:
+            info.warnings.append(f"material '{mat.name}': {', '.join(unsupported)} not simulated")
         strength = node.inputs['Emission Strength']
         if strength.is_linked:
             info.warnings.append(f"material '{mat.name}': linked Emission Strength is not supported, using its value")
@@ -101,6 +125,16 @@ def material_info(mat):
             info.emission = tuple(c * strength.default_value for c in col)
     elif kind == 'ShaderNodeBsdfDiffuse':
         info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
+        if node.inputs['Roughness'].is_linked or node.inputs['Roughness'].default_value > 0.0:
+            info.warnings.append(f"material '{mat.name}': diffuse roughness is approximated as Lambertian")
+    elif kind == 'ShaderNodeBsdfGlossy':
+        col, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
+        if node.distribution not in {'GGX', 'MULTI_GGX'}:
+            info.warnings.append(f"material '{mat.name}': {node.distribution} distribution is approximated by GGX")
+        info.kind = GLOSSY
+        info.params = (*col, _scalar_input(mat, node, 'Roughness', info),
+                       1.0 if node.distribution == 'MULTI_GGX' else 0.0) + (0.0,) * 6
+        info.albedo = (0.0, 0.0, 0.0)
     elif kind == 'ShaderNodeEmission':
         info.albedo = (0.0, 0.0, 0.0)
         strength = node.inputs['Strength']
@@ -142,6 +176,17 @@ class MaterialTable:
         if not self.infos:
             return np.zeros((0, 3), np.float32)
         return np.clip(np.array([m.albedo for m in self.infos], np.float32), 0.0, 1.0)
+
+    def kinds(self):
+        return np.array([m.kind for m in self.infos], np.uint8)
+
+    def params(self):
+        """(M, N_PARAMS) float32 rows of the core's material_params (zeros for diffuse)."""
+        out = np.zeros((len(self.infos), N_PARAMS), np.float32)
+        for i, m in enumerate(self.infos):
+            if m.params:
+                out[i, :len(m.params)] = m.params
+        return out
 
     def emission(self):
         if not self.infos:

@@ -17,6 +17,8 @@ class MeshExport:
     material: np.ndarray  # (T,) int32 into albedo / emission / materials
     albedo: np.ndarray  # (M, 3) float32
     emission: np.ndarray  # (M, 3) float32 radiance (before any emission texture)
+    material_kind: np.ndarray  # (M,) uint8 core material kind (materials.DIFFUSE/PRINCIPLED/GLOSSY)
+    material_params: np.ndarray  # (M, N_PARAMS) float32 core material parameters
     visible_camera: np.ndarray  # (T,) bool
     casts_shadow: np.ndarray  # (T,) bool
     lights_diffuse: np.ndarray  # (T,) bool: the object's emission lights diffuse surfaces
@@ -101,6 +103,7 @@ def export_meshes(depsgraph):
         z3 = np.zeros((0, 3), np.float32)
         return MeshExport(z3, np.zeros((0, 3), np.int32), np.zeros((0, 3, 3), np.float32),
                           np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), table.albedo(), table.emission(),
+                          table.kinds(), table.params(),
                           np.zeros(0, bool), np.zeros(0, bool), np.zeros(0, bool), table.infos, table.names,
                           sorted(set(table.warnings)), 0)
     return MeshExport(
@@ -111,6 +114,8 @@ def export_meshes(depsgraph):
         material=np.concatenate([p[4] for p in parts]),
         albedo=table.albedo(),
         emission=table.emission(),
+        material_kind=table.kinds(),
+        material_params=table.params(),
         visible_camera=np.concatenate([np.full(len(p[1]), p[5]) for p in parts]),
         casts_shadow=np.concatenate([np.full(len(p[1]), p[6]) for p in parts]),
         lights_diffuse=np.concatenate([np.full(len(p[1]), p[7]) for p in parts]),
