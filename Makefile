@@ -59,7 +59,7 @@ compare: $(ZIP) $(SCENE)
 
 # The README's "Lightcuts against Cycles" table and chart (bench/results/compare_cycles.*), all sample scenes.
 compare-all: $(ZIP) $(BLENDS)
-	$(PY) -m lightcuts_addon.compare $(BLENDS) --sweep --out out/compare --summary bench/results --readme README.md
+	$(PY) -m lightcuts_addon.compare $(BLENDS) --sweep --percent 50 --reference-samples 512 --out out/compare --summary bench/results --readme README.md
 
 test-rust:
 	cd core && cargo test --release

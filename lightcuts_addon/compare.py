@@ -386,6 +386,12 @@ class CyclesTiming:
         return max(a, 0.0), b
 
     def samples_for(self, seconds, lo=1, hi=1 << 16):
+        """Samples expected to take `seconds`: interpolated between the two measured renders
+        around it (Cycles' time is not quite linear at a few samples), else the line fit."""
+        pts = sorted(self.points)
+        for (s0, t0), (s1, t1) in zip(pts, pts[1:]):
+            if t0 <= seconds <= t1 and t1 > t0 and s1 > s0:
+                return int(np.clip(round(s0 + (seconds - t0) * (s1 - s0) / (t1 - t0)), lo, hi))
         a, b = self.fit()
         return int(np.clip(round((seconds - a) / b), lo, hi))
 
@@ -507,19 +513,24 @@ def compare(scene, opts, progress=_print_progress):
         if opts.equal_time:
             n = timing.samples_for(lc_wall)
             tick(f"Cycles at Lightcuts' wall time {lc_wall:.2f} s: {n} samples")
-            eq, eq_wall = render_cycles(scene, n, opts.cycles_seed, out / "cycles_equal_time.exr",
-                                        out / "cycles_equal_time.png", world)
-            timing.add(n, eq_wall)
-            tries = 1
-            if n > 1 and abs(eq_wall - lc_wall) > 0.15 * lc_wall:
+            tried = {}
+            while True:
+                eq, eq_wall = render_cycles(scene, n, opts.cycles_seed, work / f"eq_{n}.exr",
+                                            work / f"eq_{n}.png", world)
+                timing.add(n, eq_wall)
+                tried[n] = (eq, eq_wall)
+                if abs(eq_wall - lc_wall) <= 0.1 * lc_wall or len(tried) >= 3:
+                    break
                 n2 = timing.samples_for(lc_wall)
-                if n2 != n:
-                    tick(f"  {n} samples took {eq_wall:.2f} s; again with {n2} samples")
-                    n = n2
-                    eq, eq_wall = render_cycles(scene, n, opts.cycles_seed, out / "cycles_equal_time.exr",
-                                                out / "cycles_equal_time.png", world)
-                    timing.add(n, eq_wall)
-                    tries = 2
+                if n2 in tried:
+                    break
+                tick(f"  {n} samples took {eq_wall:.2f} s; again with {n2} samples")
+                n = n2
+            n = min(tried, key=lambda k: abs(tried[k][1] - lc_wall))  # the closest in time
+            eq, eq_wall = tried[n]
+            tries = len(tried)
+            for ext in ("exr", "png"):
+                (work / f"eq_{n}.{ext}").replace(out / f"cycles_equal_time.{ext}")
             step[0] = max(step[0], 5 + 2)
             eq_m = image_metrics(eq, ref, with_flip)
             _write_comparison_images(out, "cycles_equal_time", eq, ref, with_flip)
@@ -532,8 +543,10 @@ def compare(scene, opts, progress=_print_progress):
                 cycles_seconds_fit={"constant": a, "per_sample": b},
                 matched=bool(abs(eq_wall - lc_wall) <= 0.15 * lc_wall),
                 note=("" if abs(eq_wall - lc_wall) <= 0.15 * lc_wall else
-                      f"Cycles cannot match {lc_wall:.2f} s: its fixed cost alone is about {a:.2f} s"
-                      if n == 1 else "within the timing noise of this machine"),
+                      f"Cycles cannot match {lc_wall:.2f} s: one sample already takes {eq_wall:.2f} s."
+                      if n == 1 and eq_wall > lc_wall else
+                      f"The closest of {tries} sample counts tried; Cycles' time moves in steps of "
+                      f"about {b:.2f} s per sample here."),
                 metrics=eq_m)
             entries["cycles_reference"]["estimated_noise_rmse"] = ref_noise
 

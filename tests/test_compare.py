@@ -175,3 +175,13 @@ def test_operator_names_unsupported_material(cmp, tmp_path):
     assert not rep["faithful"]
     assert any("Shiny" in i for i in rep["issues"]), rep["issues"]
     assert "Not a faithful comparison" in next(tmp_path.glob("*/report.md")).read_text()
+
+
+def test_world_kept_only_when_lightcuts_simulates_it(cmp):
+    sc = scenes.new_scene()
+    world = sc.world
+    assert cmp.world_for_cycles(sc, {"world": {"kind": "CONSTANT"}}) == (world, None)
+    assert cmp.world_for_cycles(sc, {"world": {"kind": "MAP"}}) == (world, None)
+    assert cmp.world_for_cycles(sc, {"world": {"kind": "BLACK"}}) == (None, None)
+    w, issue = cmp.world_for_cycles(sc, {"world": {"kind": "SKIPPED", "description": "disabled"}})
+    assert w is None and world.name in issue
