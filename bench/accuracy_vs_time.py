@@ -104,6 +104,60 @@ def scaling(lc, counts, pixels, reference_up_to):
     return rows
 
 
+def heightfield_mesh(lc, n_side, size=24.0, seed=9):
+    """A displaced grid of 2 * n_side^2 triangles (a terrain), as a MeshExport."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(-size / 2, size / 2, n_side + 1)
+    X, Y = np.meshgrid(x, x)
+    Z = 0.3 * np.sin(X * 1.3) * np.cos(Y * 0.9) + 0.05 * rng.standard_normal(X.shape)
+    verts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]).astype(np.float32)
+    i = np.arange(n_side)
+    a = (i[None, :] + (n_side + 1) * i[:, None]).ravel()
+    tris = np.concatenate([np.column_stack([a, a + 1, a + n_side + 2]), np.column_stack([a, a + n_side + 2, a + n_side + 1])])
+    tris = tris.astype(np.int32)
+    v0, v1, v2 = verts[tris[:, 0]], verts[tris[:, 1]], verts[tris[:, 2]]
+    ng = np.cross(v1 - v0, v2 - v0)
+    ng /= np.linalg.norm(ng, axis=1, keepdims=True)
+    t = len(tris)
+    mx = lc.export.mesh
+    return mx.MeshExport(
+        vertices=verts, triangles=tris, corner_normals=np.repeat(ng[:, None, :], 3, axis=1).astype(np.float32),
+        uvs=np.zeros((t, 3, 2), np.float32), material=np.zeros(t, np.int32), albedo=np.float32([[0.6, 0.6, 0.6]]),
+        emission=np.zeros((1, 3), np.float32), material_kind=np.zeros(1, np.uint8),
+        material_params=np.zeros((1, 11), np.float32), visible_camera=np.ones(t, bool), casts_shadow=np.ones(t, bool),
+        lights_diffuse=np.ones(t, bool), materials=[lc.export.materials.MaterialInfo()])
+
+
+def heavy_geometry(lc, n_lights=100_000, n_side=700, pixels=19_200):
+    """Lightcuts on a 980,000-triangle terrain: where ray tracing costs what it costs in
+    production scenes, how does the whole render compare with Embree alone?"""
+    import bpy
+    sc = common.open_scene("many_lights")
+    mesh = heightfield_mesh(lc, n_side)
+    rng = np.random.default_rng(5)
+    lx = synthetic_lights(lc, n_lights, rng)
+    lx.position[:, 2] += 0.5  # above the terrain's bumps
+    w = int(round(np.sqrt(pixels * 1.5)))
+    h = int(round(pixels / w))
+    cam = lc.export.camera.camera_rays(sc, sc.camera, w, h, (0, 0, w, h))
+    t0 = time.perf_counter()
+    r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.pipeline.Settings(integrator="LIGHTCUTS"))
+    setup = time.perf_counter() - t0
+    with common.recorded_shadow_rays(lc, limit=10 ** 9) as batches:
+        t0 = time.perf_counter()
+        r.render(cam, w * h, 1)
+        wall = time.perf_counter() - t0
+    r.close()
+    per_ray = common.embree_alone_seconds_per_ray(lc, batches)
+    row = dict(triangles=len(mesh.triangles), point_lights=n_lights, pixels=w * h, setup_s=round(setup, 3),
+               render_s=round(wall, 3), shadow_rays_per_pixel=round(r.stats.shadow_rays / (w * h), 2),
+               embreex_alone_s=round(per_ray * r.stats.shadow_rays, 3),
+               time_over_embreex_alone=round(wall / (per_ray * r.stats.shadow_rays), 3),
+               core_s=round(r.stats.core_seconds, 3), trace_s=round(r.stats.trace_seconds, 3), batches=r.stats.batches)
+    print(row, flush=True)
+    return [row]
+
+
 def write_csv(rows, path):
     keys = []
     for r in rows:
@@ -161,9 +215,14 @@ def main():
     ap.add_argument("--scaling-max", type=int, default=1_000_000)
     ap.add_argument("--reference-up-to", type=int, default=10_000)
     ap.add_argument("--quick", action="store_true", help="two ratios, one cut size, up to 100k lights")
+    ap.add_argument("--heavy-only", action="store_true", help="only the 980k-triangle terrain run")
     ap.add_argument("scenes", nargs="*", default=["cornell_box", "spot_and_sun", "many_lights"])
     a = ap.parse_args()
     lc = common.addon()
+    if a.heavy_only:
+        common.RESULTS.mkdir(parents=True, exist_ok=True)
+        write_csv(heavy_geometry(lc), common.RESULTS / "heavy_geometry.csv")
+        return
     ratios, cuts = (RATIOS, MAX_CUTS) if not a.quick else ((0.02, 0.1), (1000,))
     common.RESULTS.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -173,6 +232,7 @@ def main():
     counts = [c for c in (1_000, 10_000, 100_000, 1_000_000) if c <= (100_000 if a.quick else a.scaling_max)]
     scale_rows = scaling(lc, counts, a.scaling_pixels, a.reference_up_to)
     write_csv(scale_rows, common.RESULTS / "light_scaling.csv")
+    write_csv(heavy_geometry(lc), common.RESULTS / "heavy_geometry.csv")
     plot(rows, scale_rows)
 
 

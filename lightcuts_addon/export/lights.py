@@ -154,6 +154,10 @@ def export_lights(depsgraph, settings, seed=0):
     (points per point/spot light with a radius, directions per sun with an angle)."""
     b = _Builder()
     rng = np.random.default_rng(seed)
+    # Point and spot lights without a radius are one point each and usually the many:
+    # gather their values in lists (attribute reads only) and build arrays once.
+    single = []
+    single_counts = {}
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type != 'LIGHT':
@@ -161,6 +165,23 @@ def export_lights(depsgraph, settings, seed=0):
         light = obj.data
         # Cycles: a light hidden from diffuse rays lights no diffuse surface.
         if not obj.visible_diffuse:
+            continue
+        if light.type in {'POINT', 'SPOT'} and light.shadow_soft_size <= 0:
+            mw = inst.matrix_world
+            t, z = mw.translation, mw.col[2]
+            e = light.energy / (4.0 * math.pi) * 2.0 ** light.exposure
+            c = light.color
+            if getattr(light, "use_temperature", False):
+                tc = light.temperature_color
+                c = (c[0] * tc[0], c[1] * tc[1], c[2] * tc[2])
+            spot = light.type == 'SPOT'
+            cos_half = math.cos(light.spot_size / 2.0) if spot else NO_SPOT_COS
+            blend = light.spot_blend if spot else 0.0
+            smooth = (1.0 / ((1.0 - cos_half) * blend) if blend > 0 and cos_half < 1 else math.inf) if spot \
+                else NO_SPOT_SMOOTH
+            single.append((t[0], t[1], t[2], -z[0], -z[1], -z[2], e * c[0], e * c[1], e * c[2], cos_half, smooth,
+                           bool(light.use_shadow) and bool(obj.visible_shadow)))
+            single_counts[light.type] = single_counts.get(light.type, 0) + 1
             continue
         m = np.array(inst.matrix_world, np.float64)
         pos = m[:3, 3]
@@ -210,4 +231,15 @@ def export_lights(depsgraph, settings, seed=0):
             b.count('SUN', n)
         else:
             b.warnings.append(f"light '{obj.name}': type {light.type} is not supported")
+    if single:
+        a = np.array(single, np.float64)
+        axis = a[:, 3:6]
+        axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-300)
+        b.add(OMNI, a[:, 0:3], axis, a[:, 6:9], 0.0, 0.0, False)
+        b.cols["spot_cos"][-1] = a[:, 9]
+        b.cols["spot_smooth"][-1] = a[:, 10]
+        b.cols["shadow"][-1] = a[:, 11].astype(bool)
+        for k, v in single_counts.items():
+            s0, p0 = b.counts.get(k, (0, 0))
+            b.counts[k] = (s0 + v, p0 + v)
     return b.finish()
