@@ -74,6 +74,65 @@ class VIEWLAYER_PT_lightcuts_passes(LightcutsPanel, bpy.types.Panel):
         col.prop(vl.lightcuts, "use_pass_cut_size")
 
 
+class DATA_PT_lightcuts_light(LightcutsPanel, bpy.types.Panel):
+    """Blender's own light panel shows only the type for other engines: draw what we use."""
+    bl_label = "Light"
+    bl_context = "data"
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and context.light is not None
+
+    def draw(self, context):
+        layout = self.layout
+        light = context.light
+        layout.row().prop(light, "type", expand=True)
+        layout.use_property_split = True
+        col = layout.column()
+        row = col.row(align=True)
+        row.prop(light, "use_temperature", text="")
+        row.prop(light, "temperature" if light.use_temperature else "color")
+        if light.use_temperature:
+            col.prop(light, "color", text="Tint")
+        col.prop(light, "energy")
+        col.prop(light, "exposure")
+        if light.type in {'POINT', 'SPOT'}:
+            col.prop(light, "shadow_soft_size", text="Radius")
+        elif light.type == 'SUN':
+            col.prop(light, "angle")
+        elif light.type == 'AREA':
+            col.prop(light, "shape")
+            sub = col.column(align=True)
+            if light.shape in {'SQUARE', 'DISK'}:
+                sub.prop(light, "size")
+            else:
+                sub.prop(light, "size", text="Size X")
+                sub.prop(light, "size_y", text="Y")
+            col.prop(light, "normalize")
+        col.prop(light, "use_shadow", text="Cast Shadow")
+
+
+class WORLD_PT_lightcuts_surface(LightcutsPanel, bpy.types.Panel):
+    bl_label = "Surface"
+    bl_context = "world"
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and context.world is not None
+
+    def draw(self, context):
+        world = context.world
+        if world.node_tree is None:
+            self.layout.prop(world, "color")
+            return
+        out = next((n for n in world.node_tree.nodes if n.bl_idname == 'ShaderNodeOutputWorld' and n.is_active_output),
+                   None)
+        if out is None:
+            self.layout.label(text="No world output node")
+            return
+        self.layout.template_node_view(world.node_tree, out, out.inputs['Surface'])
+
+
 class MATERIAL_PT_lightcuts_surface(LightcutsPanel, bpy.types.Panel):
     bl_label = "Surface"
     bl_context = "material"
@@ -96,7 +155,8 @@ class MATERIAL_PT_lightcuts_surface(LightcutsPanel, bpy.types.Panel):
         layout.template_node_view(mat.node_tree, out, out.inputs['Surface'])
 
 
-classes = (RENDER_PT_lightcuts, VIEWLAYER_PT_lightcuts_passes, MATERIAL_PT_lightcuts_surface)
+classes = (RENDER_PT_lightcuts, VIEWLAYER_PT_lightcuts_passes, DATA_PT_lightcuts_light, WORLD_PT_lightcuts_surface,
+           MATERIAL_PT_lightcuts_surface)
 _patched = []
 
 

@@ -29,7 +29,8 @@ def test_engine_is_in_the_render_engine_dropdown(empty_scene):
 
 def test_standard_panels_are_shown_for_the_engine(addon):
     for name in ("RENDER_PT_format", "RENDER_PT_output", "RENDER_PT_color_management", "DATA_PT_light",
-                 "RENDER_PT_lightcuts", "VIEWLAYER_PT_lightcuts_passes", "MATERIAL_PT_lightcuts_surface"):
+                 "RENDER_PT_lightcuts", "VIEWLAYER_PT_lightcuts_passes", "MATERIAL_PT_lightcuts_surface",
+                 "DATA_PT_lightcuts_light", "WORLD_PT_lightcuts_surface"):
         assert 'LIGHTCUTS' in getattr(bpy.types, name).COMPAT_ENGINES, name
 
 
@@ -74,17 +75,13 @@ def test_depth_pass_is_planar_distance(empty_scene):
 def test_compositor_reads_lc_shadow_rays(empty_scene):
     sc = lit_plane()
     sc.render.engine = 'LIGHTCUTS'  # the Render Layers node shows the engine's registered passes
-    tree = bpy.data.node_groups.new("Comp", "CompositorNodeTree")
-    sc.compositing_node_group = tree
+    tree, out = S.blender_env.compat.compositor_tree(sc, create=True)  # 5.x node group, 4.x scene.node_tree
     rl = tree.nodes.new("CompositorNodeRLayers")
     assert "LC Shadow Rays" in rl.outputs and "LC Lights" in rl.outputs
-    out = tree.nodes.new("NodeGroupOutput")
-    tree.interface.new_socket("Image", in_out='OUTPUT', socket_type='NodeSocketColor')
     tree.links.new(rl.outputs['LC Shadow Rays'], out.inputs[0])
     ref = S.render_lightcuts(sc, 'REFERENCE')["LC Shadow Rays"][..., 0]
     sc.render.use_compositing = True
-    sc.render.image_settings.media_type = 'IMAGE'
-    sc.render.image_settings.file_format = 'OPEN_EXR'
+    S.blender_env.compat.set_file_format(sc.render.image_settings, 'OPEN_EXR')
     import pathlib
     import tempfile
     path = pathlib.Path(tempfile.mkdtemp()) / "comp.exr"
