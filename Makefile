@@ -14,7 +14,8 @@ SCENES     := cornell_box spot_and_sun many_lights
 BLENDS     := $(SCENES:%=sample_blends/%.blend)
 SCENE      ?= sample_blends/cornell_box.blend
 
-.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python bench clean
+.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python bench clean \
+	blender-cli compat-venvs test-compat
 
 all: extension
 
@@ -33,12 +34,17 @@ $(WHEELS)/.core.stamp: $(VENV)/.stamp $(CORE_SRC)
 	$(VENV)/bin/maturin build --quiet --release -m core/Cargo.toml -o $(WHEELS)
 	touch $@
 
-# Pinned third-party wheels bundled in the extension (same pins as requirements.txt).
-$(WHEELS)/.deps.stamp: $(VENV)/.stamp requirements.txt
+# Pinned third-party wheels bundled in the extension (same pins as requirements.txt), one per
+# Python the supported Blenders use: 3.11 (Blender 4.2-5.0) and 3.13 (5.1+). Blender installs
+# the wheel matching its own Python; the core's abi3 wheel covers both.
+BUNDLE_PYTHONS := 3.11 3.13
+$(WHEELS)/.deps.stamp: $(VENV)/.stamp requirements.txt Makefile
 	mkdir -p $(WHEELS)
-	$(PIP) download --quiet --no-deps --only-binary=:all: --python-version 3.11 \
-	  --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 --platform manylinux_2_17_x86_64 \
-	  -d $(WHEELS) $$(grep -E '^(embreex|OpenEXR|flip-evaluator)==' requirements.txt)
+	for v in $(BUNDLE_PYTHONS); do \
+	  $(PIP) download --quiet --no-deps --only-binary=:all: --python-version $$v \
+	    --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 --platform manylinux_2_17_x86_64 \
+	    -d $(WHEELS) $$(grep -E '^(embreex|OpenEXR|flip-evaluator)==' requirements.txt) || exit 1; \
+	done
 	touch $@
 
 extension: $(ZIP)
@@ -74,3 +80,37 @@ bench: $(ZIP) $(BLENDS)
 
 clean:
 	rm -rf build dist out core/target
+
+# ---------------------------------------------------------------------------------------------
+# Other Blender versions and a real `blender` binary (README "Supported Blender versions").
+# Everything big lives outside git under LC_CACHE; every step is skipped once done.
+LC_CACHE   ?= /var/cache/lightcuts
+BPY_OLD    ?= 4.2.23
+BPY_NEW    ?= 5.3.0
+PYTHON313  ?= $(shell for p in python3.13 $$HOME/.pyenv/versions/3.13*/bin/python3.13; do \
+                $$p -c '' 2>/dev/null && { echo $$p; break; }; done)
+
+# Debian trixie's blender package (4.3.x, Python 3.13) in a debootstrap chroot (~3 min, 1.8 GB).
+blender-cli: $(LC_CACHE)/trixie-root/.lightcuts-ready
+$(LC_CACHE)/trixie-root/.lightcuts-ready: tools/blender_cli.sh
+	LC_CACHE=$(LC_CACHE) tools/blender_cli.sh setup
+
+# bpy modules of other versions, each in its own venv (4.2 LTS: Python 3.11; 5.1+: Python 3.13).
+compat-venvs: $(LC_CACHE)/venv-bpy-$(BPY_OLD)/.stamp $(LC_CACHE)/venv-bpy-$(BPY_NEW)/.stamp
+$(LC_CACHE)/venv-bpy-$(BPY_OLD)/.stamp:
+	$(PYTHON_SYS) -m venv $(@D)
+	$(@D)/bin/pip install --quiet bpy==$(BPY_OLD)
+	touch $@
+$(LC_CACHE)/venv-bpy-$(BPY_NEW)/.stamp:
+	@test -n "$(PYTHON313)" || { echo "Python 3.13 not found (set PYTHON313=...)"; exit 1; }
+	$(PYTHON313) -m venv $(@D)
+	$(@D)/bin/pip install --quiet bpy==$(BPY_NEW)
+	touch $@
+
+# Install the zip in bpy $(BPY_OLD), bpy $(BPY_NEW) and the trixie binary, render the sample scenes
+# and an animation with LIGHTCUTS and REFERENCE, compare with bpy 5.0.1 (out/compat/report.md).
+test-compat: $(ZIP) compat-venvs blender-cli
+	LC_CACHE=$(LC_CACHE) $(PY) tools/compat_run.py --cache $(LC_CACHE) \
+	  --bpy $(BPY_OLD)=$(LC_CACHE)/venv-bpy-$(BPY_OLD)/bin/python \
+	  --bpy $(BPY_NEW)=$(LC_CACHE)/venv-bpy-$(BPY_NEW)/bin/python \
+	  --binary trixie=tools/blender_cli.sh --out out/compat

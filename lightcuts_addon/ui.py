@@ -1,6 +1,8 @@
 """Panels: the engine's own settings, and Blender's standard panels made available."""
 import bpy
 
+from . import compat
+
 # Blender panels that work for any engine; those for EEVEE/Workbench/Freestyle stay hidden.
 _EXCLUDE_WORDS = ("EEVEE", "freestyle", "FREESTYLE", "gpencil", "grease_pencil", "lightprobe")
 
@@ -90,12 +92,15 @@ class DATA_PT_lightcuts_light(LightcutsPanel, bpy.types.Panel):
         layout.use_property_split = True
         col = layout.column()
         row = col.row(align=True)
-        row.prop(light, "use_temperature", text="")
-        row.prop(light, "temperature" if light.use_temperature else "color")
-        if light.use_temperature:
+        temperature = compat.light_has(light, "use_temperature") and light.use_temperature
+        if compat.light_has(light, "use_temperature"):
+            row.prop(light, "use_temperature", text="")
+        row.prop(light, "temperature" if temperature else "color")
+        if temperature:
             col.prop(light, "color", text="Tint")
         col.prop(light, "energy")
-        col.prop(light, "exposure")
+        if compat.light_has(light, "exposure"):
+            col.prop(light, "exposure")
         if light.type in {'POINT', 'SPOT'}:
             col.prop(light, "shadow_soft_size", text="Radius")
         elif light.type == 'SUN':
@@ -108,7 +113,8 @@ class DATA_PT_lightcuts_light(LightcutsPanel, bpy.types.Panel):
             else:
                 sub.prop(light, "size", text="Size X")
                 sub.prop(light, "size_y", text="Y")
-            col.prop(light, "normalize")
+            if compat.light_has(light, "normalize"):
+                col.prop(light, "normalize")
         col.prop(light, "use_shadow", text="Cast Shadow")
 
 

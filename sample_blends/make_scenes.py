@@ -1,8 +1,13 @@
 """Generate the sample scenes. Run with the project's Python (bpy module):
 
-    .venv/bin/python sample_blends/make_scenes.py [cornell_box spot_and_sun many_lights]
+    .venv/bin/python sample_blends/make_scenes.py [cornell_box spot_and_sun many_lights animated]
+        [--out DIR] [--percent N]
+    blender -b --python sample_blends/make_scenes.py -- [names] [--out DIR] [--percent N]
 
-Deterministic: the same script gives the same scenes.
+Deterministic: the same script gives the same scenes. Runs in every supported Blender (4.2 LTS ..
+5.3; version differences through lightcuts_addon/compat.py): Blender 4.x cannot open files saved
+by 5.x, so the compatibility run (tools/compat_run.py) generates a copy per version with --out.
+The committed .blend files are saved by bpy 5.0.1.
 """
 import math
 import pathlib
@@ -23,8 +28,7 @@ def reset(name, res=(256, 256)):
     sc.render.engine = 'LIGHTCUTS'
     sc.render.resolution_x, sc.render.resolution_y = res
     sc.render.resolution_percentage = 100
-    sc.render.image_settings.media_type = 'MULTI_LAYER_IMAGE'
-    sc.render.image_settings.file_format = 'OPEN_EXR_MULTILAYER'
+    blender_env.compat.set_file_format(sc.render.image_settings, 'OPEN_EXR_MULTILAYER')
     sc.view_settings.view_transform = 'AgX'
     blender_env.black_world(sc)
     # Cycles settings for a fair direct-light comparison (NOTES.md).
@@ -35,9 +39,7 @@ def reset(name, res=(256, 256)):
 
 def diffuse(name, rgb):
     m = bpy.data.materials.new(name)
-    if m.node_tree is None:  # Blender < 5 creates materials without nodes
-        m.use_nodes = True
-    nt = m.node_tree
+    nt = blender_env.compat.ensure_shader_tree(m)  # Blender < 5 creates materials without nodes
     nt.nodes.clear()
     d = nt.nodes.new('ShaderNodeBsdfDiffuse')
     d.inputs['Color'].default_value = (*rgb, 1.0)
@@ -168,16 +170,54 @@ def many_lights(n_point=8000, n_spot=2000):
     return sc
 
 
-SCENES = {"cornell_box": cornell_box, "spot_and_sun": spot_and_sun, "many_lights": many_lights}
+def animated():
+    """Frames 1-10: a light, the camera and an object move (keyframes, linear), so every frame
+    differs; the frames test renders -f 2 / -f 5 and -s/-e. Not committed (generated on demand)."""
+    sc = reset("animated", (96, 64))
+    sc.frame_start, sc.frame_end = 1, 10
+    ground = diffuse("Ground", (0.6, 0.6, 0.6))
+    red = diffuse("Red", (0.7, 0.1, 0.1))
+    quad("Ground", [(-6, -6, 0), (6, -6, 0), (6, 6, 0), (-6, 6, 0)], ground)
+    block = box("Block", (0.8, 0.8, 0.8), red, (-1.0, 0.0, 0.4))
+    bulb = light(sc, "Bulb", 'POINT', (-2.0, -1.0, 2.0), 200.0, shadow_soft_size=0.0)
+    cam = camera(sc, (0, -6, 3), (0, 0, 0.5), lens=35.0)
+    # Linear keys in every version (5.x has layered actions: set the preference, not the F-curves).
+    bpy.context.preferences.edit.keyframe_new_interpolation_type = 'LINEAR'
+    for frame, (bx, lx, cx) in ((1, (-1.0, -2.0, -1.0)), (10, (1.5, 2.5, 1.0))):
+        block.location.x, bulb.location.x, cam.location.x = bx, lx, cx
+        bulb.data.energy = 200.0 if frame == 1 else 400.0
+        for ob, path in ((block, "location"), (bulb, "location"), (cam, "location")):
+            ob.keyframe_insert(path, frame=frame)
+        bulb.data.keyframe_insert("energy", frame=frame)
+    sc.frame_set(1)
+    return sc
 
 
-def main(names):
-    for name in names or SCENES:
-        SCENES[name]()
-        path = HERE / f"{name}.blend"
+SCENES = {"cornell_box": cornell_box, "spot_and_sun": spot_and_sun, "many_lights": many_lights,
+          "animated": animated}
+COMMITTED = ("cornell_box", "spot_and_sun", "many_lights")
+
+
+def main(argv):
+    import argparse
+    ap = argparse.ArgumentParser()
+    ap.add_argument("names", nargs="*", help=" ".join(SCENES))
+    ap.add_argument("--out", type=pathlib.Path, default=HERE, help="directory for the .blend files")
+    ap.add_argument("--percent", type=int, help="resolution percentage saved in the files")
+    a = ap.parse_args(argv)
+    unknown = set(a.names) - set(SCENES)
+    if unknown:
+        ap.error(f"unknown scenes {sorted(unknown)}, choose from {list(SCENES)}")
+    a.out.mkdir(parents=True, exist_ok=True)
+    for name in a.names or COMMITTED:
+        sc = SCENES[name]()
+        if a.percent:
+            sc.render.resolution_percentage = a.percent
+        path = a.out / f"{name}.blend"
         bpy.ops.wm.save_as_mainfile(filepath=str(path), compress=True)
-        print(f"wrote {path}")
+        print(f"wrote {path} (Blender {bpy.app.version_string})")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    # Blender binary: arguments after "--"; bpy module: every argument.
+    main(sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else sys.argv[1:])

@@ -14,9 +14,7 @@ from exr_io import read_exr  # noqa: F401  (re-exported for the tests)
 
 def diffuse_material(name, rgb):
     m = bpy.data.materials.new(name)
-    if m.node_tree is None:
-        m.use_nodes = True
-    nt = m.node_tree
+    nt = blender_env.compat.ensure_shader_tree(m)
     nt.nodes.clear()
     d = nt.nodes.new('ShaderNodeBsdfDiffuse')
     d.inputs['Color'].default_value = (*rgb, 1.0)
@@ -98,8 +96,7 @@ def plane_scene(res=(48, 36), occluder=True):
 
 def render_to_exr(scene, path=None):
     path = pathlib.Path(path or tempfile.mkdtemp(prefix="lc-test-")) / "render.exr"
-    scene.render.image_settings.media_type = 'MULTI_LAYER_IMAGE'
-    scene.render.image_settings.file_format = 'OPEN_EXR_MULTILAYER'
+    blender_env.compat.set_file_format(scene.render.image_settings, 'OPEN_EXR_MULTILAYER')
     scene.render.image_settings.color_depth = '32'
     scene.render.filepath = str(path)
     bpy.ops.render.render(write_still=True)

@@ -15,6 +15,18 @@ if "bpy" not in __import__("sys").modules:
 import bpy  # noqa: E402
 
 
+def _load_compat():
+    """lightcuts_addon/compat.py (version differences) by path: it needs only bpy, not the add-on."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("lightcuts_compat", ROOT / "lightcuts_addon" / "compat.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+compat = _load_compat()
+
+
 def extension_zip():
     zips = sorted((ROOT / "dist").glob("lightcuts-*.zip"), key=lambda p: p.stat().st_mtime)
     if not zips:
@@ -49,9 +61,7 @@ def empty_scene():
 def black_world(scene):
     """A world that emits nothing (new worlds default to a grey background)."""
     world = bpy.data.worlds.new("Black")
-    if world.node_tree is None:  # Blender < 5: worlds start without nodes
-        world.use_nodes = True
-    bg = world.node_tree.nodes.get("Background")
+    bg = compat.ensure_shader_tree(world).nodes.get("Background")  # Blender < 5: worlds start without nodes
     if bg is not None:
         bg.inputs["Color"].default_value = (0, 0, 0, 1)
         bg.inputs["Strength"].default_value = 0.0

@@ -29,14 +29,12 @@ def render(blend, out_dir, integrator=None, percent=None, samples=None):
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = out_dir / pathlib.Path(blend).stem
-    sc.render.image_settings.media_type = 'MULTI_LAYER_IMAGE'
-    sc.render.image_settings.file_format = 'OPEN_EXR_MULTILAYER'
+    blender_env.compat.set_file_format(sc.render.image_settings, 'OPEN_EXR_MULTILAYER')
     sc.render.filepath = str(stem) + ".exr"
     t0 = time.perf_counter()
     bpy.ops.render.render(write_still=True)
     wall = time.perf_counter() - t0
-    sc.render.image_settings.media_type = 'IMAGE'
-    sc.render.image_settings.file_format = 'PNG'
+    blender_env.compat.set_file_format(sc.render.image_settings, 'PNG')
     bpy.data.images['Render Result'].save_render(str(stem) + ".png", scene=sc)
     stats = dict(addon.engine.LAST_STATS, wall_seconds=wall, blend=str(blend))
     (pathlib.Path(str(stem) + "_stats.json")).write_text(json.dumps(stats, indent=2))

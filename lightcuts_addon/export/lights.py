@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import compat
+
 OMNI, ORIENTED, DIRECTIONAL = 0, 1, 2
 NO_SPOT_COS, NO_SPOT_SMOOTH = -2.0, 1.0
 
@@ -95,7 +97,7 @@ def light_color(light):
     rgb = np.array(light.color[:3], np.float64)
     if getattr(light, "use_temperature", False):
         rgb = rgb * np.array(light.temperature_color[:3], np.float64)
-    return rgb * (2.0 ** light.exposure)
+    return rgb * (2.0 ** compat.light_exposure(light))
 
 
 def fibonacci_sphere(n):
@@ -169,7 +171,7 @@ def export_lights(depsgraph, settings, seed=0):
         if light.type in {'POINT', 'SPOT'} and light.shadow_soft_size <= 0:
             mw = inst.matrix_world
             t, z = mw.translation, mw.col[2]
-            e = light.energy / (4.0 * math.pi) * 2.0 ** light.exposure
+            e = light.energy / (4.0 * math.pi) * 2.0 ** compat.light_exposure(light)
             c = light.color
             if getattr(light, "use_temperature", False):
                 tc = light.temperature_color
@@ -212,7 +214,7 @@ def export_lights(depsgraph, settings, seed=0):
             area = (math.pi / 4.0 if disk else 1.0) * sx * sy * scale_area
             if area <= 0.0 or light.energy == 0.0:
                 continue
-            radiance = light.energy * col / (math.pi * (area if light.normalize else 1.0))
+            radiance = light.energy * col / (math.pi * (area if compat.area_light_normalize(light) else 1.0))
             n = max(1, settings.area_light_samples)
             uv = stratified_square(n, rng)
             local = concentric_disk(uv) * 0.5 if disk else uv - 0.5

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import compat
 from .textures import image_texture
 
 FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
@@ -82,7 +83,7 @@ def _colour_input(mat, sock, info, what):
 
 
 def _scalar_input(mat, node, name, info):
-    sock = node.inputs[name]
+    sock = compat.node_input(node, name)
     if sock.is_linked:
         info.warnings.append(f"material '{mat.name}': linked {name} is not supported, using its value")
     return float(sock.default_value)
@@ -93,7 +94,7 @@ def material_info(mat):
     info = MaterialInfo()
     if mat is None:
         return info
-    ntree = mat.node_tree
+    ntree = compat.shader_tree(mat)
     if ntree is None:
         info.albedo = tuple(mat.diffuse_color[:3])
         return info
@@ -117,11 +118,11 @@ def material_info(mat):
                        if n in node.inputs and (node.inputs[n].is_linked or node.inputs[n].default_value > 0.0)]
         if unsupported:
             info.warnings.append(f"material '{mat.name}': {', '.join(unsupported)} not simulated")
-        strength = node.inputs['Emission Strength']
+        strength = compat.node_input(node, 'Emission Strength')
         if strength.is_linked:
             info.warnings.append(f"material '{mat.name}': linked Emission Strength is not supported, using its value")
         if strength.default_value > 0.0:
-            col, info.emission_texture = _colour_input(mat, node.inputs['Emission Color'], info, "Emission Color")
+            col, info.emission_texture = _colour_input(mat, compat.node_input(node, 'Emission Color'), info, "Emission Color")
             info.emission = tuple(c * strength.default_value for c in col)
     elif kind == 'ShaderNodeBsdfDiffuse':
         info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")

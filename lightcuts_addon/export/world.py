@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import compat
 from .lights import DIRECTIONAL, NO_SPOT_COS, NO_SPOT_SMOOTH, LightExport, fibonacci_sphere
 
 
@@ -97,12 +98,13 @@ def classify(world):
     """('BLACK' | 'CONSTANT' | 'MAP', constant radiance or None, description)."""
     if world is None:
         return 'BLACK', None, "no world"
-    if world.node_tree is None:
+    tree = compat.shader_tree(world)
+    if tree is None:
         c = np.array(world.color[:3], np.float64)
         return ('BLACK', None, "world colour is black") if c.max() <= 0 else ('CONSTANT', c, "world colour")
-    out = next((n for n in world.node_tree.nodes
+    out = next((n for n in tree.nodes
                 if n.bl_idname == 'ShaderNodeOutputWorld' and n.is_active_output and n.target in {'ALL', 'CYCLES'}),
-               None) or next((n for n in world.node_tree.nodes if n.bl_idname == 'ShaderNodeOutputWorld'), None)
+               None) or next((n for n in tree.nodes if n.bl_idname == 'ShaderNodeOutputWorld'), None)
     if out is None or not out.inputs['Surface'].is_linked:
         return 'BLACK', None, "world has no surface shader"
     node = out.inputs['Surface'].links[0].from_node

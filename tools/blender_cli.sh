@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# A real `blender` binary as a Debian user has it: Debian trixie's blender package (4.3.x, Python 3.13,
+# system numpy 2.x) in a minbase chroot cached outside git (LC_CACHE, default /var/cache/lightcuts).
+#
+#   tools/blender_cli.sh setup            debootstrap + apt-get install blender (skipped when done)
+#   tools/blender_cli.sh run ARGS...      run `blender ARGS...` inside the chroot (private mounts)
+#   tools/blender_cli.sh sh CMD           run a shell command inside the chroot
+#
+# Paths under /work (this checkout, LC_CACHE) are bind-mounted at the same place inside the chroot,
+# so the same absolute paths work on both sides. Needs root (debootstrap, chroot, unshare).
+set -euo pipefail
+CACHE=${LC_CACHE:-/var/cache/lightcuts}
+ROOT=$CACHE/trixie-root
+MIRROR=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
+HERE=$(cd "$(dirname "$0")/.." && pwd)
+
+setup() {
+  if [ -f "$ROOT/.lightcuts-ready" ]; then echo "chroot ready: $ROOT"; return; fi
+  command -v debootstrap >/dev/null || { apt-get update -qq && apt-get install -y -qq debootstrap; }
+  mkdir -p "$CACHE"
+  if [ ! -x "$ROOT/usr/bin/apt-get" ] || [ ! -f "$ROOT/.debootstrap-done" ]; then
+    rm -rf "$ROOT"
+    debootstrap --variant=minbase trixie "$ROOT" "$MIRROR"
+    touch "$ROOT/.debootstrap-done"
+  fi
+  in_chroot sh -c 'export DEBIAN_FRONTEND=noninteractive; apt-get update -qq &&
+    apt-get install -y -qq --no-install-recommends blender python3-numpy >/dev/null && apt-get clean'
+  in_chroot blender --version | head -1
+  touch "$ROOT/.lightcuts-ready"
+}
+
+# Run a command in the chroot in a private mount namespace: the mounts vanish with the process.
+in_chroot() {
+  local binds=("$HERE")
+  case "$CACHE" in "$HERE"/*) ;; *) binds+=("$CACHE");; esac
+  unshare --mount --fork /bin/sh -s -- "$ROOT" "${binds[@]}" -- "$@" <<'SH'
+set -e
+root=$1; shift
+mount --make-rprivate /
+mount -t proc proc "$root/proc"
+mount --rbind /dev "$root/dev"
+mount --rbind /sys "$root/sys"
+cp /etc/resolv.conf "$root/etc/resolv.conf" 2>/dev/null || true
+while [ "$1" != "--" ]; do
+  case "$1" in "$root"*) ;; *) mkdir -p "$root$1"; mount --bind "$1" "$root$1";; esac
+  shift
+done
+shift
+exec chroot "$root" /usr/bin/env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin HOME=/root LANG=C.UTF-8 \
+  ${BLENDER_USER_RESOURCES:+BLENDER_USER_RESOURCES=$BLENDER_USER_RESOURCES} "$@"
+SH
+}
+
+cmd=${1:-setup}; shift || true
+case "$cmd" in
+  setup) setup ;;
+  run) [ -f "$ROOT/.lightcuts-ready" ] || setup; in_chroot blender "$@" ;;
+  sh) [ -f "$ROOT/.lightcuts-ready" ] || setup; in_chroot sh -c "$*" ;;
+  *) echo "usage: $0 setup | run ARGS... | sh CMD" >&2; exit 2 ;;
+esac
