@@ -6,6 +6,7 @@ pub mod brdf;
 pub mod cut;
 pub mod light_tree;
 pub mod lights;
+pub mod reconstruction;
 pub mod reference;
 pub mod shading;
 pub mod vec3;

@@ -460,6 +460,14 @@ fn lightcuts_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Integrator>()?;
     m.add_class::<LightTreePy>()?;
     m.add_function(wrap_pyfunction!(eval_brdf, m)?)?;
+    crate::reconstruction::py::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
+}
+
+impl LightTreePy {
+    /// The light set and tree, shared with other integrators (reconstruction cuts).
+    pub(crate) fn shared(&self) -> (Arc<LightSet>, Arc<LightTree>) {
+        (self.lights.clone(), self.tree.clone())
+    }
 }

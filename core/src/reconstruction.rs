@@ -1,0 +1,1098 @@
+//! Reconstruction cuts (Walter et al. 2005, section 5) as two wavefront integrators.
+//!
+//! 1. `CornerIntegrator`: a lightcut at every block-corner sample (the same selection as
+//!    `cut::LightcutIntegrator`: max-heap on the error bounds, up to `RAYS_PER_WAVE` clusters
+//!    refined per wave), which keeps the final cut and turns it into **impostors**: for every
+//!    node on or above the cut, a directional light that reproduces the cluster's effect at
+//!    the sample. A cut node's impostor is its representative's direction `w` with the
+//!    material-free irradiance `E = I_C G_j V_j`; a node above the cut sums its cut
+//!    descendants: `E = sum E_c` and the direction vector `D = sum lum(E_c) w_c / sum lum(E_c)`
+//!    (length <= 1, 1 when the directions agree). A diffuse receiver evaluates it as
+//!    `albedo/pi * max(0, n.D) * E`, which is exact for the sum of its descendants as long as
+//!    they are above the horizon (the cosine is linear in the direction); a glossy receiver as
+//!    `f(wo, D/|D|) cos * |D| * E`.
+//! 2. `ReconstructionIntegrator`: per eye ray a top-down walk of the light tree with the
+//!    impostors of the corners of its block (bilinear weights from Python). At each node:
+//!    * **discard** when the cluster's impostor is black (occluded or unlit) at every corner;
+//!    * **interpolate** when it is unoccluded at every corner and the corners' intensities are
+//!      within a factor `1 + similarity` (and, for a glossy eye point, the impostors' directions
+//!      are coherent: `|D| >= glossy_coherence`): the weighted sum of the corners' impostors,
+//!      each evaluated with the eye point's own material (so highlights move with the view);
+//!    * otherwise, **shadow ray** when the node is a leaf or its lightcut error bound at the eye
+//!      point is below `error_ratio` times the interpolated corner total (the lightcut estimate
+//!      `M_j G_j V_j I_C` with one ray to the representative), else **recurse** into both children.
+//!    The walk's decisions depend only on the corners and bounds, never on the eye ray's own
+//!    visibility, so each eye ray emits all its rays in one wave.
+//!
+//! Deterministic: every decision depends on the point's inputs and visibility answers only,
+//! results are bit-identical for any `max_rays` and thread count.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use crate::bounds::{cluster_bound, cluster_bound_bsdf};
+use crate::brdf::Bsdf;
+use crate::light_tree::{LightTree, Node, NONE};
+use crate::lights::{LightKind, LightSet};
+use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
+use crate::vec3::{Rgb, Vec3};
+use crate::wavefront::{Estimate, Integrator, RayBatch};
+
+/// Clusters a corner refines per wave (as `cut::DEFAULT_RAYS_PER_WAVE`).
+pub const RAYS_PER_WAVE: usize = 8;
+
+/// Eye rays walked at once: bounds the memory of the pending rays.
+pub const EYE_CHUNK: usize = 16 * 1024;
+
+/// The impostor of one node at one corner sample. 32 bytes.
+#[derive(Clone, Copy, Debug)]
+pub struct Impostor {
+    pub node: u32,
+    /// Material-free irradiance of the visible part of the cluster (RGB).
+    pub e: Rgb,
+    /// Luminance-weighted mean direction towards the cluster (length <= 1).
+    pub d: Vec3,
+    /// Some light of the cluster that could contribute is occluded at the sample.
+    pub occluded: bool,
+}
+
+/// A corner sample after its lightcut: impostors sorted by node.
+#[derive(Clone, Debug, Default)]
+pub struct CornerCut {
+    pub impostors: Vec<Impostor>,
+    /// Sum of the channels of the corner's lightcut estimate.
+    pub total: f32,
+    /// Shadowed over unshadowed estimate of the cut (1 when the cut is black).
+    pub visible_fraction: f32,
+}
+
+impl CornerCut {
+    #[inline]
+    pub fn get(&self, node: u32) -> Option<&Impostor> {
+        self.impostors.binary_search_by_key(&node, |i| i.node).ok().map(|k| &self.impostors[k])
+    }
+}
+
+/// Thresholds of the reconstruction walk (README: "Reconstruction cuts").
+#[derive(Clone, Copy, Debug)]
+pub struct ReconSettings {
+    /// A cluster gets a shadow ray instead of recursion when its error bound at the eye
+    /// point is below this fraction of the interpolated corner estimate (lightcut criterion).
+    pub error_ratio: f32,
+    /// Interpolate when the corners' impostor intensities differ by less than this factor.
+    pub similarity: f32,
+    /// Glossy eye points interpolate only impostors with `|D|` at least this.
+    pub glossy_coherence: f32,
+    /// Nodes in one reconstruction cut at most; beyond it every open node gets a ray.
+    pub max_cut_size: u32,
+}
+
+impl Default for ReconSettings {
+    fn default() -> Self {
+        ReconSettings { error_ratio: 0.02, similarity: 0.25, glossy_coherence: 0.98, max_cut_size: 1000 }
+    }
+}
+
+#[inline]
+fn lum(c: Rgb) -> f64 {
+    c[0] as f64 + c[1] as f64 + c[2] as f64
+}
+
+#[inline]
+fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, mgv: Rgb) -> Rgb {
+    match b {
+        None => [sp.albedo[0] * n.intensity[0] * mgv[0], sp.albedo[1] * n.intensity[1] * mgv[1], sp.albedo[2] * n.intensity[2] * mgv[2]],
+        Some(_) => [n.intensity[0] * mgv[0], n.intensity[1] * mgv[1], n.intensity[2] * mgv[2]],
+    }
+}
+
+/// Unshadowed `M G` (per channel, without albedo for diffuse points) of a node's
+/// representative, its direction and the shadow ray; `None` when it is zero.
+#[inline]
+fn rep_term(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, params: &ShadingParams) -> (Vec3, f32, f32, Rgb) {
+    let light = &lights.lights[n.rep as usize];
+    let (w, dist, g) = geometry(light, sp.position, params);
+    let s = match b {
+        None => {
+            let cos = sp.normal.dot(w);
+            if cos <= 0.0 || g <= 0.0 {
+                [0.0; 3]
+            } else {
+                let s = cos * INV_PI * g;
+                [s, s, s]
+            }
+        }
+        Some(bsdf) => {
+            if g <= 0.0 {
+                [0.0; 3]
+            } else {
+                let m = bsdf.eval(w);
+                [m[0] * g, m[1] * g, m[2] * g]
+            }
+        }
+    };
+    (w, dist, g, s)
+}
+
+/// The lightcut error bound of a node at a point (0 for leaves), as `cut.rs` computes it.
+fn node_bound(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, params: &ShadingParams) -> f32 {
+    if n.is_leaf() {
+        return 0.0;
+    }
+    let kind = lights.lights[n.rep as usize].kind;
+    match b {
+        None => {
+            let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
+                + sp.albedo[1] as f64 * n.intensity[1] as f64
+                + sp.albedo[2] as f64 * n.intensity[2] as f64;
+            if weight <= 0.0 {
+                0.0
+            } else {
+                (cluster_bound(kind, &n.bbox, &n.cone, sp, params) * weight).min(f32::MAX as f64) as f32
+            }
+        }
+        Some(b) => {
+            if n.intensity.iter().all(|&v| v <= 0.0) {
+                return 0.0;
+            }
+            let m = cluster_bound_bsdf(kind, &n.bbox, &n.cone, sp, b, params);
+            let s = m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64;
+            if s.is_finite() {
+                s.min(f32::MAX as f64) as f32
+            } else {
+                f32::MAX
+            }
+        }
+    }
+}
+
+/// Parent of every node (`NONE` for roots).
+pub fn parents(tree: &LightTree) -> Vec<u32> {
+    let mut p = vec![NONE; tree.nodes.len()];
+    for (i, n) in tree.nodes.iter().enumerate() {
+        if !n.is_leaf() {
+            p[n.left as usize] = i as u32;
+            p[n.right as usize] = i as u32;
+        }
+    }
+    p
+}
+
+// -- phase 1: lightcuts at the corners ---------------------------------------------------
+
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    key: u64,
+    mgv: Rgb,
+}
+impl PartialEq for Entry {
+    fn eq(&self, o: &Self) -> bool {
+        self.key == o.key
+    }
+}
+impl Eq for Entry {}
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Entry {
+    fn cmp(&self, o: &Self) -> Ordering {
+        self.key.cmp(&o.key)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Stage {
+    Fresh,
+    HasRays,
+    InFlight,
+    Answered,
+    Finished,
+}
+
+struct CornerState {
+    stage: Stage,
+    heap: BinaryHeap<Entry>,
+    /// Final cut nodes that are never refined (leaves, zero bounds), with their `M G V`.
+    fixed: Vec<(u32, Rgb)>,
+    pending: Vec<(u32, Rgb, ShadowRay, bool)>,
+    total: f64,
+    size: u32,
+    rays: u32,
+    evals: u32,
+}
+
+struct CornerCtx<'a> {
+    lights: &'a LightSet,
+    tree: &'a LightTree,
+    params: &'a ShadingParams,
+    ratio: f64,
+    max_cut: u32,
+}
+
+impl CornerState {
+    fn insert(&mut self, ctx: &CornerCtx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, mgv: Rgb) {
+        let n = &ctx.tree.nodes[node as usize];
+        self.total += lum(estimate_of(sp, b, n, mgv));
+        self.size += 1;
+        let bound = node_bound(ctx.lights, sp, b, n, ctx.params);
+        if bound > 0.0 {
+            self.heap.push(Entry { key: ((bound.to_bits() as u64) << 32) | (u32::MAX - node) as u64, mgv });
+        } else {
+            self.fixed.push((node, mgv));
+        }
+    }
+
+    fn evaluate(&mut self, ctx: &CornerCtx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32) {
+        self.evals += 1;
+        let n = &ctx.tree.nodes[node as usize];
+        let (w, dist, _g, s) = rep_term(ctx.lights, sp, b, n, ctx.params);
+        let black = estimate_of(sp, b, n, s).iter().all(|&v| v <= 0.0);
+        if !ctx.lights.lights[n.rep as usize].cast_shadow || black {
+            self.insert(ctx, sp, b, node, s);
+        } else {
+            self.pending.push((node, s, shadow_ray(sp, w, dist, ctx.params), false));
+        }
+    }
+
+    fn advance(&mut self, ctx: &CornerCtx, sp: &ShadingPoint, b: Option<&Bsdf>) {
+        match self.stage {
+            Stage::Fresh => {
+                for &r in &ctx.tree.roots {
+                    self.evaluate(ctx, sp, b, r);
+                }
+            }
+            Stage::Answered => {
+                let pending = std::mem::take(&mut self.pending);
+                for p in &pending {
+                    self.insert(ctx, sp, b, p.0, if p.3 { p.1 } else { [0.0; 3] });
+                }
+            }
+            _ => return,
+        }
+        while self.pending.len() < RAYS_PER_WAVE {
+            let Some(&top) = self.heap.peek() else { break };
+            let bound = f32::from_bits((top.key >> 32) as u32) as f64;
+            if self.size + self.pending.len() as u32 >= ctx.max_cut || bound <= ctx.ratio * self.total {
+                break;
+            }
+            self.heap.pop();
+            let node = u32::MAX - (top.key as u32);
+            let n = &ctx.tree.nodes[node as usize];
+            self.total -= lum(estimate_of(sp, b, n, top.mgv));
+            self.size -= 1;
+            let (shared, other) = if ctx.tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
+            self.evals += 1;
+            self.insert(ctx, sp, b, shared, top.mgv);
+            self.evaluate(ctx, sp, b, other);
+        }
+        self.stage = if self.pending.is_empty() { Stage::Finished } else { Stage::HasRays };
+    }
+
+    /// The final cut as (node, M G V).
+    fn cut(&self) -> Vec<(u32, Rgb)> {
+        let mut c = self.fixed.clone();
+        c.extend(self.heap.iter().map(|e| (u32::MAX - (e.key as u32), e.mgv)));
+        c
+    }
+}
+
+#[derive(Default, Clone, Copy)]
+struct Acc {
+    e: [f64; 3],
+    dw: [f64; 3],
+    w: f64,
+    occluded: bool,
+}
+
+/// Impostors of every node on or above a corner's cut.
+fn build_impostors(
+    lights: &LightSet,
+    tree: &LightTree,
+    parent: &[u32],
+    sp: &ShadingPoint,
+    b: Option<&Bsdf>,
+    params: &ShadingParams,
+    cut: &[(u32, Rgb)],
+) -> CornerCut {
+    let mut acc: HashMap<u32, Acc> = HashMap::with_capacity(cut.len() * 2);
+    let (mut total, mut vis_est, mut uns_est) = (0.0f64, 0.0f64, 0.0f64);
+    for &(node, mgv) in cut {
+        let n = &tree.nodes[node as usize];
+        let (w, _dist, g, s) = rep_term(lights, sp, b, n, params);
+        let est = lum(estimate_of(sp, b, n, mgv));
+        let unshadowed = lum(estimate_of(sp, b, n, s));
+        total += est;
+        vis_est += est;
+        uns_est += unshadowed;
+        let visible = mgv.iter().any(|&v| v > 0.0);
+        let e: [f64; 3] = if visible { std::array::from_fn(|c| n.intensity[c] as f64 * g as f64) } else { [0.0; 3] };
+        let occluded = !visible && unshadowed > 0.0;
+        let lw = e[0] + e[1] + e[2];
+        let mut k = node;
+        while k != NONE {
+            let a = acc.entry(k).or_default();
+            for c in 0..3 {
+                a.e[c] += e[c];
+            }
+            a.dw[0] += lw * w.x as f64;
+            a.dw[1] += lw * w.y as f64;
+            a.dw[2] += lw * w.z as f64;
+            a.w += lw;
+            a.occluded |= occluded;
+            k = parent[k as usize];
+        }
+    }
+    let mut impostors: Vec<Impostor> = acc
+        .into_iter()
+        .map(|(node, a)| {
+            let d = if a.w > 0.0 {
+                Vec3::new((a.dw[0] / a.w) as f32, (a.dw[1] / a.w) as f32, (a.dw[2] / a.w) as f32)
+            } else {
+                Vec3::ZERO
+            };
+            Impostor { node, e: [a.e[0] as f32, a.e[1] as f32, a.e[2] as f32], d, occluded: a.occluded }
+        })
+        .collect();
+    impostors.sort_unstable_by_key(|i| i.node);
+    CornerCut {
+        impostors,
+        total: total as f32,
+        visible_fraction: if uns_est > 0.0 { (vis_est / uns_est) as f32 } else { 1.0 },
+    }
+}
+
+/// Lightcuts at the corner samples, keeping the impostors (`corners()` once finished).
+pub struct CornerIntegrator {
+    lights: Arc<LightSet>,
+    tree: Arc<LightTree>,
+    points: Vec<ShadingPoint>,
+    bsdfs: Option<Vec<Bsdf>>,
+    params: ShadingParams,
+    error_ratio: f32,
+    max_cut_size: u32,
+    states: Vec<CornerState>,
+    in_flight: Vec<u32>,
+    in_flight_rays: usize,
+    rr: usize,
+    finished: usize,
+    estimate: Estimate,
+    corners: Option<Vec<CornerCut>>,
+}
+
+fn glossy<'a>(bsdfs: &'a Option<Vec<Bsdf>>, i: usize) -> Option<&'a Bsdf> {
+    bsdfs.as_ref().map(|v| &v[i]).filter(|b| !b.is_diffuse())
+}
+
+impl CornerIntegrator {
+    pub fn new(lights: Arc<LightSet>, tree: Arc<LightTree>, points: Vec<ShadingPoint>, params: ShadingParams, error_ratio: f32, max_cut_size: u32) -> Self {
+        let n = points.len();
+        let states = (0..n)
+            .map(|_| CornerState { stage: Stage::Fresh, heap: BinaryHeap::new(), fixed: Vec::new(), pending: Vec::new(), total: 0.0, size: 0, rays: 0, evals: 0 })
+            .collect();
+        CornerIntegrator {
+            lights,
+            tree,
+            points,
+            bsdfs: None,
+            params,
+            error_ratio: error_ratio.max(0.0),
+            max_cut_size: max_cut_size.max(1),
+            states,
+            in_flight: Vec::new(),
+            in_flight_rays: 0,
+            rr: 0,
+            finished: 0,
+            estimate: Estimate::new(n),
+            corners: None,
+        }
+    }
+
+    pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
+        assert_eq!(bsdfs.len(), self.points.len(), "one material per corner");
+        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
+        self.bsdfs = Some(bsdfs);
+        self
+    }
+
+    /// The corners' impostors; `None` until every lightcut is finished. Taking them
+    /// leaves `None` behind.
+    pub fn take_corners(&mut self) -> Option<Vec<CornerCut>> {
+        self.corners.take()
+    }
+
+    pub fn corners(&self) -> Option<&[CornerCut]> {
+        self.corners.as_deref()
+    }
+
+    fn finish_all(&mut self) {
+        let parent = parents(&self.tree);
+        let (lights, tree, params, bsdfs, points) = (&*self.lights, &*self.tree, &self.params, &self.bsdfs, &self.points);
+        let corners: Vec<CornerCut> = self
+            .states
+            .par_iter()
+            .enumerate()
+            .map(|(i, s)| build_impostors(lights, tree, &parent, &points[i], glossy(bsdfs, i), params, &s.cut()))
+            .collect();
+        for (i, s) in self.states.iter().enumerate() {
+            let b = glossy(&self.bsdfs, i);
+            let mut acc = [0.0f64; 3];
+            let mut env = [0.0f64; 3];
+            for (node, mgv) in s.cut() {
+                let n = &self.tree.nodes[node as usize];
+                let est = estimate_of(&self.points[i], b, n, mgv);
+                let is_env = self.lights.lights[n.rep as usize].kind == LightKind::Directional;
+                for c in 0..3 {
+                    acc[c] += est[c] as f64;
+                    if is_env {
+                        env[c] += est[c] as f64;
+                    }
+                }
+            }
+            self.estimate.radiance[i] = acc.map(|v| v as f32);
+            self.estimate.environment[i] = env.map(|v| v as f32);
+            self.estimate.shadow_rays[i] = s.rays;
+            self.estimate.lights_evaluated[i] = s.evals;
+            self.estimate.cut_size[i] = s.size;
+        }
+        self.states = Vec::new();
+        self.corners = Some(corners);
+    }
+}
+
+impl Integrator for CornerIntegrator {
+    fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch> {
+        assert!(self.in_flight.is_empty(), "next_rays called before set_visibility");
+        if self.corners.is_some() || (self.states.is_empty() && self.points.is_empty()) {
+            if self.corners.is_none() {
+                self.corners = Some(Vec::new());
+            }
+            return None;
+        }
+        let max_rays = max_rays.max(1);
+        loop {
+            let ctx = CornerCtx {
+                lights: &self.lights,
+                tree: &self.tree,
+                params: &self.params,
+                ratio: self.error_ratio as f64,
+                max_cut: self.max_cut_size,
+            };
+            let (points, bsdfs) = (&self.points, &self.bsdfs);
+            self.states.par_iter_mut().enumerate().for_each(|(i, s)| {
+                if matches!(s.stage, Stage::Fresh | Stage::Answered) {
+                    s.advance(&ctx, &points[i], glossy(bsdfs, i));
+                }
+            });
+            self.finished = self.states.iter().filter(|s| s.stage == Stage::Finished).count();
+            let n = self.states.len();
+            if self.finished == n {
+                self.finish_all();
+                return None;
+            }
+            let mut batch = RayBatch::with_capacity(max_rays.min(n * RAYS_PER_WAVE));
+            let mut k = 0;
+            while k < n {
+                let slot = (self.rr + k) % n;
+                let s = &mut self.states[slot];
+                if s.stage == Stage::HasRays {
+                    let np = s.pending.len();
+                    if !batch.is_empty() && batch.len() + np > max_rays {
+                        break;
+                    }
+                    for p in &s.pending {
+                        batch.push(&p.2);
+                    }
+                    s.rays += np as u32;
+                    s.stage = Stage::InFlight;
+                    self.in_flight.push(slot as u32);
+                }
+                k += 1;
+            }
+            self.rr = (self.rr + k) % n;
+            if !batch.is_empty() {
+                self.in_flight_rays = batch.len();
+                return Some(batch);
+            }
+        }
+    }
+
+    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
+        if unoccluded.len() != self.in_flight_rays {
+            return Err(format!("visibility has {} entries but the batch had {} rays", unoccluded.len(), self.in_flight_rays));
+        }
+        let mut at = 0;
+        for &slot in &self.in_flight {
+            let s = &mut self.states[slot as usize];
+            for p in s.pending.iter_mut() {
+                p.3 = unoccluded[at];
+                at += 1;
+            }
+            s.stage = Stage::Answered;
+        }
+        self.in_flight.clear();
+        self.in_flight_rays = 0;
+        Ok(())
+    }
+
+    fn progress(&self) -> f64 {
+        if self.corners.is_some() || self.points.is_empty() {
+            1.0
+        } else {
+            self.finished as f64 / self.points.len() as f64
+        }
+    }
+
+    fn estimate(&self) -> &Estimate {
+        &self.estimate
+    }
+}
+
+// -- phase 2: reconstruction cuts at the eye rays ------------------------------------------
+
+/// Decisions of one reconstruction cut: nodes interpolated, discarded, recursed into and
+/// evaluated with a shadow ray.
+pub const INTERPOLATED: usize = 0;
+pub const DISCARDED: usize = 1;
+pub const RECURSED: usize = 2;
+pub const SHADOW_RAYED: usize = 3;
+
+struct EyeWork {
+    index: u32,
+    base: [f64; 3],
+    base_env: [f64; 3],
+    /// (estimate without V, directional?, ray)
+    rays: Vec<(Rgb, bool, ShadowRay)>,
+    counts: [u32; 4],
+    evals: u32,
+}
+
+/// Per eye ray: up to four corners (index into the corner list, -1 = none) and weights.
+pub type CornerLinks = [(i32, f32); 4];
+
+pub struct ReconstructionIntegrator {
+    lights: Arc<LightSet>,
+    tree: Arc<LightTree>,
+    corners: Arc<Vec<CornerCut>>,
+    points: Vec<ShadingPoint>,
+    bsdfs: Option<Vec<Bsdf>>,
+    links: Vec<CornerLinks>,
+    params: ShadingParams,
+    settings: ReconSettings,
+    cursor: usize,
+    chunk: Vec<EyeWork>,
+    chunk_pos: usize,
+    in_flight: Vec<u32>,
+    in_flight_rays: usize,
+    finished: usize,
+    estimate: Estimate,
+    /// Per eye ray: [interpolated, discarded, recursed, shadow-rayed] node counts.
+    pub decisions: Vec<[u32; 4]>,
+}
+
+impl ReconstructionIntegrator {
+    /// Panics if `links` has another length than `points` or names a corner out of range.
+    pub fn new(
+        lights: Arc<LightSet>,
+        tree: Arc<LightTree>,
+        corners: Arc<Vec<CornerCut>>,
+        points: Vec<ShadingPoint>,
+        links: Vec<CornerLinks>,
+        params: ShadingParams,
+        settings: ReconSettings,
+    ) -> Self {
+        assert_eq!(links.len(), points.len(), "one corner set per eye ray");
+        assert!(links.iter().flatten().all(|&(c, _)| c < corners.len() as i32), "corner index out of range");
+        let n = points.len();
+        ReconstructionIntegrator {
+            lights,
+            tree,
+            corners,
+            points,
+            bsdfs: None,
+            links,
+            params,
+            settings,
+            cursor: 0,
+            chunk: Vec::new(),
+            chunk_pos: 0,
+            in_flight: Vec::new(),
+            in_flight_rays: 0,
+            finished: 0,
+            estimate: Estimate::new(n),
+            decisions: vec![[0; 4]; n],
+        }
+    }
+
+    pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
+        assert_eq!(bsdfs.len(), self.points.len(), "one material per eye ray");
+        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
+        self.bsdfs = Some(bsdfs);
+        self
+    }
+
+    /// The impostor evaluated at the eye point with its material.
+    #[inline]
+    fn eval_impostor(sp: &ShadingPoint, b: Option<&Bsdf>, imp: &Impostor) -> [f64; 3] {
+        match b {
+            None => {
+                let c = sp.normal.dot(imp.d).max(0.0) as f64 * INV_PI as f64;
+                std::array::from_fn(|k| sp.albedo[k] as f64 * imp.e[k] as f64 * c)
+            }
+            Some(bsdf) => {
+                let len = imp.d.length();
+                if len <= 0.0 {
+                    return [0.0; 3];
+                }
+                let m = bsdf.eval(imp.d / len);
+                std::array::from_fn(|k| m[k] as f64 * len as f64 * imp.e[k] as f64)
+            }
+        }
+    }
+
+    fn walk(&self, i: usize) -> EyeWork {
+        let sp = &self.points[i];
+        let b = glossy(&self.bsdfs, i);
+        let st = &self.settings;
+        let mut corners: [(Option<&CornerCut>, f64); 4] = [(None, 0.0); 4];
+        let mut nc = 0;
+        let mut total = 0.0f64;
+        for &(c, w) in &self.links[i] {
+            if c >= 0 && w > 0.0 {
+                let cc = &self.corners[c as usize];
+                corners[nc] = (Some(cc), w as f64);
+                total += w as f64 * cc.total as f64;
+                nc += 1;
+            }
+        }
+        let wsum: f64 = corners[..nc].iter().map(|c| c.1).sum();
+        let mut work = EyeWork { index: i as u32, base: [0.0; 3], base_env: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 };
+        let threshold = st.error_ratio as f64 * total;
+        let sim = 1.0 + st.similarity.max(0.0) as f64;
+        let mut stack: Vec<u32> = self.tree.roots.iter().rev().copied().collect();
+        let mut imps: [Option<&Impostor>; 4] = [None; 4];
+        while let Some(node) = stack.pop() {
+            let n = &self.tree.nodes[node as usize];
+            let is_env = self.lights.lights[n.rep as usize].kind == LightKind::Directional;
+            let mut all = nc > 0;
+            for k in 0..nc {
+                imps[k] = corners[k].0.unwrap().get(node);
+                all &= imps[k].is_some();
+            }
+            if all {
+                let (mut lo, mut hi, mut occ, mut coherent) = (f64::INFINITY, 0.0f64, false, true);
+                for imp in imps[..nc].iter().map(|x| x.unwrap()) {
+                    let s = lum(imp.e);
+                    lo = lo.min(s);
+                    hi = hi.max(s);
+                    occ |= imp.occluded;
+                    coherent &= imp.d.length() >= st.glossy_coherence;
+                }
+                if hi <= 0.0 {
+                    work.counts[DISCARDED] += 1;
+                    continue;
+                }
+                if !occ && lo > 0.0 && hi <= sim * lo && (b.is_none() || coherent) {
+                    let mut v = [0.0f64; 3];
+                    for k in 0..nc {
+                        let e = Self::eval_impostor(sp, b, imps[k].unwrap());
+                        for c in 0..3 {
+                            v[c] += corners[k].1 / wsum * e[c];
+                        }
+                    }
+                    for c in 0..3 {
+                        work.base[c] += v[c];
+                        if is_env {
+                            work.base_env[c] += v[c];
+                        }
+                    }
+                    work.counts[INTERPOLATED] += 1;
+                    continue;
+                }
+            }
+            let used = work.counts[INTERPOLATED] + work.counts[DISCARDED] + work.counts[SHADOW_RAYED];
+            let forced = used + stack.len() as u32 + 2 > st.max_cut_size;
+            if n.is_leaf() || forced || (node_bound(&self.lights, sp, b, n, &self.params) as f64) <= threshold {
+                work.counts[SHADOW_RAYED] += 1;
+                work.evals += 1;
+                let (w, dist, _g, s) = rep_term(&self.lights, sp, b, n, &self.params);
+                let est = estimate_of(sp, b, n, s);
+                if est.iter().all(|&v| v <= 0.0) {
+                    continue;
+                }
+                if !self.lights.lights[n.rep as usize].cast_shadow {
+                    for c in 0..3 {
+                        work.base[c] += est[c] as f64;
+                        if is_env {
+                            work.base_env[c] += est[c] as f64;
+                        }
+                    }
+                } else {
+                    work.rays.push((est, is_env, shadow_ray(sp, w, dist, &self.params)));
+                }
+            } else {
+                work.counts[RECURSED] += 1;
+                stack.push(n.right);
+                stack.push(n.left);
+            }
+        }
+        work
+    }
+
+    fn finalize(&mut self, w: &EyeWork, vis: &[bool]) {
+        let (mut acc, mut env) = (w.base, w.base_env);
+        for (r, &v) in w.rays.iter().zip(vis) {
+            if v {
+                for c in 0..3 {
+                    acc[c] += r.0[c] as f64;
+                    if r.1 {
+                        env[c] += r.0[c] as f64;
+                    }
+                }
+            }
+        }
+        let i = w.index as usize;
+        self.estimate.radiance[i] = acc.map(|v| v as f32);
+        self.estimate.environment[i] = env.map(|v| v as f32);
+        self.estimate.shadow_rays[i] = w.rays.len() as u32;
+        self.estimate.lights_evaluated[i] = w.evals;
+        self.estimate.cut_size[i] = w.counts[INTERPOLATED] + w.counts[DISCARDED] + w.counts[SHADOW_RAYED];
+        self.decisions[i] = w.counts;
+        self.finished += 1;
+    }
+}
+
+impl Integrator for ReconstructionIntegrator {
+    fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch> {
+        assert!(self.in_flight.is_empty(), "next_rays called before set_visibility");
+        let max_rays = max_rays.max(1);
+        loop {
+            if self.chunk_pos >= self.chunk.len() {
+                if self.cursor >= self.points.len() {
+                    return None;
+                }
+                let end = (self.cursor + EYE_CHUNK).min(self.points.len());
+                let this = &*self;
+                let chunk: Vec<EyeWork> = (this.cursor..end).into_par_iter().map(|i| this.walk(i)).collect();
+                self.chunk = chunk;
+                self.chunk_pos = 0;
+                self.cursor = end;
+            }
+            let mut batch = RayBatch::with_capacity(max_rays.min(4096));
+            while self.chunk_pos < self.chunk.len() {
+                let np = self.chunk[self.chunk_pos].rays.len();
+                if np == 0 {
+                    let w = std::mem::replace(&mut self.chunk[self.chunk_pos], EyeWork { index: 0, base: [0.0; 3], base_env: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 });
+                    self.finalize(&w, &[]);
+                    self.chunk_pos += 1;
+                    continue;
+                }
+                if !batch.is_empty() && batch.len() + np > max_rays {
+                    break;
+                }
+                for r in &self.chunk[self.chunk_pos].rays {
+                    batch.push(&r.2);
+                }
+                self.in_flight.push(self.chunk_pos as u32);
+                self.chunk_pos += 1;
+            }
+            if !batch.is_empty() {
+                self.in_flight_rays = batch.len();
+                return Some(batch);
+            }
+        }
+    }
+
+    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
+        if unoccluded.len() != self.in_flight_rays {
+            return Err(format!("visibility has {} entries but the batch had {} rays", unoccluded.len(), self.in_flight_rays));
+        }
+        let mut at = 0;
+        let slots = std::mem::take(&mut self.in_flight);
+        for slot in slots {
+            let w = std::mem::replace(&mut self.chunk[slot as usize], EyeWork { index: 0, base: [0.0; 3], base_env: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 });
+            let k = w.rays.len();
+            self.finalize(&w, &unoccluded[at..at + k]);
+            at += k;
+        }
+        self.in_flight_rays = 0;
+        Ok(())
+    }
+
+    fn progress(&self) -> f64 {
+        if self.points.is_empty() {
+            1.0
+        } else {
+            self.finished as f64 / self.points.len() as f64
+        }
+    }
+
+    fn estimate(&self) -> &Estimate {
+        &self.estimate
+    }
+}
+
+// -- Python bindings (registered from `python.rs`) ------------------------------------------
+
+#[cfg(feature = "python")]
+pub(crate) mod py {
+    use super::*;
+    use crate::python::{materials, params, shading_points, LightTreePy};
+    use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+    use pyo3::exceptions::{PyRuntimeError, PyValueError};
+    use pyo3::prelude::*;
+
+    type Batch<'py> = Option<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)>;
+
+    fn next_rays<'py, I: Integrator + Send>(py: Python<'py>, inner: &mut I, in_flight: &mut usize, max_rays: usize) -> PyResult<Batch<'py>> {
+        if *in_flight > 0 {
+            return Err(PyRuntimeError::new_err("set_visibility must answer the previous batch first"));
+        }
+        let batch = py.detach(|| inner.next_rays(max_rays.max(1)));
+        let Some(b) = batch else { return Ok(None) };
+        let n = b.len();
+        *in_flight = n;
+        let o = PyArray1::from_vec(py, b.origins).reshape([n, 3])?;
+        let d = PyArray1::from_vec(py, b.directions).reshape([n, 3])?;
+        let t = PyArray1::from_vec(py, b.tfar);
+        Ok(Some((o, d, t)))
+    }
+
+    fn set_visibility<I: Integrator + Send>(py: Python<'_>, inner: &mut I, in_flight: &mut usize, v: PyReadonlyArray1<bool>) -> PyResult<()> {
+        let v = v.as_slice()?.to_vec();
+        py.detach(|| inner.set_visibility(&v)).map_err(PyValueError::new_err)?;
+        *in_flight = 0;
+        Ok(())
+    }
+
+    type Result4<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>);
+
+    fn result<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Result4<'py>> {
+        let n = e.radiance.len();
+        let flat: Vec<f32> = e.radiance.iter().flat_map(|c| c.iter().copied()).collect();
+        Ok((
+            PyArray1::from_vec(py, flat).reshape([n, 3])?,
+            PyArray1::from_slice(py, &e.shadow_rays),
+            PyArray1::from_slice(py, &e.lights_evaluated),
+            PyArray1::from_slice(py, &e.cut_size),
+        ))
+    }
+
+    fn environment<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let flat: Vec<f32> = e.environment.iter().flat_map(|c| c.iter().copied()).collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([e.environment.len(), 3])?)
+    }
+
+    /// Lightcuts at block-corner samples that keep, per corner, the impostors of every node
+    /// on or above the cut (for `ReconstructionCuts`). Same arguments as
+    /// `Integrator.lightcuts`; the same wavefront protocol.
+    #[pyclass(module = "lightcuts_core")]
+    pub struct CornerCuts {
+        inner: CornerIntegrator,
+        in_flight: usize,
+    }
+
+    #[pymethods]
+    impl CornerCuts {
+        #[new]
+        #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
+        #[allow(clippy::too_many_arguments)]
+        fn new(
+            py: Python<'_>,
+            tree: &LightTreePy,
+            position: PyReadonlyArray2<f32>,
+            normal: PyReadonlyArray2<f32>,
+            geom_normal: PyReadonlyArray2<f32>,
+            albedo: PyReadonlyArray2<f32>,
+            error_ratio: f32,
+            max_cut_size: i64,
+            min_distance: f32,
+            ray_epsilon: f32,
+            far: f32,
+            view: Option<PyReadonlyArray2<f32>>,
+            material_kind: Option<PyReadonlyArray1<u8>>,
+            material_params: Option<PyReadonlyArray2<f32>>,
+        ) -> PyResult<Self> {
+            if !(error_ratio >= 0.0 && error_ratio.is_finite()) || max_cut_size < 1 {
+                return Err(PyValueError::new_err("error_ratio must be finite and >= 0, max_cut_size >= 1"));
+            }
+            let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
+            let p = params(min_distance, ray_epsilon, far)?;
+            let mats = materials(&pts, view, material_kind, material_params)?;
+            let (ls, tr) = tree.shared();
+            let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
+            let inner = py.detach(|| {
+                let i = CornerIntegrator::new(ls, tr, pts, p, error_ratio, max_cut);
+                match mats {
+                    Some(m) => i.with_materials(m),
+                    None => i,
+                }
+            });
+            Ok(CornerCuts { inner, in_flight: 0 })
+        }
+
+        fn next_rays<'py>(&mut self, py: Python<'py>, max_rays: usize) -> PyResult<Batch<'py>> {
+            next_rays(py, &mut self.inner, &mut self.in_flight, max_rays)
+        }
+
+        fn set_visibility(&mut self, py: Python<'_>, unoccluded: PyReadonlyArray1<bool>) -> PyResult<()> {
+            set_visibility(py, &mut self.inner, &mut self.in_flight, unoccluded)
+        }
+
+        fn progress(&self) -> f64 {
+            self.inner.progress()
+        }
+
+        /// As `Integrator.result`: the corners' lightcut radiance, rays, lights, cut sizes.
+        fn result<'py>(&self, py: Python<'py>) -> PyResult<Result4<'py>> {
+            result(py, self.inner.estimate())
+        }
+
+        fn environment<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+            environment(py, self.inner.estimate())
+        }
+
+        /// Shadowed over unshadowed cut estimate per corner (the local shadowing
+        /// configuration the block subdivision compares), (n,) float32.
+        fn visible_fraction<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+            let c = self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
+            Ok(PyArray1::from_vec(py, c.iter().map(|c| c.visible_fraction).collect()))
+        }
+
+        /// Impostors stored per corner, (n,) uint32.
+        fn impostor_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u32>>> {
+            let c = self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
+            Ok(PyArray1::from_vec(py, c.iter().map(|c| c.impostors.len() as u32).collect()))
+        }
+    }
+
+    /// Reconstruction cuts at eye rays from the impostors of finished `CornerCuts`.
+    ///
+    /// `corners`: list of finished `CornerCuts`; their corners are numbered in list order.
+    /// `corner_index` (n,4) int64 (-1 = no corner) and `corner_weight` (n,4) float32: the
+    /// corners of each eye ray's block and bilinear weights (renormalised here). Settings:
+    /// `error_ratio` (shadow ray instead of recursion below this bound / interpolated
+    /// estimate), `similarity`, `glossy_coherence`, `max_cut_size` (see the README).
+    /// `decisions()` gives per eye ray the nodes interpolated, discarded, recursed, rayed.
+    #[pyclass(module = "lightcuts_core")]
+    pub struct ReconstructionCuts {
+        inner: ReconstructionIntegrator,
+        in_flight: usize,
+    }
+
+    #[pymethods]
+    impl ReconstructionCuts {
+        #[new]
+        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.98, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
+        #[allow(clippy::too_many_arguments)]
+        fn new(
+            py: Python<'_>,
+            tree: &LightTreePy,
+            corners: Vec<PyRef<CornerCuts>>,
+            position: PyReadonlyArray2<f32>,
+            normal: PyReadonlyArray2<f32>,
+            geom_normal: PyReadonlyArray2<f32>,
+            albedo: PyReadonlyArray2<f32>,
+            corner_index: PyReadonlyArray2<i64>,
+            corner_weight: PyReadonlyArray2<f32>,
+            error_ratio: f32,
+            similarity: f32,
+            glossy_coherence: f32,
+            max_cut_size: i64,
+            min_distance: f32,
+            ray_epsilon: f32,
+            far: f32,
+            view: Option<PyReadonlyArray2<f32>>,
+            material_kind: Option<PyReadonlyArray1<u8>>,
+            material_params: Option<PyReadonlyArray2<f32>>,
+        ) -> PyResult<Self> {
+            for (name, v) in [("error_ratio", error_ratio), ("similarity", similarity), ("glossy_coherence", glossy_coherence)] {
+                if !(v >= 0.0 && v.is_finite()) {
+                    return Err(PyValueError::new_err(format!("{name} must be finite and >= 0, got {v}")));
+                }
+            }
+            if max_cut_size < 1 {
+                return Err(PyValueError::new_err("max_cut_size must be >= 1"));
+            }
+            let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
+            let n = pts.len();
+            let (ci, cw) = (corner_index.shape(), corner_weight.shape());
+            if ci[0] != n || ci[1] != 4 || cw[0] != n || cw[1] != 4 {
+                return Err(PyValueError::new_err(format!("corner_index and corner_weight must have shape ({n}, 4)")));
+            }
+            let mut all: Vec<CornerCut> = Vec::new();
+            for c in &corners {
+                let cc = c.inner.corners().ok_or_else(|| PyRuntimeError::new_err("a CornerCuts is not finished"))?;
+                all.extend_from_slice(cc);
+            }
+            let ci = corner_index.as_slice()?;
+            let cw = corner_weight.as_slice()?;
+            let mut links = Vec::with_capacity(n);
+            for i in 0..n {
+                let mut l: CornerLinks = [(-1, 0.0); 4];
+                for k in 0..4 {
+                    let (c, w) = (ci[4 * i + k], cw[4 * i + k]);
+                    if c >= all.len() as i64 || c < -1 {
+                        return Err(PyValueError::new_err(format!("eye ray {i}: corner index {c} out of range")));
+                    }
+                    if !(w.is_finite() && w >= 0.0) {
+                        return Err(PyValueError::new_err(format!("eye ray {i}: corner weights must be finite and >= 0")));
+                    }
+                    l[k] = (c as i32, if c >= 0 { w } else { 0.0 });
+                }
+                links.push(l);
+            }
+            let p = params(min_distance, ray_epsilon, far)?;
+            let mats = materials(&pts, view, material_kind, material_params)?;
+            let (ls, tr) = tree.shared();
+            let settings = ReconSettings { error_ratio, similarity, glossy_coherence, max_cut_size: max_cut_size.min(u32::MAX as i64) as u32 };
+            let inner = py.detach(|| {
+                let i = ReconstructionIntegrator::new(ls, tr, Arc::new(all), pts, links, p, settings);
+                match mats {
+                    Some(m) => i.with_materials(m),
+                    None => i,
+                }
+            });
+            Ok(ReconstructionCuts { inner, in_flight: 0 })
+        }
+
+        fn next_rays<'py>(&mut self, py: Python<'py>, max_rays: usize) -> PyResult<Batch<'py>> {
+            next_rays(py, &mut self.inner, &mut self.in_flight, max_rays)
+        }
+
+        fn set_visibility(&mut self, py: Python<'_>, unoccluded: PyReadonlyArray1<bool>) -> PyResult<()> {
+            set_visibility(py, &mut self.inner, &mut self.in_flight, unoccluded)
+        }
+
+        fn progress(&self) -> f64 {
+            self.inner.progress()
+        }
+
+        /// `(radiance (n,3), shadow_rays, lights_evaluated, cut_size)`: as `Integrator.result`
+        /// (cut_size = nodes interpolated + discarded + shadow-rayed).
+        fn result<'py>(&self, py: Python<'py>) -> PyResult<Result4<'py>> {
+            result(py, self.inner.estimate())
+        }
+
+        fn environment<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+            environment(py, self.inner.estimate())
+        }
+
+        /// (n,4) uint32: nodes interpolated, discarded, recursed, shadow-rayed per eye ray.
+        fn decisions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<u32>>> {
+            let d = &self.inner.decisions;
+            let flat: Vec<u32> = d.iter().flat_map(|c| c.iter().copied()).collect();
+            Ok(PyArray1::from_vec(py, flat).reshape([d.len(), 4])?)
+        }
+    }
+
+    pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+        m.add_class::<CornerCuts>()?;
+        m.add_class::<ReconstructionCuts>()?;
+        Ok(())
+    }
+}
