@@ -29,7 +29,17 @@ _LIGHT_LABELS = {'POINT': "point lights", 'SPOT': "spot lights", 'AREA': "area l
                  'EMISSIVE_MESH': "emissive meshes", 'WORLD': "environment"}
 
 
-def simulation_report(lights, world, renderer, wanted):
+def indirect_bounces(scene):
+    """(bounces, source): Cycles' Light Paths (min of Max Bounces and Diffuse) when the
+    toggle is on and Cycles' settings exist, else the engine's own `indirect_bounces`."""
+    s = scene.lightcuts
+    cy = getattr(scene, "cycles", None)
+    if s.use_cycles_bounces and cy is not None and hasattr(cy, "diffuse_bounces"):
+        return max(0, min(int(cy.max_bounces), int(cy.diffuse_bounces))), "Cycles light paths"
+    return int(s.indirect_bounces), "engine setting"
+
+
+def simulation_report(lights, world, renderer, wanted, bounce_source="engine setting"):
     """What this render simulates and what it skips, with counts (stats and log)."""
     out = {}
     for key, label in _LIGHT_LABELS.items():
@@ -50,15 +60,43 @@ def simulation_report(lights, world, renderer, wanted):
             out[label] = "skipped, no emitting material"
     tree = renderer.tree
     kinds = [("omni", 0), ("oriented", 1), ("directional", 2)]
-    present = [name for name, k in kinds if renderer.lights.count(k)]
+    present = [name for name, k in kinds if lights.kind.size and (lights.kind == k).any()]
+    vpls = renderer.vpls
+    if vpls is not None and len(vpls.lights):
+        present.append("indirect oriented")
     if tree is not None:
         out["light trees"] = f"{tree.tree_count} ({', '.join(present)}), {tree.node_count} nodes, " \
                              f"{tree.build_seconds:.3f} s"
     else:
         out["light trees"] = "none (reference integrator)" if len(lights) else "none, no lights"
-    out["indirect light"] = "not simulated"
+    bounces = renderer.settings.indirect_bounces
+    if bounces <= 0:
+        out["indirect light"] = f"skipped, no bounces ({bounce_source})"
+    elif vpls is None:
+        out["indirect light"] = "skipped, no lights or no geometry"
+    else:
+        out["indirect light"] = (f"{len(vpls.lights)} VPLs from {vpls.paths} light paths, {bounces} "
+                                 f"bounce{'s' if bounces != 1 else ''} ({bounce_source}; per bounce "
+                                 f"{', '.join(map(str, vpls.per_bounce))}), clamp distance "
+                                 f"{renderer.settings.vpl_clamp_distance:g}, {vpls.rays} rays, {vpls.seconds:.3f} s")
     out["passes"] = ", ".join(wanted)
     return out
+
+
+def reconstruction_stats(st, npix, spp):
+    """Fractions of the reconstruction cuts' node decisions and per-pixel / per-eye-ray counts."""
+    g = lambda k: getattr(st, "recon_" + k, 0)  # noqa: E731
+    nodes = max(g("interpolated") + g("discarded") + g("recursed") + g("shadow_rayed"), 1)
+    eye = max(npix * spp, 1)
+    return {
+        "interpolated": g("interpolated") / nodes, "discarded": g("discarded") / nodes,
+        "recursed": g("recursed") / nodes, "shadow_rayed": g("shadow_rayed") / nodes,
+        "own_lightcut_eye_rays": g("own_lightcut") / eye,
+        "corners": g("corners"), "blocks": g("blocks"), "corner_shadow_rays": g("corner_rays"),
+        "eye_rays_per_pixel": spp, "corner_eye_rays_per_pixel": g("corners") / max(npix, 1),
+        "shadow_rays_per_eye_ray": (st.shadow_rays - g("corner_rays")) / eye,
+        "shadow_rays_per_pixel": st.shadow_rays / max(npix, 1),
+    }
 
 
 class LightcutsRenderEngine(bpy.types.RenderEngine):
@@ -121,16 +159,25 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         if len(lights) == 0:
             self._report_all('WARNING', ["the scene has no lights: the image is black"])
 
+        bounces, bounce_source = indirect_bounces(scene)
         settings = Settings(integrator=s.integrator, error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
-                            seed=s.seed, threads=s.threads)
-        self.update_stats("Lightcuts", "Building ray tracing scene and light trees")
+                            seed=s.seed, threads=s.threads, indirect_bounces=bounces, vpl_count=s.vpl_count,
+                            vpl_clamp_distance=s.vpl_clamp_distance)
+        settings.pixel_filter, settings.filter_width = s.pixel_filter, s.filter_width
+        if s.integrator == 'RECONSTRUCTION':
+            from .reconstruction import ReconstructionSettings
+            settings.reconstruction = ReconstructionSettings(
+                similarity=s.recon_similarity, glossy_coherence=s.recon_glossy_coherence,
+                normal_angle=s.recon_normal_angle, depth_ratio=s.recon_depth_ratio,
+                shadow_difference=s.recon_shadow_difference)
+        self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
         try:
             renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
                                             film_transparent=scene.render.film_transparent), settings)
         except (ValueError, RuntimeError) as e:
             self.report({'ERROR'}, f"Lightcuts: {e}")
             return
-        simulated = simulation_report(lights, world, renderer, wanted)
+        simulated = simulation_report(lights, world, renderer, wanted, bounce_source)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
         tiles = list(_tiles(region, s.tile_size))
         spp = max(1, s.samples)
@@ -152,10 +199,11 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                     return self._cancel_requested()
 
                 el = max(time.perf_counter() - t_render0, 1e-9)
-                self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {len(lights)} point lights | "
+                self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {renderer.light_count} point lights | "
                                   f"{renderer.stats.shadow_rays / el / 1e6:.2f} M shadow rays/s")
                 try:
-                    tile = renderer.render(cam, tw * th, spp, should_stop=stop, on_progress=progress, wanted=wanted)
+                    tile = renderer.render(cam, tw * th, spp, should_stop=stop, on_progress=progress, wanted=wanted,
+                                           width=tw)
                 except Cancelled:
                     cancelled = True
                     break
@@ -172,6 +220,12 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             "region": list(region),
             "samples_per_pixel": spp,
             "point_lights": len(lights),
+            "vpls": st.vpls,
+            "vpl_paths": st.vpl_paths,
+            "vpl_rays": st.vpl_rays,
+            "vpl_seconds": st.vpl_seconds,
+            "indirect_bounces": bounces,
+            "vpl_clamp_distance": s.vpl_clamp_distance,
             "lights_by_type": {k: {"sources": v[0], "points": v[1]} for k, v in lights.counts.items()},
             "triangles": int(mesh.triangle_count),
             "export_seconds": t_export,
@@ -181,7 +235,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             "tree_nodes": st.tree_nodes,
             "tree_bytes_per_light": st.tree_bytes_per_light,
             "error_ratio": s.error_ratio if s.integrator == 'LIGHTCUTS' else 0.0,
-            "max_cut_size": s.max_cut_size if s.integrator == 'LIGHTCUTS' else len(lights),
+            "max_cut_size": s.max_cut_size if s.integrator == 'LIGHTCUTS' else renderer.light_count,
             "shadow_rays": st.shadow_rays,
             "shadow_rays_per_pixel": st.shadow_rays / max(npix, 1),
             "trace_seconds": st.trace_seconds,
@@ -195,6 +249,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             "world": {"kind": world.kind, "description": world.description, "bake_seconds": world.bake_seconds,
                       "cached": world.cached},
         }
+        if s.integrator == 'RECONSTRUCTION':
+            LAST_STATS["reconstruction"] = reconstruction_stats(st, npix, spp)
         print("Lightcuts stats: " + json.dumps(LAST_STATS))
         if cancelled:
             self.report({'INFO'}, f"Lightcuts: cancelled after {done}/{len(tiles)} tiles")

@@ -4,9 +4,12 @@
 LC_PASSES = (
     ("LC Direct", 3, "RGB", 'COLOR', "use_pass_direct"),
     ("LC Environment", 3, "RGB", 'COLOR', "use_pass_environment"),
+    ("LC Indirect", 3, "RGB", 'COLOR', "use_pass_indirect"),
     ("LC Shadow Rays", 1, "X", 'VALUE', "use_pass_shadow_rays"),
     ("LC Lights", 1, "X", 'VALUE', "use_pass_lights"),
     ("LC Cut Size", 1, "X", 'VALUE', "use_pass_cut_size"),
+    # Reconstruction cuts only: fractions of nodes interpolated, discarded, recursed, shadow-rayed.
+    ("LC Reconstruction", 4, "RGBA", 'COLOR', "use_pass_reconstruction"),
 )
 
 
@@ -36,7 +39,9 @@ def pass_arrays(tile):
         "DiffCol": tile.diffuse_color,
         "LC Direct": tile.direct,
         "LC Environment": tile.environment,
+        "LC Indirect": tile.indirect,
         "LC Shadow Rays": col(tile.shadow_rays),
         "LC Lights": col(tile.lights),
         "LC Cut Size": col(tile.cut_size),
+        "LC Reconstruction": tile.reconstruction,
     }

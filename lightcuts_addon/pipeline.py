@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import indirect
+from .export import lights as lights_mod
 from .tracer import Tracer, thread_pool
 
 #: Depth Blender writes where a ray hits nothing.
@@ -30,6 +32,17 @@ class Settings:
     seed: int = 0
     threads: int = 0
     rays_per_batch: int = 1 << 20
+    #: Diffuse bounces of indirect light (instant radiosity); 0 = none, no VPLs at all.
+    indirect_bounces: int = 0
+    #: VPLs to aim for (photon paths = vpl_count / indirect_bounces).
+    vpl_count: int = 10000
+    #: VPL 1/d^2 clamp distance, scene units (see core ShadingParams::vpl_min_distance).
+    vpl_clamp_distance: float = 0.1
+    #: Pixel filter: 'BOX' or 'BLACKMAN_HARRIS' (width in pixels; see `filter_weights`).
+    pixel_filter: str = "BOX"
+    filter_width: float = 1.5
+    #: Thresholds of the reconstruction cuts (`reconstruction.ReconstructionSettings`; None = defaults).
+    reconstruction: object = None
 
 
 @dataclass
@@ -43,6 +56,10 @@ class Stats:
     tree_seconds: float = 0.0
     tree_nodes: int = 0
     tree_bytes_per_light: float = 0.0
+    vpls: int = 0
+    vpl_paths: int = 0
+    vpl_rays: int = 0
+    vpl_seconds: float = 0.0
 
     def as_dict(self):
         return dict(self.__dict__)
@@ -58,9 +75,11 @@ class TilePasses:
     diffuse_color: np.ndarray = None  # (n, 3)
     direct: np.ndarray = None  # (n, 3) Blender lights and emissive meshes (and emission seen directly)
     environment: np.ndarray = None  # (n, 3) world, sky and sun (and the background seen directly)
+    indirect: np.ndarray = None  # (n, 3) VPLs (instant radiosity), all bounces
     shadow_rays: np.ndarray = None  # (n,) per pixel (all samples)
     lights: np.ndarray = None  # (n,) point lights evaluated per pixel (all samples)
     cut_size: np.ndarray = None  # (n,) mean nodes in the cut per sample
+    reconstruction: np.ndarray = None  # (n, 4) fractions of nodes interpolated, discarded, recursed, shadow-rayed
 
 
 @dataclass
@@ -98,16 +117,8 @@ class Renderer:
             self.shadow_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow, threads, self.pool)
         lx = scene.lights
         core = _core()
-        self.lights = core.Lights(lx.kind, lx.position, lx.normal, lx.intensity, lx.spot_cos_half,
-                                  lx.spot_smooth_inv, lx.cast_shadow)
-        # The light trees are built once per render and shared by every tile.
-        self.tree = None
-        if settings.integrator == "LIGHTCUTS" and len(lx):
-            self.tree = core.LightTree(self.lights, seed=settings.seed)
-            self.stats.tree_seconds = self.tree.build_seconds
-            self.stats.tree_nodes = self.tree.node_count
-            self.stats.tree_bytes_per_light = self.tree.bytes_per_light
         # Scene scale sets the ray offsets, the 1/d^2 clamp and the length of rays to infinity.
+        # (VPLs lie on the geometry, so they do not change it.)
         pts = [mesh.vertices] if len(mesh.vertices) else []
         finite = lx.position[lx.kind != 2]
         if len(finite):
@@ -122,6 +133,31 @@ class Renderer:
         self.ray_epsilon = 1e-6 * self.diagonal
         self.min_distance = 1e-5 * self.diagonal
         self.far = 4.0 * (self.diagonal + self.magnitude)
+        # Indirect light: VPLs traced from every emitter with the shadow scene (it needs the
+        # Embree scene and the scale, and must exist before the trees). Nothing at all
+        # happens without a bounce to simulate.
+        self.vpls = None
+        all_lights, group = lx, None
+        if settings.indirect_bounces > 0 and len(lx) and mesh.triangle_count:
+            self.vpls = indirect.generate_vpls(self.shadow_tracer, mesh, lx, settings.vpl_count,
+                                               settings.indirect_bounces, settings.seed, self.far, self.diagonal)
+            st = self.stats
+            st.vpls, st.vpl_paths = len(self.vpls.lights), self.vpls.paths
+            st.vpl_rays, st.vpl_seconds = self.vpls.rays, self.vpls.seconds
+            if len(self.vpls.lights):
+                all_lights = lights_mod.concatenate([lx, self.vpls.lights])
+                group = np.concatenate([np.zeros(len(lx), np.uint8), np.ones(len(self.vpls.lights), np.uint8)])
+        self.light_count = len(all_lights)
+        kw = {} if group is None else {"group": group}
+        self.lights = core.Lights(all_lights.kind, all_lights.position, all_lights.normal, all_lights.intensity,
+                                  all_lights.spot_cos_half, all_lights.spot_smooth_inv, all_lights.cast_shadow, **kw)
+        # The light trees (one per kind and group) are built once per render and shared by every tile.
+        self.tree = None
+        if settings.integrator in ("LIGHTCUTS", "RECONSTRUCTION") and self.light_count:
+            self.tree = core.LightTree(self.lights, seed=settings.seed)
+            self.stats.tree_seconds = self.tree.build_seconds
+            self.stats.tree_nodes = self.tree.node_count
+            self.stats.tree_bytes_per_light = self.tree.bytes_per_light
         self.stats.build_seconds = time.perf_counter() - t0
 
     def close(self):
@@ -203,7 +239,8 @@ class Renderer:
     def _integrator(self, pos, ns, ng, albedo, material=None):
         core = _core()
         s = self.settings
-        common = dict(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far)
+        common = dict(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far,
+                      vpl_clamp_distance=float(s.vpl_clamp_distance))
         if material is not None:
             common.update(view=material[0], material_kind=material[1], material_params=material[2])
         if s.integrator == "LIGHTCUTS":
@@ -262,11 +299,12 @@ class Renderer:
                 for fut, _ in inflight.values():
                     fut.result()  # let Embree finish the batches in flight before unwinding
                 raise Cancelled()
-        parts = [g.result() + (g.environment(),) for g in integs]
-        return tuple(np.concatenate([p[j] for p in parts]) for j in range(5))
+        parts = [g.result() + (g.environment(), g.indirect()) for g in integs]
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
 
     # -- one region -----------------------------------------------------------------------
-    def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, wanted=None):
+    def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, wanted=None,
+               width=None):
         """Shade every eye ray of `cam` and reduce the samples to `npixels` pixels.
 
         `wanted`: pass names to compute (None = all); the others are not computed.
@@ -276,13 +314,21 @@ class Renderer:
         n_samples = len(hit)
         radiance = np.zeros((n_samples, 3), np.float32)
         environment = np.zeros((n_samples, 3), np.float32)
+        indirect_s = np.zeros((n_samples, 3), np.float32)
         rays = np.zeros(n_samples, np.float64)
         lights = np.zeros(n_samples, np.float64)
         cut = np.zeros(n_samples, np.float64)
-        if len(pos) and len(self.scene.lights):
-            rad, sr, ln, cs, env = self._run_wavefront(pos, ns, ng, albedo, material, should_stop, on_progress)
+        recon = None
+        if len(pos) and self.light_count and self.settings.integrator == "RECONSTRUCTION":
+            rad, sr, ln, cs, env, ind, recon = self._reconstruction(cam, npixels, spp, width, hit, t,
+                                                                    (pos, ns, ng, albedo), material,
+                                                                    should_stop, on_progress)
+        elif len(pos) and self.light_count:
+            rad, sr, ln, cs, env, ind = self._run_wavefront(pos, ns, ng, albedo, material, should_stop, on_progress)
+        if len(pos) and self.light_count:
             radiance[hit] = rad
             environment[hit] = env
+            indirect_s[hit] = ind
             rays[hit], lights[hit], cut[hit] = sr, ln, cs
         radiance[hit] += emitted
         world = self.scene.world
@@ -291,7 +337,7 @@ class Renderer:
             bg = world.radiance(cam.directions[~hit])
             radiance[~hit] += bg
             environment[~hit] += bg
-        for a in (radiance, environment):
+        for a in (radiance, environment, indirect_s):
             if not np.isfinite(a).all():
                 # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
                 np.nan_to_num(a, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
@@ -299,7 +345,8 @@ class Renderer:
         rs = lambda a: a.reshape((npixels, spp) + a.shape[1:])  # noqa: E731
         alpha = rs(hit.astype(np.float32)).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
         combined = np.empty((npixels, 4), np.float32)
-        combined[:, :3] = rs(radiance).mean(1)
+        fw = filter_weights(self.settings.pixel_filter, self.settings.filter_width, spp, self.settings.seed)
+        combined[:, :3] = rs(radiance).mean(1) if fw is None else np.einsum('s,psc->pc', fw, rs(radiance))
         combined[:, 3] = alpha
         out = TilePasses(combined=combined)
         if want("Depth"):
@@ -314,11 +361,64 @@ class Renderer:
             dcol_s = np.zeros((n_samples, 3), np.float32)
             dcol_s[hit] = albedo
             out.diffuse_color = rs(dcol_s).mean(1)
-        if want("LC Environment") or want("LC Direct"):
+        if want("LC Environment") or want("LC Direct") or want("LC Indirect"):
             env_px = rs(environment).mean(1)
+            ind_px = rs(indirect_s).mean(1)
             out.environment = env_px
-            out.direct = np.maximum(combined[:, :3] - env_px, 0.0)
+            out.indirect = ind_px
+            out.direct = np.maximum(combined[:, :3] - env_px - ind_px, 0.0)
         out.shadow_rays = rs(rays).sum(1).astype(np.float32)
         out.lights = rs(lights).sum(1).astype(np.float32)
         out.cut_size = rs(cut).mean(1).astype(np.float32)
+        if recon is not None:
+            corner_rays, dec = recon
+            out.shadow_rays += corner_rays.astype(np.float32)
+            d = np.zeros((n_samples, 4))
+            d[hit] = dec[:, :4]
+            tot = rs(d).sum(1)
+            out.reconstruction = (tot / np.maximum(tot.sum(1, keepdims=True), 1)).astype(np.float32)
         return out
+
+    # -- reconstruction cuts (integrator 'RECONSTRUCTION') ---------------------------------
+    def _reconstruction(self, cam, npixels, spp, width, hit, t, pts, material, should_stop, on_progress):
+        """Reconstruction-cut shading (`reconstruction.shade`); counts its decisions in stats."""
+        from . import reconstruction as recon_mod
+        if width is None:
+            width = int(round(np.sqrt(npixels)))
+            if width * width != npixels:
+                raise ValueError("render(width=...) is needed for the RECONSTRUCTION integrator")
+        rs = self.settings.reconstruction or recon_mod.ReconstructionSettings()
+        (rad, sr, ln, cs, env), corner_rays, dec, info = recon_mod.shade(
+            self, cam, width, spp, hit, t, pts, material, rs, should_stop, on_progress, Cancelled)
+        st = self.stats
+        for k, name in enumerate(("recon_interpolated", "recon_discarded", "recon_recursed", "recon_shadow_rayed",
+                                  "recon_own_lightcut")):
+            setattr(st, name, getattr(st, name, 0) + int(dec[:, k].sum()))
+        for k, v in info.items():
+            setattr(st, "recon_" + k, getattr(st, "recon_" + k, 0) + v)
+        st.recon_corner_rays = getattr(st, "recon_corner_rays", 0) + int(corner_rays.sum())
+        return rad, sr, ln, cs, env, np.zeros_like(env), (corner_rays, dec)
+
+
+def filter_weights(kind, width, spp, seed):
+    """Per-sample weights of a pixel's `spp` samples, or None for the box filter (plain mean).
+
+    'BLACKMAN_HARRIS': Blender's window (radius width/2, separable in x and y) evaluated at
+    each sample's offset from the pixel centre, over the pixel's own samples only (no splat
+    into neighbours: a width of 1.5 pixels is then a smooth taper inside the pixel rather
+    than Cycles' overlap, stated in the README)."""
+    if kind != 'BLACKMAN_HARRIS' or spp <= 1:
+        return None
+    from .export.camera import stratified_offsets
+    offs = stratified_offsets(spp, seed) - 0.5
+    r = max(float(width), 1e-3) / 2.0
+
+    def bh(x):
+        u = np.clip(0.5 + 0.5 * x / r, 0.0, 1.0)  # 0..1 across the window
+        a = 2.0 * np.pi * u
+        return np.maximum(0.35875 - 0.48829 * np.cos(a) + 0.14128 * np.cos(2 * a) - 0.01168 * np.cos(3 * a), 0.0)
+
+    w = bh(offs[:, 0]) * bh(offs[:, 1])
+    if w.sum() <= 0:
+        return None
+    return (w / w.sum()).astype(np.float32)

@@ -10,6 +10,11 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         items=[
             ('LIGHTCUTS', "Lightcuts",
              "Light trees and per-pixel cuts under a perceptual error bound (Walter et al. 2005)"),
+            ('RECONSTRUCTION', "Lightcuts + Reconstruction Cuts",
+             "Lightcuts at the corners of image blocks (4x4 pixels at most), then every anti-aliasing sample "
+             "interpolates the corners' impostor lights where they agree and traces shadow rays only where they "
+             "differ (Walter et al. 2005, section 5): many samples per pixel for little more than one lightcut "
+             "per block"),
             ('REFERENCE', "Reference", "Every point light at every shading point, with a shadow ray each (exact, slow)"),
         ],
         default='LIGHTCUTS',
@@ -51,6 +56,68 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         description="Width of the equirectangular map Cycles evaluates a non-constant world into",
         default=1024, min=64, max=8192,
     )
+    use_cycles_bounces: BoolProperty(
+        name="Use Cycles Light Paths",
+        description="Take the indirect bounce count from Cycles' Light Paths settings "
+                    "(min of Max Bounces and Diffuse); off: use Indirect Bounces",
+        default=False,
+    )
+    indirect_bounces: IntProperty(
+        name="Indirect Bounces",
+        description="Diffuse bounces of indirect light (instant radiosity: virtual point lights); "
+                    "0 = direct light only, nothing traced",
+        default=0, min=0, max=64, soft_max=8,
+    )
+    vpl_count: IntProperty(
+        name="VPLs", description="Virtual point lights to deposit for indirect light (photon paths = VPLs / bounces)",
+        default=10000, min=1, max=1 << 24, soft_max=1000000,
+    )
+    vpl_clamp_distance: FloatProperty(
+        name="VPL Clamp Distance",
+        description="The 1/d^2 of a VPL is clamped at this distance (removes spikes near VPLs and in corners, "
+                    "at the cost of some short-range indirect light; smaller with more VPLs)",
+        default=0.1, min=0.0, soft_max=1.0, precision=3, subtype='DISTANCE', unit='LENGTH',
+    )
+    pixel_filter: EnumProperty(
+        name="Pixel Filter", description="How the samples of a pixel are weighted",
+        items=[('BOX', "Box", "Every sample of the pixel counts the same"),
+               ('BLACKMAN_HARRIS', "Blackman-Harris",
+                "Blender's default window of Filter Width pixels, evaluated at each sample's offset from the "
+                "pixel centre (over the pixel's own samples)")],
+        default='BOX',
+    )
+    filter_width: FloatProperty(
+        name="Filter Width", description="Width of the Blackman-Harris window in pixels (Blender's default 1.5)",
+        default=1.5, min=0.01, soft_max=10.0, subtype='PIXEL',
+    )
+    recon_similarity: FloatProperty(
+        name="Similarity",
+        description="Reconstruction cuts interpolate a cluster when its impostor intensities at the block corners "
+                    "differ by less than this fraction (otherwise recurse or shoot a shadow ray)",
+        default=0.25, min=0.0, soft_max=2.0, subtype='FACTOR',
+    )
+    recon_glossy_coherence: FloatProperty(
+        name="Glossy Coherence",
+        description="Glossy samples interpolate only clusters whose lights lie in a narrow cone (length of the "
+                    "mean direction at least this); 1 = never interpolate on glossy surfaces",
+        default=0.98, min=0.0, max=1.0, subtype='FACTOR',
+    )
+    recon_normal_angle: FloatProperty(
+        name="Normal Angle", description="Blocks are subdivided where normals differ by more than this (degrees)",
+        default=30.0, min=0.0, max=180.0,
+    )
+    recon_depth_ratio: FloatProperty(
+        name="Depth Ratio",
+        description="Blocks are subdivided where a point lies off another's tangent plane by more than this "
+                    "fraction of its distance (silhouettes, steps between parallel surfaces)",
+        default=0.02, min=0.0, soft_max=1.0, subtype='FACTOR',
+    )
+    recon_shadow_difference: FloatProperty(
+        name="Shadow Difference",
+        description="Blocks are subdivided where the corners' visible fractions (shadowed over unshadowed "
+                    "lightcut estimate) differ by more than this",
+        default=0.1, min=0.0, max=1.0, subtype='FACTOR',
+    )
     seed: IntProperty(name="Seed", description="Seed for light sampling and stratification", default=0, min=0)
     tile_size: IntProperty(
         name="Tile Size", description="Pixels per tile side; each finished tile appears in the image",
@@ -64,10 +131,18 @@ class LightcutsViewLayerSettings(bpy.types.PropertyGroup):
                                   default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_environment: BoolProperty(name="Environment", description="LC Environment: light from the world, sky and sun",
                                        default=True, update=lambda self, ctx: _passes_changed(ctx))
+    use_pass_indirect: BoolProperty(name="Indirect", description="LC Indirect: light from virtual point lights "
+                                    "(instant radiosity), every bounce",
+                                    default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_shadow_rays: BoolProperty(name="Shadow Rays", description="LC Shadow Rays: shadow rays traced per pixel",
                                        default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_lights: BoolProperty(name="Lights", description="LC Lights: point lights evaluated per pixel",
                                   default=True, update=lambda self, ctx: _passes_changed(ctx))
+    use_pass_reconstruction: BoolProperty(
+        name="Reconstruction",
+        description="LC Reconstruction: fractions of light-tree nodes the reconstruction cuts interpolated (R), "
+                    "discarded (G), recursed into (B) and traced a shadow ray to (A), per pixel",
+        default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_cut_size: BoolProperty(name="Cut Size", description="LC Cut Size: nodes in the lightcut per pixel",
                                     default=True, update=lambda self, ctx: _passes_changed(ctx))
 

@@ -38,16 +38,35 @@ class RENDER_PT_lightcuts(LightcutsPanel, bpy.types.Panel):
         s = context.scene.lightcuts
         layout.prop(s, "integrator")
         col = layout.column()
-        col.active = s.integrator == 'LIGHTCUTS'
+        col.active = s.integrator in {'LIGHTCUTS', 'RECONSTRUCTION'}
         col.prop(s, "error_ratio")
         col.prop(s, "max_cut_size")
         layout.prop(s, "samples")
+        col = layout.column(heading="Pixel Filter")
+        col.prop(s, "pixel_filter", text="")
+        sub = col.column()
+        sub.active = s.pixel_filter == 'BLACKMAN_HARRIS'
+        sub.prop(s, "filter_width")
+        if s.integrator == 'RECONSTRUCTION':
+            col = layout.column(heading="Reconstruction")
+            col.prop(s, "recon_similarity")
+            col.prop(s, "recon_glossy_coherence")
+            col.prop(s, "recon_normal_angle")
+            col.prop(s, "recon_depth_ratio")
+            col.prop(s, "recon_shadow_difference")
         col = layout.column(heading="Lights to Points")
         col.prop(s, "area_light_samples")
         col.prop(s, "soft_light_samples")
         col.prop(s, "emission_samples")
         col.prop(s, "environment_lights")
         col.prop(s, "environment_resolution")
+        col = layout.column(heading="Indirect")
+        col.prop(s, "use_cycles_bounces")
+        sub = col.column()
+        sub.active = not s.use_cycles_bounces
+        sub.prop(s, "indirect_bounces")
+        col.prop(s, "vpl_count")
+        col.prop(s, "vpl_clamp_distance")
         layout.prop(s, "seed")
         col = layout.column(heading="Performance")
         col.prop(s, "tile_size")
@@ -71,9 +90,11 @@ class VIEWLAYER_PT_lightcuts_passes(LightcutsPanel, bpy.types.Panel):
         col = layout.column(heading="Lightcuts")
         col.prop(vl.lightcuts, "use_pass_direct")
         col.prop(vl.lightcuts, "use_pass_environment")
+        col.prop(vl.lightcuts, "use_pass_indirect")
         col.prop(vl.lightcuts, "use_pass_shadow_rays")
         col.prop(vl.lightcuts, "use_pass_lights")
         col.prop(vl.lightcuts, "use_pass_cut_size")
+        col.prop(vl.lightcuts, "use_pass_reconstruction")
 
 
 class DATA_PT_lightcuts_light(LightcutsPanel, bpy.types.Panel):

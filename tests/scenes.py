@@ -111,8 +111,9 @@ def render_lightcuts(scene, integrator='REFERENCE', **settings):
     return render_to_exr(scene)
 
 
-def render_cycles(scene, samples=256, seed=0):
-    """Direct light only, point-sampled pixel centres, no denoising (NOTES.md)."""
+def render_cycles(scene, samples=256, seed=0, bounces=0):
+    """Direct light only (or `bounces` diffuse bounces: max_bounces = diffuse_bounces =
+    bounces, the other kinds 0), point-sampled pixel centres, no denoising (NOTES.md)."""
     scene.render.engine = 'CYCLES'
     c = scene.cycles
     c.device = 'CPU'
@@ -124,6 +125,11 @@ def render_cycles(scene, samples=256, seed=0):
     for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
                  "volume_bounces", "transparent_max_bounces"):
         setattr(c, attr, 0)
+    if bounces:
+        c.max_bounces = c.diffuse_bounces = bounces
+        # No clamping, no caustic filter: the reference must be unbiased.
+        c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+        c.blur_glossy = 0.0
     c.use_light_tree = True
     return render_to_exr(scene)
 

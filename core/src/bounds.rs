@@ -326,9 +326,18 @@ fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
     if cone.is_full() {
         return 1.0 + REL_SLACK;
     }
-    let c = cos_bound_box_d(D3::from(cone.axis).normalized(), vmin, vmax);
+    let axis = D3::from(cone.axis).normalized();
+    let mut c = cos_bound_box_d(axis, vmin, vmax);
     if c >= 1.0 {
         return 1.0 + REL_SLACK;
+    }
+    if c == 0.0 {
+        // Every v is at 90 degrees or more from the axis: how much more matters once the
+        // cone's half-angle is subtracted. Without this, a cluster entirely behind its
+        // emitters' planes (coplanar VPLs, a wall's VPLs seen from that wall) would bound
+        // at sin(half_angle) > 0 (f32 cones of equal normals keep ~3.5e-4 rad), and the
+        // cut would waste its max cut size refining clusters that contribute nothing.
+        c = cos_bound_box_behind(axis, vmin, vmax);
     }
     // theta_min: smallest angle between the axis and any v (c is an upper bound, so
     // acos(c) is a lower bound); the closest emitter normal is half_angle nearer.
@@ -340,6 +349,34 @@ fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
     } else {
         t.cos() * (1.0 + REL_SLACK)
     }
+}
+
+/// Upper bound (<= 0) of `cos(axis, v)` over a box of vectors that lies entirely in the
+/// half-space `axis.v <= 0`: `z_max / sqrt(x_abs_max^2 + y_abs_max^2 + z_max^2)` in the
+/// axis frame (z/|v| with z <= z_max < 0 is largest for the longest |v|). Returns 0 when
+/// the box reaches the plane (z_max >= 0 after widening), so it is never tighter than exact.
+fn cos_bound_box_behind(n: D3, vmin: D3, vmax: D3) -> f64 {
+    let (t, b) = frame(n);
+    let c = vmin.add(vmax).scale(0.5);
+    let h = vmax.sub(vmin).scale(0.5);
+    let (ca, ha) = (c.abs(), h.abs());
+    let iv = |u: D3| {
+        let ua = u.abs();
+        let mid = u.dot(c);
+        let rad = ua.dot(ha);
+        let e = BOX_SLACK * (ua.dot(ca) + rad) + 1e-300;
+        (mid - rad - e, mid + rad + e)
+    };
+    let (x, y, z) = (iv(t), iv(b), iv(n));
+    let z_max = z.1;
+    if z_max >= 0.0 {
+        return 0.0;
+    }
+    let mx = |(lo, hi): (f64, f64)| lo.abs().max(hi.abs());
+    let (xm, ym) = (mx(x), mx(y));
+    let cos = z_max / (xm * xm + ym * ym + z_max * z_max).sqrt();
+    // Towards 0 (looser) for rounding; never below -1.
+    (cos * (1.0 - REL_SLACK)).max(-1.0).min(0.0)
 }
 
 /// Whether some direction of the cone can fall within the box of vectors: the spot

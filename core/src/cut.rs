@@ -21,10 +21,10 @@ use rayon::prelude::*;
 use crate::bounds::{cluster_bound, cluster_bound_bsdf};
 use crate::brdf::Bsdf;
 use crate::light_tree::{LightTree, Node};
-use crate::lights::{LightKind, LightSet};
+use crate::lights::LightSet;
 use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
 use crate::vec3::Rgb;
-use crate::wavefront::{Estimate, Integrator, RayBatch};
+use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
 
 /// Shading points whose cuts are being refined at once: bounds the memory of the
 /// per-point heaps (a cut of 1000 nodes is 12 kB) while keeping waves large enough
@@ -112,6 +112,8 @@ struct PointState {
     done: [f64; 3],
     /// The directional-light (environment) part of `done`.
     done_env: [f64; 3],
+    /// The indirect (VPL) part of `done`.
+    done_ind: [f64; 3],
     /// Scalar (sum of channels) of the current cut's estimate.
     total: f64,
     cut_size: u32,
@@ -121,12 +123,15 @@ struct PointState {
     pending: Vec<Pending>,
     result: Rgb,
     result_env: Rgb,
+    result_ind: Rgb,
 }
 
 struct Ctx<'a> {
     lights: &'a LightSet,
     tree: &'a LightTree,
     params: &'a ShadingParams,
+    /// `params.for_group(GROUP_INDIRECT)`: the VPL clamp, for estimates and bounds alike.
+    vpl_params: ShadingParams,
     /// Per-point materials; `None` or a diffuse entry: the diffuse path.
     bsdfs: Option<&'a [Bsdf]>,
     ratio: f64,
@@ -151,6 +156,23 @@ fn glossy_of<'a>(ctx: &Ctx<'a>, i: u32) -> Option<&'a Bsdf> {
     ctx.bsdfs.map(|v| &v[i as usize]).filter(|b| !b.is_diffuse())
 }
 
+impl<'a> Ctx<'a> {
+    /// Parameters for the cluster whose representative is `light` (a cluster never mixes
+    /// groups, so its representative's group is the cluster's).
+    #[inline]
+    fn params_of(&self, light: u32) -> &ShadingParams {
+        if self.tree.group(light) == crate::shading::GROUP_INDIRECT {
+            &self.vpl_params
+        } else {
+            self.params
+        }
+    }
+    #[inline]
+    fn component(&self, light: u32) -> Component {
+        Component::of(self.lights.lights[light as usize].kind, self.tree.group(light))
+    }
+}
+
 #[inline]
 fn scalar(c: Rgb) -> f64 {
     c[0] as f64 + c[1] as f64 + c[2] as f64
@@ -164,6 +186,7 @@ impl PointState {
             heap: BinaryHeap::new(),
             done: [0.0; 3],
             done_env: [0.0; 3],
+            done_ind: [0.0; 3],
             total: 0.0,
             cut_size: 0,
             rays: 0,
@@ -171,6 +194,7 @@ impl PointState {
             pending: Vec::new(),
             result: [0.0; 3],
             result_env: [0.0; 3],
+            result_ind: [0.0; 3],
         }
     }
 
@@ -193,7 +217,7 @@ impl PointState {
                     0.0
                 } else {
                     let kind = ctx.lights.lights[n.rep as usize].kind;
-                    (cluster_bound(kind, &n.bbox, &n.cone, sp, ctx.params) * weight).min(f32::MAX as f64) as f32
+                    (cluster_bound(kind, &n.bbox, &n.cone, sp, ctx.params_of(n.rep)) * weight).min(f32::MAX as f64) as f32
                 }
             }
             Some(b) => {
@@ -202,7 +226,7 @@ impl PointState {
                 } else {
                     // Scalar error criterion: sum over channels of M_ub,c G_ub I_c.
                     let kind = ctx.lights.lights[n.rep as usize].kind;
-                    let m = cluster_bound_bsdf(kind, &n.bbox, &n.cone, sp, b, ctx.params);
+                    let m = cluster_bound_bsdf(kind, &n.bbox, &n.cone, sp, b, ctx.params_of(n.rep));
                     let s = m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64;
                     if s.is_finite() {
                         s.min(f32::MAX as f64) as f32
@@ -215,11 +239,13 @@ impl PointState {
         if bound > 0.0 {
             self.heap.push(Entry::new(bound, node, mgv));
         } else {
-            let env = ctx.lights.lights[n.rep as usize].kind == LightKind::Directional;
+            let comp = ctx.component(n.rep);
             for c in 0..3 {
                 self.done[c] += est[c] as f64;
-                if env {
-                    self.done_env[c] += est[c] as f64;
+                match comp {
+                    Component::Environment => self.done_env[c] += est[c] as f64,
+                    Component::Indirect => self.done_ind[c] += est[c] as f64,
+                    Component::Direct => {}
                 }
             }
         }
@@ -231,7 +257,8 @@ impl PointState {
         self.evals += 1;
         let n = &ctx.tree.nodes[node as usize];
         let light = &ctx.lights.lights[n.rep as usize];
-        let (w, dist, g) = geometry(light, sp.position, ctx.params);
+        let prm = ctx.params_of(n.rep);
+        let (w, dist, g) = geometry(light, sp.position, prm);
         let s = match b {
             None => {
                 let cos = sp.normal.dot(w);
@@ -258,7 +285,7 @@ impl PointState {
             self.insert(ctx, sp, b, node, s);
             return false;
         }
-        self.pending.push(Pending { node, s, ray: shadow_ray(sp, w, dist, ctx.params), vis: false });
+        self.pending.push(Pending { node, s, ray: shadow_ray(sp, w, dist, prm), vis: false });
         true
     }
 
@@ -311,20 +338,23 @@ impl PointState {
 
     fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
         let b = glossy_of(ctx, self.index);
-        let (mut acc, mut env) = (self.done, self.done_env);
+        let (mut acc, mut env, mut ind) = (self.done, self.done_env, self.done_ind);
         for e in self.heap.iter() {
             let n = &ctx.tree.nodes[e.node() as usize];
             let est = estimate_of(sp, b, n, e.mgv);
-            let is_env = ctx.lights.lights[n.rep as usize].kind == LightKind::Directional;
+            let comp = ctx.component(n.rep);
             for c in 0..3 {
                 acc[c] += est[c] as f64;
-                if is_env {
-                    env[c] += est[c] as f64;
+                match comp {
+                    Component::Environment => env[c] += est[c] as f64,
+                    Component::Indirect => ind[c] += est[c] as f64,
+                    Component::Direct => {}
                 }
             }
         }
         self.result = [acc[0] as f32, acc[1] as f32, acc[2] as f32];
         self.result_env = [env[0] as f32, env[1] as f32, env[2] as f32];
+        self.result_ind = [ind[0] as f32, ind[1] as f32, ind[2] as f32];
         self.heap = BinaryHeap::new();
         self.stage = Stage::Finished;
     }
@@ -431,6 +461,7 @@ impl LightcutIntegrator {
                 let i = s.index as usize;
                 est.radiance[i] = s.result;
                 est.environment[i] = s.result_env;
+                est.indirect[i] = s.result_ind;
                 est.shadow_rays[i] = s.rays;
                 est.lights_evaluated[i] = s.evals;
                 est.cut_size[i] = s.cut_size;
@@ -466,6 +497,7 @@ impl Integrator for LightcutIntegrator {
                 lights: &self.lights,
                 tree: &self.tree,
                 params: &self.params,
+                vpl_params: self.params.for_group(crate::shading::GROUP_INDIRECT),
                 bsdfs: self.bsdfs.as_deref(),
                 ratio: self.error_ratio as f64,
                 max_cut: self.max_cut_size,

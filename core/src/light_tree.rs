@@ -1,5 +1,6 @@
-//! The light tree (Walter et al. 2005, section 4.2): one binary tree per light kind,
-//! built bottom-up with the cluster metric `I_C * (a_C^2 + c^2 (1 - cos b_C)^2)`.
+//! The light tree (Walter et al. 2005, section 4.2): one binary tree per light kind and
+//! light group (direct; indirect = VPLs), so that a cluster never mixes kinds or groups
+//! (the `LC Indirect` pass stays exact and VPLs get their own clamp in the bound), built bottom-up with the cluster metric `I_C * (a_C^2 + c^2 (1 - cos b_C)^2)`.
 //!
 //! Greedy pairing of the globally closest clusters is O(n^2) or worse; here the tree
 //! is built with PLOC (Meister and Bittner 2018, "Parallel Locally-Ordered
@@ -13,6 +14,7 @@ use rayon::prelude::*;
 
 use crate::bounds::{Aabb, Cone};
 use crate::lights::{LightKind, LightSet, PointLight};
+use crate::shading::{GROUP_DIRECT, GROUP_INDIRECT};
 use crate::vec3::{rgb_add, rgb_sum, Rgb};
 
 /// Child index of a leaf.
@@ -68,8 +70,11 @@ fn uniform(seed: u64, id: u32) -> f64 {
 pub struct LightTree {
     /// All nodes of all kinds; leaves of a kind come first, in Morton order.
     pub nodes: Vec<Node>,
-    /// Root node per kind present, in kind order (omni, oriented, directional).
+    /// Root node per (group, kind) present: direct omni, oriented, directional, then
+    /// the indirect group in the same kind order.
     pub roots: Vec<u32>,
+    /// Group per light (`shading::GROUP_*`), indexed like the `LightSet`; empty = all direct.
+    pub groups: Vec<u8>,
 }
 
 /// Per-kind constants of the cluster metric.
@@ -142,27 +147,49 @@ fn metric_half(n: &Node, use_cone: bool) -> f32 {
 impl LightTree {
     /// Near-linear parallel build (PLOC); deterministic for a given seed.
     pub fn build(lights: &LightSet, seed: u64) -> LightTree {
-        Self::build_with(lights, seed, false)
+        Self::build_with(lights, &[], seed, false)
+    }
+
+    /// As `build`, with a group per light (`shading::GROUP_DIRECT` / `GROUP_INDIRECT`;
+    /// empty = all direct): one tree per (group, kind) present. Panics if a non-empty
+    /// `groups` has another length than `lights`.
+    pub fn build_grouped(lights: &LightSet, groups: &[u8], seed: u64) -> LightTree {
+        Self::build_with(lights, groups, seed, false)
     }
 
     /// Exact greedy agglomerative build (always merge the globally best pair):
     /// O(n^2) and serial, for measuring the quality of `build` on small sets.
     pub fn build_exact_greedy(lights: &LightSet, seed: u64) -> LightTree {
-        Self::build_with(lights, seed, true)
+        Self::build_with(lights, &[], seed, true)
     }
 
-    fn build_with(lights: &LightSet, seed: u64, exact: bool) -> LightTree {
+    fn build_with(lights: &LightSet, groups: &[u8], seed: u64, exact: bool) -> LightTree {
         let n = lights.len();
-        let mut tree = LightTree { nodes: Vec::with_capacity((2 * n).saturating_sub(1)), roots: Vec::new() };
-        for kind in [LightKind::Omni, LightKind::Oriented, LightKind::Directional] {
-            let ids: Vec<u32> = (0..n as u32).into_par_iter().filter(|&i| lights.lights[i as usize].kind == kind).collect();
-            if ids.is_empty() {
-                continue;
+        assert!(groups.is_empty() || groups.len() == n, "one group per light");
+        let groups: Vec<u8> = if groups.iter().any(|&g| g != GROUP_DIRECT) { groups.to_vec() } else { Vec::new() };
+        let mut tree = LightTree { nodes: Vec::with_capacity((2 * n).saturating_sub(1)), roots: Vec::new(), groups };
+        let group_list: &[u8] = if tree.groups.is_empty() { &[GROUP_DIRECT] } else { &[GROUP_DIRECT, GROUP_INDIRECT] };
+        for &group in group_list {
+            for kind in [LightKind::Omni, LightKind::Oriented, LightKind::Directional] {
+                let g = &tree.groups;
+                let ids: Vec<u32> = (0..n as u32)
+                    .into_par_iter()
+                    .filter(|&i| lights.lights[i as usize].kind == kind && g.get(i as usize).copied().unwrap_or(GROUP_DIRECT) == group)
+                    .collect();
+                if ids.is_empty() {
+                    continue;
+                }
+                let root = tree.build_kind(&lights.lights, ids, kind, seed, exact);
+                tree.roots.push(root);
             }
-            let root = tree.build_kind(&lights.lights, ids, kind, seed, exact);
-            tree.roots.push(root);
         }
         tree
+    }
+
+    /// Group of light `light` (index into the `LightSet`).
+    #[inline]
+    pub fn group(&self, light: u32) -> u8 {
+        self.groups.get(light as usize).copied().unwrap_or(GROUP_DIRECT)
     }
 
     fn build_kind(&mut self, lights: &[PointLight], ids: Vec<u32>, kind: LightKind, seed: u64, exact: bool) -> u32 {
@@ -338,7 +365,7 @@ impl LightTree {
 
     /// Heap bytes of the finished tree.
     pub fn memory_bytes(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>() + self.roots.capacity() * 4 + std::mem::size_of::<Self>()
+        self.nodes.capacity() * std::mem::size_of::<Node>() + self.roots.capacity() * 4 + self.groups.capacity() + std::mem::size_of::<Self>()
     }
 
     /// Tree plus lights, per light.

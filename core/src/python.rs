@@ -43,6 +43,8 @@ fn rows(a: &PyReadonlyArray2<f32>) -> PyResult<Vec<Vec3>> {
 #[pyclass(module = "lightcuts_core", frozen)]
 pub struct Lights {
     pub(crate) inner: Arc<LightSet>,
+    /// Group per light (0 direct, 1 indirect = VPLs); empty = all direct.
+    pub(crate) groups: Arc<Vec<u8>>,
 }
 
 #[pymethods]
@@ -51,8 +53,11 @@ impl Lights {
     /// direction towards a directional light; normal: (n,3) emission normal or spot axis;
     /// intensity: (n,3) W/sr (irradiance W/m^2 for directional); spot_cos_half and
     /// spot_smooth_inv: Cycles' spot cone (-2 and 1 for no cone); cast_shadow: bool.
+    /// group (keyword, optional): (n,) uint8, 0 direct, 1 indirect (VPLs: own trees, the
+    /// `vpl_clamp_distance` of the integrators, the `indirect()` part of the result).
     #[new]
-    #[pyo3(signature = (kind, position, normal, intensity, spot_cos_half, spot_smooth_inv, cast_shadow))]
+    #[pyo3(signature = (kind, position, normal, intensity, spot_cos_half, spot_smooth_inv, cast_shadow, *, group=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         kind: PyReadonlyArray1<u8>,
         position: PyReadonlyArray2<f32>,
@@ -61,8 +66,20 @@ impl Lights {
         spot_cos_half: PyReadonlyArray1<f32>,
         spot_smooth_inv: PyReadonlyArray1<f32>,
         cast_shadow: PyReadonlyArray1<bool>,
+        group: Option<PyReadonlyArray1<u8>>,
     ) -> PyResult<Self> {
         let n = kind.len();
+        let groups = match group {
+            None => Vec::new(),
+            Some(g) => {
+                check_len("group", &g, n)?;
+                let g = g.as_slice()?.to_vec();
+                if let Some(i) = g.iter().position(|&v| v > crate::shading::GROUP_INDIRECT) {
+                    return Err(PyValueError::new_err(format!("light {i}: group must be 0 (direct) or 1 (indirect)")));
+                }
+                if g.iter().all(|&v| v == crate::shading::GROUP_DIRECT) { Vec::new() } else { g }
+            }
+        };
         check_rows("position", &position, n, 3)?;
         check_rows("normal", &normal, n, 3)?;
         check_rows("intensity", &intensity, n, 3)?;
@@ -115,11 +132,17 @@ impl Lights {
                 cast_shadow: cs[i],
             });
         }
-        Ok(Lights { inner: Arc::new(LightSet { lights }) })
+        Ok(Lights { inner: Arc::new(LightSet { lights }), groups: Arc::new(groups) })
     }
 
     fn __len__(&self) -> usize {
         self.inner.len()
+    }
+
+    /// Number of lights of the indirect group (VPLs).
+    #[getter]
+    fn indirect_count(&self) -> usize {
+        self.groups.iter().filter(|&&g| g == crate::shading::GROUP_INDIRECT).count()
     }
 
     /// Number of lights of a kind (0 omni, 1 oriented, 2 directional).
@@ -245,6 +268,15 @@ pub fn eval_brdf<'py>(
     Ok(PyArray1::from_vec(py, out).reshape([k, 3])?)
 }
 
+/// `params` plus the VPL distance clamp (`ShadingParams::vpl_min_distance`).
+pub(crate) fn params_with_clamp(min_distance: f32, ray_epsilon: f32, far: f32, vpl_clamp_distance: f32) -> PyResult<ShadingParams> {
+    if !(vpl_clamp_distance >= 0.0 && vpl_clamp_distance.is_finite()) {
+        return Err(PyValueError::new_err("vpl_clamp_distance must be finite and >= 0"));
+    }
+    let p = params(min_distance, ray_epsilon, far)?;
+    Ok(ShadingParams { vpl_min_distance: vpl_clamp_distance, ..p })
+}
+
 pub(crate) fn params(min_distance: f32, ray_epsilon: f32, far: f32) -> PyResult<ShadingParams> {
     if !(min_distance > 0.0 && min_distance.is_finite()) {
         return Err(PyValueError::new_err("min_distance must be positive and finite"));
@@ -252,7 +284,7 @@ pub(crate) fn params(min_distance: f32, ray_epsilon: f32, far: f32) -> PyResult<
     if !(ray_epsilon >= 0.0 && ray_epsilon.is_finite()) || !(far > 0.0) {
         return Err(PyValueError::new_err("ray_epsilon must be >= 0 and far > 0"));
     }
-    Ok(ShadingParams { min_distance, ray_epsilon, far })
+    Ok(ShadingParams { min_distance, ray_epsilon, far, vpl_min_distance: 0.0 })
 }
 
 /// A wavefront integrator: `next_rays` hands out shadow rays, `set_visibility` takes
@@ -278,7 +310,7 @@ impl Integrator {
     /// ward: kd rgb, ks rgb, alpha; unused columns are ignored. Roughness is clamped to
     /// [1e-3, 1]; NaN raises ValueError.
     #[staticmethod]
-    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
+    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn reference(
         lights: &Lights,
@@ -292,11 +324,12 @@ impl Integrator {
         view: Option<PyReadonlyArray2<f32>>,
         material_kind: Option<PyReadonlyArray1<u8>>,
         material_params: Option<PyReadonlyArray2<f32>>,
+        vpl_clamp_distance: f32,
     ) -> PyResult<Self> {
         let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-        let p = params(min_distance, ray_epsilon, far)?;
+        let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
         let mats = materials(&pts, view, material_kind, material_params)?;
-        let mut integ = ReferenceIntegrator::new(lights.inner.clone(), pts, p);
+        let mut integ = ReferenceIntegrator::new(lights.inner.clone(), pts, p).with_groups(lights.groups.clone());
         if let Some(m) = mats {
             integ = integ.with_materials(m);
         }
@@ -310,7 +343,7 @@ impl Integrator {
     /// in `reference` (estimates use the material, error bounds its conservative bound,
     /// the error criterion stays the sum of RGB).
     #[staticmethod]
-    #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
+    #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn lightcuts(
         py: Python<'_>,
@@ -327,6 +360,7 @@ impl Integrator {
         view: Option<PyReadonlyArray2<f32>>,
         material_kind: Option<PyReadonlyArray1<u8>>,
         material_params: Option<PyReadonlyArray2<f32>>,
+        vpl_clamp_distance: f32,
     ) -> PyResult<Self> {
         if !(error_ratio >= 0.0 && error_ratio.is_finite()) {
             return Err(PyValueError::new_err(format!("error_ratio must be finite and >= 0, got {error_ratio}")));
@@ -335,7 +369,7 @@ impl Integrator {
             return Err(PyValueError::new_err(format!("max_cut_size must be >= 1, got {max_cut_size}")));
         }
         let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-        let p = params(min_distance, ray_epsilon, far)?;
+        let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
         let mats = materials(&pts, view, material_kind, material_params)?;
         let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
         let (ls, tr) = (tree.lights.clone(), tree.tree.clone());
@@ -390,6 +424,14 @@ impl Integrator {
         Ok(PyArray1::from_vec(py, flat).reshape([e.len(), 3])?)
     }
 
+    /// The indirect (VPL, instant radiosity) part of the radiance, (n,3) float32; disjoint
+    /// from `environment()`.
+    fn indirect<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let e = &self.inner.estimate().indirect;
+        let flat: Vec<f32> = e.iter().flat_map(|c| c.iter().copied()).collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([e.len(), 3])?)
+    }
+
     /// `(radiance (n,3) float32, shadow_rays (n,) uint32, lights_evaluated (n,) uint32, cut_size (n,) uint32)`.
     fn result<'py>(
         &self,
@@ -428,9 +470,10 @@ impl LightTreePy {
     #[pyo3(signature = (lights, seed=0))]
     fn new(py: Python<'_>, lights: &Lights, seed: u64) -> Self {
         let ls = lights.inner.clone();
+        let groups = lights.groups.clone();
         let (tree, secs) = py.detach(|| {
             let t = std::time::Instant::now();
-            let tree = LightTree::build(&ls, seed);
+            let tree = LightTree::build_grouped(&ls, &groups, seed);
             (tree, t.elapsed().as_secs_f64())
         });
         LightTreePy { lights: ls, tree: Arc::new(tree), build_seconds: secs }
@@ -447,10 +490,16 @@ impl LightTreePy {
         self.tree.nodes.len()
     }
 
-    /// Number of trees built (kinds of light present).
+    /// Number of trees built (one per (group, kind) of light present).
     #[getter]
     fn tree_count(&self) -> usize {
         self.tree.roots.len()
+    }
+
+    /// Trees of the indirect group (VPLs): 0 or 1 (VPLs are oriented lights).
+    #[getter]
+    fn indirect_tree_count(&self) -> usize {
+        self.tree.roots.iter().filter(|&&r| self.tree.group(self.tree.nodes[r as usize].rep) == crate::shading::GROUP_INDIRECT).count()
     }
 }
 

@@ -5,11 +5,11 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::lights::{LightKind, LightSet};
+use crate::lights::LightSet;
 use crate::brdf::Bsdf;
-use crate::shading::{sample_light_bsdf, ShadingParams, ShadingPoint};
+use crate::shading::{sample_light_bsdf, ShadingParams, ShadingPoint, GROUP_DIRECT, GROUP_INDIRECT};
 use crate::vec3::{rgb_add, Rgb};
-use crate::wavefront::{Estimate, Integrator, RayBatch};
+use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
 
 pub struct ReferenceIntegrator {
     lights: Arc<LightSet>,
@@ -17,11 +17,14 @@ pub struct ReferenceIntegrator {
     /// Per-point materials (`None`: every point diffuse with its `albedo`).
     bsdfs: Option<Vec<Bsdf>>,
     params: ShadingParams,
+    /// Group per light (`shading::GROUP_*`); empty = all direct. VPLs (indirect) are
+    /// evaluated with `params.for_group(GROUP_INDIRECT)` (the clamp) and feed `indirect`.
+    groups: Arc<Vec<u8>>,
     /// Next (point, light) pair, as `point * n_lights + light`.
     cursor: u64,
     /// For each ray of the batch in flight: its shading point, unshadowed value and
-    /// whether the light is directional (environment).
-    pending: Vec<(u32, Rgb, bool)>,
+    /// the part of the estimate it feeds.
+    pending: Vec<(u32, Rgb, Component)>,
     estimate: Estimate,
 }
 
@@ -36,7 +39,15 @@ impl ReferenceIntegrator {
         let nl = lights.len() as u32;
         estimate.lights_evaluated.iter_mut().for_each(|v| *v = nl);
         estimate.cut_size.iter_mut().for_each(|v| *v = nl);
-        ReferenceIntegrator { lights, points, bsdfs: None, params, cursor: 0, pending: Vec::new(), estimate }
+        ReferenceIntegrator { lights, points, bsdfs: None, params, groups: Arc::new(Vec::new()), cursor: 0, pending: Vec::new(), estimate }
+    }
+
+    /// A group per light (as `LightTree::build_grouped`). Panics if the length differs
+    /// from the light count (an empty vector = all direct).
+    pub fn with_groups(mut self, groups: Arc<Vec<u8>>) -> Self {
+        assert!(groups.is_empty() || groups.len() == self.lights.len(), "one group per light");
+        self.groups = groups;
+        self
     }
 
     /// Per-point materials, one per shading point (prepared for the point's view
@@ -49,13 +60,15 @@ impl ReferenceIntegrator {
         self
     }
 
-    fn accumulate(&mut self, p: u32, v: Rgb, env: bool) {
+    fn accumulate(&mut self, p: u32, v: Rgb, comp: Component) {
         let r = &mut self.estimate.radiance[p as usize];
         *r = rgb_add(*r, v);
-        if env {
-            let e = &mut self.estimate.environment[p as usize];
-            *e = rgb_add(*e, v);
-        }
+        let part = match comp {
+            Component::Environment => &mut self.estimate.environment[p as usize],
+            Component::Indirect => &mut self.estimate.indirect[p as usize],
+            Component::Direct => return,
+        };
+        *part = rgb_add(*part, v);
     }
 
     fn total(&self) -> u64 {
@@ -65,9 +78,9 @@ impl ReferenceIntegrator {
 
 struct ChunkOut {
     rays: RayBatch,
-    pending: Vec<(u32, Rgb, bool)>,
+    pending: Vec<(u32, Rgb, Component)>,
     /// Contributions of lights that cast no shadow: added without a ray.
-    direct: Vec<(u32, Rgb, bool)>,
+    direct: Vec<(u32, Rgb, Component)>,
 }
 
 impl Integrator for ReferenceIntegrator {
@@ -86,6 +99,8 @@ impl Integrator for ReferenceIntegrator {
         let points = &self.points;
         let bsdfs = self.bsdfs.as_deref();
         let params = &self.params;
+        let vpl_params = self.params.for_group(GROUP_INDIRECT);
+        let groups = &self.groups;
         let outs: Vec<ChunkOut> = starts
             .par_iter()
             .map(|&s| {
@@ -97,13 +112,15 @@ impl Integrator for ReferenceIntegrator {
                 };
                 for k in s..e {
                     let (pi, li) = ((k / nl) as usize, (k % nl) as usize);
-                    if let Some(smp) = sample_light_bsdf(&lights[li], &points[pi], bsdfs.map(|b| &b[pi]), params) {
-                        let env = lights[li].kind == LightKind::Directional;
+                    let group = groups.get(li).copied().unwrap_or(GROUP_DIRECT);
+                    let prm = if group == GROUP_INDIRECT { &vpl_params } else { params };
+                    if let Some(smp) = sample_light_bsdf(&lights[li], &points[pi], bsdfs.map(|b| &b[pi]), prm) {
+                        let comp = Component::of(lights[li].kind, group);
                         if lights[li].cast_shadow {
                             out.rays.push(&smp.ray);
-                            out.pending.push((pi as u32, smp.value, env));
+                            out.pending.push((pi as u32, smp.value, comp));
                         } else {
-                            out.direct.push((pi as u32, smp.value, env));
+                            out.direct.push((pi as u32, smp.value, comp));
                         }
                     }
                 }
@@ -115,8 +132,8 @@ impl Integrator for ReferenceIntegrator {
         for mut o in outs {
             batch.append(&mut o.rays);
             self.pending.append(&mut o.pending);
-            for (p, v, env) in o.direct {
-                self.accumulate(p, v, env);
+            for (p, v, comp) in o.direct {
+                self.accumulate(p, v, comp);
             }
         }
         for &(p, _, _) in &self.pending {
@@ -134,9 +151,9 @@ impl Integrator for ReferenceIntegrator {
             ));
         }
         let pending = std::mem::take(&mut self.pending);
-        for (&(p, v, env), &vis) in pending.iter().zip(unoccluded) {
+        for (&(p, v, comp), &vis) in pending.iter().zip(unoccluded) {
             if vis {
-                self.accumulate(p, v, env);
+                self.accumulate(p, v, comp);
             }
         }
         Ok(())
@@ -246,6 +263,132 @@ mod tests {
             let got = integ.estimate().environment[j];
             for c in 0..3 {
                 assert!((got[c] - want[c]).abs() <= 1e-5 * want[c].abs().max(1e-3));
+            }
+        }
+    }
+
+    /// Lights alternate between the groups; VPLs (group 1) sit close to the points so
+    /// that the clamp matters.
+    fn grouped(nl: usize, np: usize) -> (Arc<LightSet>, Arc<Vec<u8>>, Vec<ShadingPoint>) {
+        let (lights, pts) = scene(nl, np);
+        let mut ls = (*lights).clone();
+        let groups: Vec<u8> = (0..nl).map(|i| (i % 2) as u8).collect();
+        for (i, l) in ls.lights.iter_mut().enumerate() {
+            if groups[i] == GROUP_INDIRECT {
+                l.kind = LightKind::Oriented;
+                let t = i as f32 * 0.61;
+                l.position = Vec3::new(t.sin() * 1.2, 0.3 + t.cos() * 0.05, 0.02 + 0.03 * (t * 3.0).sin().abs());
+            }
+        }
+        (Arc::new(ls), Arc::new(groups), pts)
+    }
+
+    fn clamped_params() -> ShadingParams {
+        ShadingParams { vpl_min_distance: 0.25, ..ShadingParams::default() }
+    }
+
+    #[test]
+    fn indirect_part_is_the_indirect_group_alone_with_the_clamp() {
+        let (lights, groups, pts) = grouped(40, 11);
+        let prm = clamped_params();
+        let mut integ = ReferenceIntegrator::new(lights.clone(), pts.clone(), prm).with_groups(groups.clone());
+        run_with(&mut integ, 64, |b| vec![true; b.len()]);
+        let pick = |g: u8| -> Vec<PointLight> { lights.lights.iter().zip(groups.iter()).filter(|(_, &x)| x == g).map(|(l, _)| *l).collect() };
+        let (ind, dir) = (pick(GROUP_INDIRECT), pick(GROUP_DIRECT));
+        let env: Vec<PointLight> = dir.iter().filter(|l| l.kind == LightKind::Directional).cloned().collect();
+        let mut clamped_somewhere = false;
+        for (j, sp) in pts.iter().enumerate() {
+            let want = unshadowed_sum(&ind, sp, &prm.for_group(GROUP_INDIRECT));
+            let unclamped = unshadowed_sum(&ind, sp, &prm);
+            clamped_somewhere |= unclamped[0] > want[0] * 1.01;
+            let e = integ.estimate();
+            let want_all = rgb_add(want, unshadowed_sum(&dir, sp, &prm));
+            let want_env = unshadowed_sum(&env, sp, &prm);
+            for c in 0..3 {
+                assert!((e.indirect[j][c] - want[c]).abs() <= 1e-5 * want[c].abs().max(1e-3));
+                assert!((e.radiance[j][c] - want_all[c]).abs() <= 1e-5 * want_all[c].abs().max(1e-3));
+                assert!((e.environment[j][c] - want_env[c]).abs() <= 1e-5 * want_env[c].abs().max(1e-3));
+            }
+        }
+        assert!(clamped_somewhere, "the test scene must exercise the clamp");
+    }
+
+    #[test]
+    fn trees_never_mix_groups_and_exact_cuts_match_the_reference_split() {
+        use crate::cut::LightcutIntegrator;
+        use crate::light_tree::{LightTree, NONE};
+        let (lights, groups, pts) = grouped(60, 9);
+        let tree = Arc::new(LightTree::build_grouped(&lights, &groups, 3));
+        // Direct: omni, oriented, directional; indirect: oriented.
+        assert_eq!(tree.roots.len(), 4);
+        fn leaves(t: &LightTree, n: u32, out: &mut Vec<u32>) {
+            let node = &t.nodes[n as usize];
+            if node.left == NONE {
+                out.push(node.rep);
+            } else {
+                leaves(t, node.left, out);
+                leaves(t, node.right, out);
+            }
+        }
+        for (k, node) in tree.nodes.iter().enumerate() {
+            let mut l = Vec::new();
+            leaves(&tree, k as u32, &mut l);
+            assert!(l.iter().all(|&i| groups[i as usize] == groups[node.rep as usize]), "node {k} mixes groups");
+        }
+        let prm = clamped_params();
+        let mut refi = ReferenceIntegrator::new(lights.clone(), pts.clone(), prm).with_groups(groups.clone());
+        run_with(&mut refi, 100, |b| vec![true; b.len()]);
+        let mut cut = LightcutIntegrator::new(lights.clone(), tree.clone(), pts.clone(), prm, 0.0, u32::MAX);
+        run_with(&mut cut, 100, |b| vec![true; b.len()]);
+        for j in 0..pts.len() {
+            for c in 0..3 {
+                let (a, b) = (cut.estimate().indirect[j][c], refi.estimate().indirect[j][c]);
+                assert!((a - b).abs() <= 1e-4 * b.abs().max(1e-3), "indirect {a} vs {b}");
+                let (a, b) = (cut.estimate().radiance[j][c], refi.estimate().radiance[j][c]);
+                assert!((a - b).abs() <= 1e-4 * b.abs().max(1e-3), "radiance {a} vs {b}");
+            }
+        }
+        // A 2% cut keeps the split: the indirect part stays within the cut's error of the exact one.
+        let mut cut2 = LightcutIntegrator::new(lights.clone(), tree, pts.clone(), prm, 0.02, 1000);
+        run_with(&mut cut2, 100, |b| vec![true; b.len()]);
+        for j in 0..pts.len() {
+            let (a, b) = (cut2.estimate().indirect[j][0], refi.estimate().indirect[j][0]);
+            let tot = refi.estimate().radiance[j][0];
+            assert!((a - b).abs() <= 0.05 * tot.max(1e-6), "2% cut indirect {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn clamped_vpl_bounds_stay_conservative() {
+        use crate::bounds::cluster_bound;
+        use crate::light_tree::LightTree;
+        let (lights, groups, pts) = grouped(80, 15);
+        let tree = LightTree::build_grouped(&lights, &groups, 1);
+        let prm = clamped_params().for_group(GROUP_INDIRECT);
+        let root = *tree.roots.last().unwrap();
+        // Every indirect node bounds each of its lights' clamped term at every point.
+        for sp in &pts {
+            let mut stack = vec![root];
+            while let Some(n) = stack.pop() {
+                let node = &tree.nodes[n as usize];
+                let b = cluster_bound(LightKind::Oriented, &node.bbox, &node.cone, sp, &prm);
+                let mut ls = Vec::new();
+                let mut st = vec![n];
+                while let Some(m) = st.pop() {
+                    let x = &tree.nodes[m as usize];
+                    if x.is_leaf() { ls.push(x.rep) } else { st.push(x.left); st.push(x.right); }
+                }
+                for &li in &ls {
+                    let l = &lights.lights[li as usize];
+                    if let Some(smp) = crate::shading::sample_light(l, sp, &prm) {
+                        let per = smp.value[0] / (sp.albedo[0] * l.intensity[0]);
+                        assert!(b as f32 >= per * (1.0 - 1e-6), "bound {b} < term {per}");
+                    }
+                }
+                if !node.is_leaf() {
+                    stack.push(node.left);
+                    stack.push(node.right);
+                }
             }
         }
     }

@@ -28,11 +28,36 @@ pub struct ShadingParams {
     pub ray_epsilon: f32,
     /// Length of shadow rays towards directional lights.
     pub far: f32,
+    /// Instant-radiosity clamp: for lights of the indirect group (VPLs) the distance in
+    /// `1/d^2` is clamped to at least this (scene units), in the estimate and in the
+    /// cluster bounds alike (`for_group`). It removes the VPL singularity near surfaces
+    /// and in corners at the price of a bias (energy removed at short range); 0 = only
+    /// `min_distance`.
+    pub vpl_min_distance: f32,
 }
 
 impl Default for ShadingParams {
     fn default() -> Self {
-        ShadingParams { min_distance: 1e-4, ray_epsilon: 1e-5, far: 1e7 }
+        ShadingParams { min_distance: 1e-4, ray_epsilon: 1e-5, far: 1e7, vpl_min_distance: 0.0 }
+    }
+}
+
+/// Light groups: direct (Blender lights, emissive meshes, world) and indirect (VPLs).
+pub const GROUP_DIRECT: u8 = 0;
+pub const GROUP_INDIRECT: u8 = 1;
+
+impl ShadingParams {
+    /// The parameters a light of `group` is evaluated and bounded with: the indirect group
+    /// clamps `1/d^2` at `max(min_distance, vpl_min_distance)`. Using the same value for
+    /// the estimate (`geometry`) and the bound (`bounds::inverse_square_bound`) keeps the
+    /// bounds conservative for what is estimated.
+    #[inline]
+    pub fn for_group(&self, group: u8) -> ShadingParams {
+        if group == GROUP_INDIRECT {
+            ShadingParams { min_distance: self.min_distance.max(self.vpl_min_distance), ..*self }
+        } else {
+            *self
+        }
     }
 }
 

@@ -42,6 +42,28 @@ impl RayBatch {
     }
 }
 
+/// Which part of the estimate a light feeds: direct (omni and oriented lights of the
+/// direct group), environment (directional lights of the direct group), indirect (VPLs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Component {
+    Direct,
+    Environment,
+    Indirect,
+}
+
+impl Component {
+    #[inline]
+    pub fn of(kind: crate::lights::LightKind, group: u8) -> Component {
+        if group == crate::shading::GROUP_INDIRECT {
+            Component::Indirect
+        } else if kind == crate::lights::LightKind::Directional {
+            Component::Environment
+        } else {
+            Component::Direct
+        }
+    }
+}
+
 /// Per-pixel results every integrator produces.
 #[derive(Debug, Clone)]
 pub struct Estimate {
@@ -50,6 +72,10 @@ pub struct Estimate {
     /// the rest (omni and oriented lights) is `LC Direct`. Exact for lightcuts too, since
     /// every cluster belongs to the tree of one light kind.
     pub environment: Vec<Rgb>,
+    /// The part of `radiance` from lights of the indirect group (VPLs, instant radiosity):
+    /// `LC Indirect`. Exact for lightcuts too: a tree (and so a cluster) never mixes groups.
+    /// Disjoint from `environment`, which holds directional lights of the direct group only.
+    pub indirect: Vec<Rgb>,
     /// Shadow rays traced per shading point (`LC Shadow Rays`).
     pub shadow_rays: Vec<u32>,
     /// Point lights whose contribution was evaluated per shading point (`LC Lights`).
@@ -63,6 +89,7 @@ impl Estimate {
         Estimate {
             radiance: vec![[0.0; 3]; n],
             environment: vec![[0.0; 3]; n],
+            indirect: vec![[0.0; 3]; n],
             shadow_rays: vec![0; n],
             lights_evaluated: vec![0; n],
             cut_size: vec![0; n],
