@@ -93,6 +93,29 @@ def area_light_normalize(light):
     return bool(getattr(light, "normalize", True))
 
 
+# --- Animation ---------------------------------------------------------------------------
+
+def fcurves(idblock):
+    """The F-curves animating `idblock`: `action.fcurves` before 4.4; from 4.4 layered actions keep
+    them in the channel bag of the ID's action slot (`action.fcurves` is gone in 5.0)."""
+    ad = getattr(idblock, "animation_data", None)
+    act = ad.action if ad is not None else None
+    if act is None:
+        return []
+    if getattr(act, "layers", None) and len(act.layers):
+        slot = getattr(ad, "action_slot", None)
+        return [fc for layer in act.layers for strip in layer.strips
+                for bag in [strip.channelbag(slot)] if slot is not None and bag is not None for fc in bag.fcurves]
+    return list(act.fcurves)
+
+
+def set_interpolation(idblock, interpolation='LINEAR'):
+    """Set the interpolation of every keyframe of `idblock`."""
+    for fc in fcurves(idblock):
+        for k in fc.keyframe_points:
+            k.interpolation = interpolation
+
+
 # --- Node trees of materials, worlds, lights ---------------------------------------------
 
 def shader_tree(idblock):

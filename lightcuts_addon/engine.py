@@ -189,7 +189,9 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 if self._cancel_requested():
                     cancelled = True
                     break
-                cam = camera_rays(scene, scene.camera, size_x, size_y, (tx, ty, tw, th), spp=spp, seed=s.seed)
+                # The evaluated camera: `blender -b -f N` does not move the original objects to frame N.
+                cam = camera_rays(scene, scene.camera.evaluated_get(depsgraph), size_x, size_y, (tx, ty, tw, th),
+                                  spp=spp, seed=s.seed)
                 base = i / len(tiles)
 
                 def progress(f, base=base):

@@ -181,14 +181,14 @@ def animated():
     block = box("Block", (0.8, 0.8, 0.8), red, (-1.0, 0.0, 0.4))
     bulb = light(sc, "Bulb", 'POINT', (-2.0, -1.0, 2.0), 200.0, shadow_soft_size=0.0)
     cam = camera(sc, (0, -6, 3), (0, 0, 0.5), lens=35.0)
-    # Linear keys in every version (5.x has layered actions: set the preference, not the F-curves).
-    bpy.context.preferences.edit.keyframe_new_interpolation_type = 'LINEAR'
     for frame, (bx, lx, cx) in ((1, (-1.0, -2.0, -1.0)), (10, (1.5, 2.5, 1.0))):
         block.location.x, bulb.location.x, cam.location.x = bx, lx, cx
         bulb.data.energy = 200.0 if frame == 1 else 400.0
         for ob, path in ((block, "location"), (bulb, "location"), (cam, "location")):
             ob.keyframe_insert(path, frame=frame)
         bulb.data.keyframe_insert("energy", frame=frame)
+    for idblock in (block, bulb, cam, bulb.data):  # linear keys in every version (compat: 4.4+ layered actions)
+        blender_env.compat.set_interpolation(idblock, 'LINEAR')
     sc.frame_set(1)
     return sc
 
@@ -216,6 +216,7 @@ def main(argv):
         path = a.out / f"{name}.blend"
         bpy.ops.wm.save_as_mainfile(filepath=str(path), compress=True)
         print(f"wrote {path} (Blender {bpy.app.version_string})")
+    blender_env.shutdown()
 
 
 if __name__ == "__main__":

@@ -41,6 +41,7 @@ mount -t proc proc "$root/proc"
 mount --rbind /dev "$root/dev"
 mount --rbind /sys "$root/sys"
 cp /etc/resolv.conf "$root/etc/resolv.conf" 2>/dev/null || true
+[ -e "$root/etc/mtab" ] || ln -s ../proc/self/mounts "$root/etc/mtab"
 while [ "$1" != "--" ]; do
   case "$1" in "$root"*) ;; *) mkdir -p "$root$1"; mount --bind "$1" "$root$1";; esac
   shift

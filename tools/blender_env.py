@@ -51,6 +51,26 @@ def install_extension(zip_path=None):
     return importlib.import_module(module)
 
 
+def is_module():
+    """bpy as a Python module (not inside a `blender` executable)."""
+    return not os.path.basename(bpy.app.binary_path or "").lower().startswith("blender")
+
+
+def shutdown():
+    """End a bpy-module process cleanly. bpy 4.2 crashes at interpreter exit (SIGSEGV) once the
+    extension has been installed, even after disabling it: there, flush and leave with os._exit(0)
+    (call this last). Module only: a `blender` binary exits by itself and keeps its preferences."""
+    import sys
+    if not is_module():
+        return
+    if "bl_ext.user_default.lightcuts" in sys.modules:
+        bpy.ops.preferences.addon_disable(module="bl_ext.user_default.lightcuts")
+    if bpy.app.version < (4, 3, 0):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+
+
 def empty_scene():
     """A new empty file, keeping the add-on enabled (unlike factory settings)."""
     bpy.ops.wm.read_homefile(use_empty=True)

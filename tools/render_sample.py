@@ -53,3 +53,4 @@ if __name__ == "__main__":
     ap.add_argument("--samples", type=int)
     a = ap.parse_args()
     render(a.blend, a.out_dir, a.integrator, a.percent, a.samples)
+    blender_env.shutdown()
