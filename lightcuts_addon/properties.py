@@ -100,7 +100,7 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         name="Glossy Coherence",
         description="Glossy samples interpolate only clusters whose lights lie in a narrow cone (length of the "
                     "mean direction at least this); 1 = never interpolate on glossy surfaces",
-        default=0.98, min=0.0, max=1.0, subtype='FACTOR',
+        default=0.995, min=0.0, max=1.0, subtype='FACTOR',
     )
     recon_normal_angle: FloatProperty(
         name="Normal Angle", description="Blocks are subdivided where normals differ by more than this (degrees)",

@@ -37,9 +37,9 @@ BLOCK = 4
 class ReconstructionSettings:
     """Thresholds (README, "Reconstruction cuts", explains the defaults)."""
     similarity: float = 0.25  # interpolate when corner impostor intensities are within 1 + this
-    glossy_coherence: float = 0.98  # glossy points interpolate impostors with |mean direction| >= this
+    glossy_coherence: float = 0.995  # glossy points interpolate impostors with |mean direction| >= this
     normal_angle: float = 30.0  # degrees: split blocks whose normals differ more
-    depth_ratio: float = 0.05  # split blocks whose hit distances differ by more than this fraction
+    depth_ratio: float = 0.02  # split blocks whose points leave each other's tangent plane by this x distance
     shadow_difference: float = 0.1  # split blocks whose corners' visible fractions differ more
 
 
@@ -114,9 +114,12 @@ def _compatible(a, ia, b, ib, cos_thr, depth_ratio):
     """Sample ia of `a` and sample ib of `b` may share impostors."""
     ok = a.hit[ia] & b.hit[ib] & (a.sig[ia] == b.sig[ib])
     ok &= np.sum(a.ns[ia] * b.ns[ib], axis=1) >= cos_thr
-    ta, tb = a.t[ia], b.t[ib]
+    # Same surface: each point within depth_ratio * distance of the other's tangent plane
+    # (a plane seen at a grazing angle changes depth fast but stays on its plane).
+    dp = a.pos[ia] - b.pos[ib]
+    lim = depth_ratio * np.minimum(a.t[ia], b.t[ib])
     with np.errstate(invalid='ignore'):
-        ok &= np.abs(ta - tb) <= depth_ratio * np.minimum(ta, tb)
+        ok &= (np.abs(np.sum(dp * b.ns[ib], axis=1)) <= lim) & (np.abs(np.sum(dp * a.ns[ia], axis=1)) <= lim)
     return ok
 
 
