@@ -820,7 +820,9 @@ pub fn apply_diffuse_albedo(points: &mut [crate::shading::ShadingPoint], bsdfs: 
     }
 }
 
-/// Clamp hook for virtual point lights (instant radiosity; VPLs do not exist yet).
+/// Contribution clamp for virtual point lights: not used. The engine clamps VPLs by
+/// distance instead (`ShadingParams::vpl_min_distance`, estimate and bounds); kept for a
+/// future per-value clamp of glossy receivers.
 /// A VPL's unshadowed contribution `M G I` is clamped per channel to `clamp` (radiance
 /// units), glossy or not, so glossy receivers of a VPL do not spike where `D` or `1/d^2`
 /// does. The indirect integrator must apply the same clamp in its estimate and bound
