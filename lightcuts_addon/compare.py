@@ -198,7 +198,7 @@ def read_exr(path):
 # --------------------------------------------------------------------------------------------
 
 CYCLES_SETTINGS_TEXT = (
-    "Cycles: CPU, direct light only (max, diffuse, glossy, transmission, volume and transparent bounces 0), "
+    "Cycles: CPU, {light_paths}, "
     "world {world}, no denoising, no adaptive sampling, no path guiding, no clamping, light tree on, "
     "film exposure 1, fixed seeds (reference seed {ref_seed}, other Cycles renders seed {seed}), "
     "pixel filter {filter}. Lightcuts: the scene's settings ({lc}). Both: the scene's camera and "
@@ -317,9 +317,10 @@ def _engine_module():
     return engine
 
 
-def configure_cycles(scene, samples, seed, world=None):
-    """Cycles set to what Lightcuts computes: direct light only, no denoising; `world` is the
-    world Cycles sees (None: black, for engines that do not simulate world light)."""
+def configure_cycles(scene, samples, seed, world=None, bounces=0):
+    """Cycles set to what Lightcuts computes: direct light plus `bounces` diffuse bounces (the
+    indirect light Lightcuts simulated with VPLs), no denoising; `world` is the world Cycles
+    sees (None: black, for engines that do not simulate world light)."""
     scene.render.engine = 'CYCLES'
     c = scene.cycles
     c.device = 'CPU'
@@ -338,6 +339,8 @@ def configure_cycles(scene, samples, seed, world=None):
                  "volume_bounces", "transparent_max_bounces", "min_light_bounces", "min_transparent_bounces"):
         if hasattr(c, attr):
             setattr(c, attr, 0)
+    if bounces:
+        c.max_bounces = c.diffuse_bounces = int(bounces)
     for attr in ("use_guiding", "use_light_tree"):
         if hasattr(c, attr):
             setattr(c, attr, attr == "use_light_tree")
@@ -348,9 +351,9 @@ def configure_cycles(scene, samples, seed, world=None):
     scene.world = world
 
 
-def render_cycles(scene, samples, seed, exr_path, png_path=None, world=None):
+def render_cycles(scene, samples, seed, exr_path, png_path=None, world=None, bounces=0):
     """(linear RGB (h, w, 3), wall seconds)."""
-    configure_cycles(scene, samples, seed, world)
+    configure_cycles(scene, samples, seed, world, bounces)
     passes, wall = _render(scene, exr_path, png_path)
     return passes["Combined"][..., :3], wall
 
@@ -471,17 +474,20 @@ def compare(scene, opts, progress=_print_progress):
         world, world_issue = world_for_cycles(scene, warm_stats)
         if world_issue:
             issues.append(world_issue)
-        render_cycles(scene, 1, opts.cycles_seed, work / "warm.exr", world=world)
+        # Cycles gets the diffuse bounces Lightcuts simulated as VPLs (0: direct light only).
+        bounces = int(warm_stats.get("indirect_bounces") or 0)
+        render_cycles(scene, 1, opts.cycles_seed, work / "warm.exr", world=world, bounces=bounces)
         tick("Cycles timing probes (1 and 4 samples)")
         for spp in (1, 4):
-            timing.add(spp, render_cycles(scene, spp, opts.cycles_seed, work / "probe.exr", world=world)[1])
+            timing.add(spp, render_cycles(scene, spp, opts.cycles_seed, work / "probe.exr", world=world,
+                                          bounces=bounces)[1])
 
         ref_samples = int(opts.reference_samples)
         if opts.reference_seconds and opts.reference_seconds > 0:
             ref_samples = timing.samples_for(opts.reference_seconds, lo=16)
         tick(f"Cycles reference: {ref_samples} samples")
         ref, ref_wall = render_cycles(scene, ref_samples, opts.reference_seed, out / "cycles_reference.exr",
-                                      out / "cycles_reference.png", world)
+                                      out / "cycles_reference.png", world, bounces=bounces)
         timing.add(ref_samples, ref_wall)
 
         tick(f"Lightcuts: {lc_settings['integrator'].lower()}, error ratio {lc_settings['error_ratio']:g}")
@@ -516,7 +522,7 @@ def compare(scene, opts, progress=_print_progress):
             tried = {}
             while True:
                 eq, eq_wall = render_cycles(scene, n, opts.cycles_seed, work / f"eq_{n}.exr",
-                                            work / f"eq_{n}.png", world)
+                                            work / f"eq_{n}.png", world, bounces=bounces)
                 timing.add(n, eq_wall)
                 tried[n] = (eq, eq_wall)
                 if abs(eq_wall - lc_wall) <= 0.1 * lc_wall or len(tried) >= 3:
@@ -552,7 +558,7 @@ def compare(scene, opts, progress=_print_progress):
 
         sweep = None
         if opts.sweep:
-            sweep = _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world)
+            sweep = _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world, bounces)
             entries["sweep"] = sweep
 
     report = {
@@ -563,6 +569,9 @@ def compare(scene, opts, progress=_print_progress):
         "blender": bpy.app.version_string,
         "machine": _machine(),
         "settings_text": CYCLES_SETTINGS_TEXT.format(
+            light_paths=(f"direct light and {bounces} diffuse bounce{'s' if bounces != 1 else ''} (max and diffuse "
+                         f"bounces {bounces}, glossy, transmission, volume and transparent 0)" if bounces else
+                         "direct light only (max, diffuse, glossy, transmission, volume and transparent bounces 0)"),
             ref_seed=opts.reference_seed, seed=opts.cycles_seed,
             world=(f"'{world.name}' as in the scene (Lightcuts simulates it)" if world is not None else "off (black)"),
             filter="point samples at pixel centres (width 0.01)" if lc_settings["samples"] <= 1 else "box, 1 pixel",
@@ -611,7 +620,7 @@ def _write_comparison_images(out, stem, img, ref, with_flip):
             write_png(out / f"flip_{stem}.png", fmap)
 
 
-def _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world):
+def _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world, bounces=0):
     rows = []
     for r in opts.sweep_ratios:
         tick(f"sweep: Lightcuts error ratio {r:g}")
@@ -623,7 +632,7 @@ def _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world):
         if n * 4 > ref_samples:  # the error against the reference would be mostly the reference's own noise
             continue
         tick(f"sweep: Cycles {n} samples")
-        img, wall = render_cycles(scene, n, opts.cycles_seed, work / "sweep_cy.exr", world=world)
+        img, wall = render_cycles(scene, n, opts.cycles_seed, work / "sweep_cy.exr", world=world, bounces=bounces)
         m = image_metrics(img, ref, with_flip)
         rows.append(dict(engine="cycles", error_ratio=None, samples=n, wall_seconds=wall,
                          shadow_rays_per_pixel=None, **m))

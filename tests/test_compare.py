@@ -185,3 +185,13 @@ def test_world_kept_only_when_lightcuts_simulates_it(cmp):
     assert cmp.world_for_cycles(sc, {"world": {"kind": "BLACK"}}) == (None, None)
     w, issue = cmp.world_for_cycles(sc, {"world": {"kind": "SKIPPED", "description": "disabled"}})
     assert w is None and world.name in issue
+
+
+def test_cycles_gets_the_bounces_lightcuts_simulated(cmp, empty_scene):
+    sc = empty_scene
+    cmp.configure_cycles(sc, 4, 0, None, bounces=0)
+    assert sc.cycles.max_bounces == 0 and sc.cycles.diffuse_bounces == 0
+    cmp.configure_cycles(sc, 4, 0, None, bounces=3)
+    assert sc.cycles.max_bounces == 3 and sc.cycles.diffuse_bounces == 3
+    assert sc.cycles.glossy_bounces == 0 and sc.cycles.transmission_bounces == 0
+    assert sc.cycles.sample_clamp_indirect == 0.0  # Cycles' default clamp would bias the reference
