@@ -269,9 +269,10 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
             cpx = np.minimum(gk % gw, w - 1) + np.minimum(gk // gw, h - 1) * w
             np.add.at(corner_rays_px, cpx, crays)
         # Shadowing test on the kept blocks that passed the geometry test.
-        vis = np.where(c_cut[cid] >= 0, c_vis[cid], np.nan)
-        with np.errstate(invalid='ignore'):
-            spread = np.nanmax(vis, 1) - np.nanmin(vis, 1)
+        # Blocks whose corners have no cut at all have no spread (numpy's nanmax would warn).
+        has = c_cut[cid] >= 0
+        spread = np.where(has, c_vis[cid], -np.inf).max(1) - np.where(has, c_vis[cid], np.inf).min(1)
+        spread = np.where(has.any(1), spread, 0.0)
         shadow_split = ok & (size > 1) & (spread > rs.shadow_difference)
         done = keep & ~shadow_split
         final.append(np.column_stack([blocks[done], cid[done]]))
