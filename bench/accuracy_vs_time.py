@@ -216,7 +216,7 @@ def main():
     ap.add_argument("--reference-up-to", type=int, default=10_000)
     ap.add_argument("--quick", action="store_true", help="two ratios, one cut size, up to 100k lights")
     ap.add_argument("--heavy-only", action="store_true", help="only the 980k-triangle terrain run")
-    ap.add_argument("scenes", nargs="*", default=["cornell_box", "spot_and_sun", "many_lights"])
+    ap.add_argument("scenes", nargs="*", default=["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"])
     a = ap.parse_args()
     lc = common.addon()
     if a.heavy_only:

@@ -193,9 +193,87 @@ def animated():
     return sc
 
 
+def principled(name, base, metallic, roughness):
+    m = bpy.data.materials.new(name)
+    nt = blender_env.compat.ensure_shader_tree(m)
+    nt.nodes.clear()
+    p = nt.nodes.new('ShaderNodeBsdfPrincipled')
+    p.inputs['Base Color'].default_value = (*base, 1.0)
+    p.inputs['Metallic'].default_value = metallic
+    p.inputs['Roughness'].default_value = roughness
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(p.outputs[0], out.inputs['Surface'])
+    return m
+
+
+def _world_background(sc):
+    nt = blender_env.compat.ensure_shader_tree(sc.world)
+    bg = nt.nodes.get("Background") or nt.nodes.new('ShaderNodeBackground')
+    if not bg.outputs[0].is_linked:
+        out = next((n for n in nt.nodes if n.bl_idname == 'ShaderNodeOutputWorld'), None) or \
+            nt.nodes.new('ShaderNodeOutputWorld')
+        nt.links.new(bg.outputs[0], out.inputs['Surface'])
+    bg.inputs['Strength'].default_value = 1.0
+    return nt, bg
+
+
+def hdri_objects():
+    """Glossy and diffuse objects lit only by one of Blender's bundled HDRIs (packed into the
+    file, so it opens anywhere), rotated by a Mapping node."""
+    sc = reset("hdri_objects", (320, 200))
+    nt, bg = _world_background(sc)
+    hdri = pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world" / "courtyard.exr"
+    img = bpy.data.images.load(str(hdri))
+    img.pack()
+    env = nt.nodes.new('ShaderNodeTexEnvironment')
+    env.image = img
+    coord = nt.nodes.new('ShaderNodeTexCoord')
+    mapping = nt.nodes.new('ShaderNodeMapping')
+    mapping.inputs['Rotation'].default_value = (0.0, 0.0, math.radians(60))
+    nt.links.new(coord.outputs['Generated'], mapping.inputs['Vector'])
+    nt.links.new(mapping.outputs['Vector'], env.inputs['Vector'])
+    nt.links.new(env.outputs['Color'], bg.inputs['Color'])
+    quad("Floor", [(-6, -6, 0), (6, -6, 0), (6, 6, 0), (-6, 6, 0)], diffuse("Floor", (0.5, 0.5, 0.5)))
+    for i, (rough, metal, col) in enumerate([(0.15, 1.0, (0.95, 0.7, 0.4)), (0.4, 0.0, (0.2, 0.35, 0.8)),
+                                             (0.8, 0.0, (0.8, 0.8, 0.8))]):
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=0.5, location=(-1.2 + 1.2 * i, 0.0, 0.5), segments=48,
+                                             ring_count=24)
+        bpy.ops.object.shade_smooth()
+        bpy.context.object.data.materials.append(principled(f"Sphere{i}", col, metal, rough))
+    box("Block", (0.6, 0.6, 1.2), diffuse("Block", (0.7, 0.3, 0.2)), (0.6, 1.2, 0.6), 0.5)
+    camera(sc, (0, -5.0, 2.0), (0, 0.2, 0.45), lens=40.0)
+    sc.lightcuts.environment_lights = 1024
+    return sc
+
+
+def sun_sky():
+    """An exterior lit by a physical sky (with its sun disc) and a Blender Sun light together."""
+    sc = reset("sun_sky", (320, 200))
+    nt, bg = _world_background(sc)
+    sky = nt.nodes.new('ShaderNodeTexSky')
+    sky.sky_type = blender_env.compat.sky_type('MULTIPLE_SCATTERING')
+    if hasattr(sky, "sun_elevation"):
+        sky.sun_elevation = math.radians(25.0)
+        sky.sun_rotation = math.radians(200.0)
+    nt.links.new(sky.outputs['Color'], bg.inputs['Color'])
+    bg.inputs['Strength'].default_value = 0.3
+    ground = diffuse("Ground", (0.45, 0.42, 0.38))
+    stone = diffuse("Stone", (0.7, 0.65, 0.55))
+    quad("Ground", [(-30, -30, 0), (30, -30, 0), (30, 30, 0), (-30, 30, 0)], ground)
+    for i in range(5):
+        box(f"Column{i}", (0.4, 0.4, 3.0), stone, (-3.0 + 1.5 * i, 1.5, 1.5))
+    box("Lintel", (7.0, 0.6, 0.4), stone, (0.0, 1.5, 3.2))
+    box("Wall", (8.0, 0.3, 1.0), stone, (0.0, 4.0, 0.5))
+    light(sc, "Sun", 'SUN', (0, 0, 10), 1.5, color=(1.0, 0.9, 0.8), rotation=(math.radians(60), 0, math.radians(-30)),
+          angle=math.radians(0.5))
+    camera(sc, (2.0, -8.0, 2.0), (0.0, 1.5, 1.4), lens=30.0)
+    sc.lightcuts.environment_lights = 1024
+    return sc
+
+
 SCENES = {"cornell_box": cornell_box, "spot_and_sun": spot_and_sun, "many_lights": many_lights,
-          "animated": animated}
-COMMITTED = ("cornell_box", "spot_and_sun", "many_lights")
+          "hdri_objects": hdri_objects, "sun_sky": sun_sky, "animated": animated}
+COMMITTED = ("cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky")
 
 
 def main(argv):
