@@ -72,7 +72,8 @@ class Tracer:
         return out
 
     def intersect(self, origins, directions, tfar):
-        """(prim_id int64 (-1 = miss, index into the full triangle list), u, v, t) per ray."""
+        """(prim_id int64 (-1 = miss, index into the full triangle list), u, v, t) per ray.
+        The inputs are left unchanged."""
         n = len(tfar)
         prim = np.full(n, -1, np.int64)
         u = np.zeros(n, np.float32)
@@ -82,7 +83,11 @@ class Tracer:
             return prim, u, v, t
 
         def work(a, b):
-            r = self._scene.run(origins[a:b], directions[a:b], dists=tfar[a:b], query='INTERSECT', output=1)
+            # embreex's INTERSECT writes the hit distances into `dists` in place: pass a copy,
+            # or the caller's far distances (the camera's, which reconstruction cuts reuse for
+            # their corner rays) become hit distances.
+            dists = np.array(tfar[a:b], dtype=np.float32, copy=True)
+            r = self._scene.run(origins[a:b], directions[a:b], dists=dists, query='INTERSECT', output=1)
             p = np.asarray(r['primID']).astype(np.int64)
             hit = p >= 0
             p[~hit] = -1

@@ -114,3 +114,25 @@ def test_bad_shapes_and_protocol_misuse_raise(core):
         integ.next_rays(100)  # the previous batch is unanswered
     with pytest.raises(ValueError, match="entries"):
         integ.set_visibility(np.ones(len(b[2]) + 1, bool))
+
+
+def test_tracer_queries_leave_their_inputs_unchanged(addon):
+    # embreex writes hit distances into the distance buffer it is given; the camera's far
+    # distances are reused after the primary trace (reconstruction corner rays), so the
+    # tracer must hand Embree copies. Enough rays to be split over threads.
+    V = np.float32([[-1, -1, 1], [1, -1, 1], [0, 1, 1]])
+    tracer = addon.tracer.Tracer(V, np.int32([[0, 1, 2]]), threads=2)
+    n = 3 * addon.tracer.Tracer.MIN_RAYS_PER_THREAD
+    rng = np.random.default_rng(3)
+    o = np.column_stack([rng.uniform(-0.2, 0.2, (n, 2)), np.zeros(n)]).astype(np.float32)
+    d = np.tile(np.float32([0, 0, 1]), (n, 1))
+    d[::2] = (0, 0, -1)  # half miss
+    far = rng.uniform(2.0, 50.0, n).astype(np.float32)
+    keep = (o.copy(), d.copy(), far.copy())
+    prim, _u, _v, t = tracer.intersect(o, d, far)
+    assert (prim[1::2] == 0).all() and (prim[::2] == -1).all()
+    np.testing.assert_allclose(t[1::2], 1.0, rtol=1e-6)
+    occ = tracer.occluded(o, d, far)
+    assert occ[1::2].all() and not occ[::2].any()
+    for a, b in zip((o, d, far), keep):
+        np.testing.assert_array_equal(a, b)
