@@ -5,19 +5,23 @@
 //!    refined per wave), which keeps the final cut and turns it into **impostors**: for every
 //!    node on or above the cut, a directional light that reproduces the cluster's effect at
 //!    the sample. A cut node's impostor is its representative's direction `w` with the
-//!    material-free irradiance `E = I_C G_j V_j`; a node above the cut sums its cut
-//!    descendants: `E = sum E_c` and the direction vector `D = sum lum(E_c) w_c / sum lum(E_c)`
-//!    (length <= 1, 1 when the directions agree). A diffuse receiver evaluates it as
-//!    `albedo/pi * max(0, n.D) * E`, which is exact for the sum of its descendants as long as
-//!    they are above the horizon (the cosine is linear in the direction); a glossy receiver as
-//!    `f(wo, D/|D|) cos * |D| * E`.
+//!    material-free irradiance `E = I_C G_j V_j` (per channel); a node above the cut sums its
+//!    cut descendants `j`: `E = sum E_j` and, per channel, the vector `F = sum E_j w_j`. A
+//!    diffuse receiver evaluates it as `albedo/pi * max(0, n.F)`, which is exact for the sum
+//!    of its descendants as long as they are above the horizon (the cosine is linear in the
+//!    direction; one vector per channel, because lights of different colours in one cluster
+//!    come from different directions); a glossy receiver as `f(wo, D/|D|) |D| E` with the
+//!    mean direction `D = sum_c F_c / sum_c E_c` (length <= 1, 1 when the directions agree).
 //! 2. `ReconstructionIntegrator`: per eye ray a top-down walk of the light tree with the
 //!    impostors of the corners of its block (bilinear weights from Python). At each node:
 //!    * **discard** when the cluster's impostor is black (occluded or unlit) at every corner;
 //!    * **interpolate** when it is unoccluded at every corner and the corners' intensities are
 //!      within a factor `1 + similarity` (and, for a glossy eye point, the impostors' directions
 //!      are coherent: `|D| >= glossy_coherence`): the weighted sum of the corners' impostors,
-//!      each evaluated with the eye point's own material (so highlights move with the view);
+//!      each evaluated with the eye point's own material (so highlights move with the view),
+//!      unless that sum exceeds `1 + similarity` times the cluster's unshadowed bound at the
+//!      eye point (its exact value for a leaf): then the corners saw light the eye point
+//!      cannot receive, and the node goes on as below;
 //!    * otherwise, **shadow ray** when the node is a leaf or its lightcut error bound at the eye
 //!      point is below `error_ratio` times the interpolated corner total (the lightcut estimate
 //!      `M_j G_j V_j I_C` with one ray to the representative), else **recurse** into both children.
@@ -47,16 +51,30 @@ pub const RAYS_PER_WAVE: usize = 8;
 /// Eye rays walked at once: bounds the memory of the pending rays.
 pub const EYE_CHUNK: usize = 16 * 1024;
 
-/// The impostor of one node at one corner sample. 32 bytes.
+/// The impostor of one node at one corner sample. 56 bytes.
 #[derive(Clone, Copy, Debug)]
 pub struct Impostor {
     pub node: u32,
     /// Material-free irradiance of the visible part of the cluster (RGB).
     pub e: Rgb,
-    /// Luminance-weighted mean direction towards the cluster (length <= 1).
-    pub d: Vec3,
+    /// Per channel, the irradiance-weighted sum of the directions towards the cluster's
+    /// visible lights (`|f[c]| <= e[c]`).
+    pub f: [Vec3; 3],
     /// Some light of the cluster that could contribute is occluded at the sample.
     pub occluded: bool,
+}
+
+impl Impostor {
+    /// Mean direction over all channels (length <= 1; zero when the cluster is black).
+    #[inline]
+    pub fn mean_direction(&self) -> Vec3 {
+        let s = self.e[0] + self.e[1] + self.e[2];
+        if s > 0.0 {
+            (self.f[0] + self.f[1] + self.f[2]) / s
+        } else {
+            Vec3::ZERO
+        }
+    }
 }
 
 /// A corner sample after its lightcut: impostors sorted by node.
@@ -99,6 +117,10 @@ impl Default for ReconSettings {
 #[inline]
 fn lum(c: Rgb) -> f64 {
     c[0] as f64 + c[1] as f64 + c[2] as f64
+}
+
+fn lum_f64(c: [f64; 3]) -> f64 {
+    c[0] + c[1] + c[2]
 }
 
 #[inline]
@@ -304,8 +326,7 @@ impl CornerState {
 #[derive(Default, Clone, Copy)]
 struct Acc {
     e: [f64; 3],
-    dw: [f64; 3],
-    w: f64,
+    f: [[f64; 3]; 3],
     occluded: bool,
 }
 
@@ -332,30 +353,26 @@ fn build_impostors(
         let visible = mgv.iter().any(|&v| v > 0.0);
         let e: [f64; 3] = if visible { std::array::from_fn(|c| n.intensity[c] as f64 * g as f64) } else { [0.0; 3] };
         let occluded = !visible && unshadowed > 0.0;
-        let lw = e[0] + e[1] + e[2];
         let mut k = node;
         while k != NONE {
             let a = acc.entry(k).or_default();
             for c in 0..3 {
                 a.e[c] += e[c];
+                a.f[c][0] += e[c] * w.x as f64;
+                a.f[c][1] += e[c] * w.y as f64;
+                a.f[c][2] += e[c] * w.z as f64;
             }
-            a.dw[0] += lw * w.x as f64;
-            a.dw[1] += lw * w.y as f64;
-            a.dw[2] += lw * w.z as f64;
-            a.w += lw;
             a.occluded |= occluded;
             k = parent[k as usize];
         }
     }
     let mut impostors: Vec<Impostor> = acc
         .into_iter()
-        .map(|(node, a)| {
-            let d = if a.w > 0.0 {
-                Vec3::new((a.dw[0] / a.w) as f32, (a.dw[1] / a.w) as f32, (a.dw[2] / a.w) as f32)
-            } else {
-                Vec3::ZERO
-            };
-            Impostor { node, e: [a.e[0] as f32, a.e[1] as f32, a.e[2] as f32], d, occluded: a.occluded }
+        .map(|(node, a)| Impostor {
+            node,
+            e: a.e.map(|v| v as f32),
+            f: a.f.map(|v| Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)),
+            occluded: a.occluded,
         })
         .collect();
     impostors.sort_unstable_by_key(|i| i.node);
@@ -639,18 +656,27 @@ impl ReconstructionIntegrator {
     #[inline]
     fn eval_impostor(sp: &ShadingPoint, b: Option<&Bsdf>, imp: &Impostor) -> [f64; 3] {
         match b {
-            None => {
-                let c = sp.normal.dot(imp.d).max(0.0) as f64 * INV_PI as f64;
-                std::array::from_fn(|k| sp.albedo[k] as f64 * imp.e[k] as f64 * c)
-            }
+            None => std::array::from_fn(|k| sp.albedo[k] as f64 * (sp.normal.dot(imp.f[k]).max(0.0) * INV_PI) as f64),
             Some(bsdf) => {
-                let len = imp.d.length();
+                let d = imp.mean_direction();
+                let len = d.length();
                 if len <= 0.0 {
                     return [0.0; 3];
                 }
-                let m = bsdf.eval(imp.d / len);
+                let m = bsdf.eval(d / len);
                 std::array::from_fn(|k| m[k] as f64 * len as f64 * imp.e[k] as f64)
             }
+        }
+    }
+
+    /// Upper bound of a node's unshadowed contribution at a point (channel sum): the exact
+    /// value for a leaf, the lightcut bound `M_ub G_ub I_C` otherwise.
+    fn upper_bound(&self, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node) -> f64 {
+        if n.is_leaf() {
+            let (_w, _dist, _g, s) = rep_term(&self.lights, sp, b, n, &self.params);
+            lum(estimate_of(sp, b, n, s))
+        } else {
+            node_bound(&self.lights, sp, b, n, &self.params) as f64
         }
     }
 
@@ -690,7 +716,7 @@ impl ReconstructionIntegrator {
                     lo = lo.min(s);
                     hi = hi.max(s);
                     occ |= imp.occluded;
-                    coherent &= imp.d.length() >= st.glossy_coherence;
+                    coherent &= b.is_none() || imp.mean_direction().length() >= st.glossy_coherence;
                 }
                 if hi <= 0.0 {
                     work.counts[DISCARDED] += 1;
@@ -704,14 +730,20 @@ impl ReconstructionIntegrator {
                             v[c] += corners[k].1 / wsum * e[c];
                         }
                     }
-                    for c in 0..3 {
-                        work.base[c] += v[c];
-                        if is_env {
-                            work.base_env[c] += v[c];
+                    // The corners cannot see what lies between them and the sample: a sample
+                    // above the plane of a downward-facing area light while its corners are
+                    // below it, or one extrapolated from the corners on one side of it. The
+                    // cluster's unshadowed bound at the sample itself catches such cases.
+                    if lum_f64(v) <= sim * self.upper_bound(sp, b, n) {
+                        for c in 0..3 {
+                            work.base[c] += v[c];
+                            if is_env {
+                                work.base_env[c] += v[c];
+                            }
                         }
+                        work.counts[INTERPOLATED] += 1;
+                        continue;
                     }
-                    work.counts[INTERPOLATED] += 1;
-                    continue;
                 }
             }
             let used = work.counts[INTERPOLATED] + work.counts[DISCARDED] + work.counts[SHADOW_RAYED];
