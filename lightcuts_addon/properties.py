@@ -118,6 +118,13 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
                     "lightcut estimate) differ by more than this",
         default=0.1, min=0.0, max=1.0, subtype='FACTOR',
     )
+    recon_min_corners: IntProperty(
+        name="Min Corners",
+        description="An eye sample is reconstructed from its block's corner samples only when at least this many "
+                    "are compatible with it (same material, normal and surface); otherwise it gets its own "
+                    "lightcut. 4 never extrapolates past the corners (silhouettes, creases); fewer is faster",
+        default=4, min=1, max=4,
+    )
     seed: IntProperty(name="Seed", description="Seed for light sampling and stratification", default=0, min=0)
     tile_size: IntProperty(
         name="Tile Size", description="Pixels per tile side; each finished tile appears in the image",

@@ -19,8 +19,11 @@ positions are affine in the image position for perspective and orthographic came
 Each corner gets a lightcut that keeps the impostors of every node on or above its cut.
 An eye sample is linked to the corners of its block with bilinear weights; a corner that
 is incompatible with the sample (miss, other material, normal or depth beyond the
-thresholds) is left out. A sample with no compatible corner (a 1-pixel block across a
-silhouette) is shaded with its own lightcut.
+thresholds) is left out. A sample with fewer than `min_corners` compatible corners (only
+in 1-pixel blocks across silhouettes and creases) is shaded with its own lightcut: with
+corners on one side only, interpolation would extrapolate (a wall's top row from the
+corners below it, next to a ceiling light) and discarding would miss light that reaches
+the sample but not the corners (the ground just past a pillar's edge).
 """
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -41,6 +44,7 @@ class ReconstructionSettings:
     normal_angle: float = 30.0  # degrees: split blocks whose normals differ more
     depth_ratio: float = 0.02  # split blocks whose points leave each other's tangent plane by this x distance
     shadow_difference: float = 0.1  # split blocks whose corners' visible fractions differ more
+    min_corners: int = 4  # fewer compatible corners than this: the sample gets its own lightcut
 
 
 def _core():
@@ -308,7 +312,7 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
         gidx[okk, k] = c_cut[cids[okk, k]]
     # A compatible corner always counts a little (a sample on the far corner has weight 0).
     wts = np.where(gidx >= 0, np.maximum(wts, 1e-3), 0.0).astype(np.float32)
-    linked = hit & (gidx >= 0).any(1)
+    linked = hit & ((gidx >= 0).sum(1) >= max(1, min(4, int(rs.min_corners))))
     own = hit & ~linked
 
     integs, parts = [], []

@@ -11,7 +11,13 @@ Stated tolerances (measured values in the README, "Reconstruction cuts"):
 - glossy highlights (metal plane and glossy sphere, roughness 0.2): highlight mean
   within 5%, image mean within 3%;
 - a thin pole (2 cm, a shadow a pixel or two wide) keeps its shadow: at least 90% of the pixels
-  that lightcuts-only shows in the pole's shadow are in shadow too."""
+  that lightcuts-only shows in the pole's shadow are in shadow too;
+- two lights of different colours lighting a plane from different elevations (one cluster
+  of the tree) keep each channel's mean within 1% (impostors keep one direction per channel);
+- the Cornell box: with samples reconstructed from a single compatible corner no pixel is
+  more than 40% too bright (the cluster's bound at the sample rejects interpolation that the
+  sample cannot receive: the back wall's top row above the light's plane); with the default
+  four corners no pixel is 10% too bright or 30% too dark."""
 import numpy as np
 import pytest
 
@@ -19,8 +25,8 @@ import scenes as S
 from test_lightcuts import open_sample, rel_error
 
 #: scene -> (mean, p99) bound of the relative error against lightcuts-only at 5 spp.
-BOUNDS = {"cornell_box": (0.03, 0.35), "spot_and_sun": (0.02, 0.3), "many_lights": (0.05, 0.5)}
-SIZES = {"cornell_box": (48, 48), "spot_and_sun": (64, 40), "many_lights": (48, 32)}
+BOUNDS = {"cornell_box": (0.01, 0.15), "spot_and_sun": (0.005, 0.04), "many_lights": (0.015, 0.12)}
+SIZES = {"cornell_box": (48, 48), "spot_and_sun": (64, 40), "many_lights": (96, 64)}
 EDGE_WIDTH = 2
 
 
@@ -127,3 +133,37 @@ def test_blackman_harris_filter_weights_samples(addon):
     w = pipeline.filter_weights('BLACKMAN_HARRIS', 1.5, 16, 0)
     assert w.shape == (16,) and abs(w.sum() - 1) < 1e-6 and (w > 0).all()
     assert w.max() / w.min() > 1.5  # centre samples weigh more than corner samples
+
+
+def test_coloured_lights_from_different_directions(empty_scene):
+    # A red light low over the horizon and a blue one overhead: a diffuse plane receives
+    # them with very different cosines, so one mean direction for both would give the red
+    # channel the blue light's cosine (the error was 12% per channel on spot_and_sun's block).
+    sc = S.plane_scene(res=(64, 48), occluder=False)
+    S.add_light('POINT', (-2.5, 0.5, 0.35), 300.0, color=(1.0, 0.05, 0.05), shadow_soft_size=0.0)
+    S.add_light('POINT', (0.0, 0.5, 3.0), 300.0, color=(0.05, 0.05, 1.0), shadow_soft_size=0.0)
+    lc, rc = both(sc, samples=5)
+    a, b = S.rgb(rc), S.rgb(lc)
+    assert np.isfinite(a).all()
+    means = a.reshape(-1, 3).mean(0) / b.reshape(-1, 3).mean(0)
+    frac = rc["LC Reconstruction"]
+    interpolated = frac[..., 0].mean()
+    print(f"channel mean ratios {means.round(4)}, interpolated {interpolated:.3f}")
+    assert interpolated > 0.3  # the test is about interpolated clusters
+    np.testing.assert_allclose(means, 1.0, atol=0.01)
+    assert np.percentile(rel_error(a, b), 99) < 0.03
+
+
+def test_no_extrapolation_beyond_what_the_sample_receives(addon):
+    sc = open_sample("cornell_box", (48, 48))
+    for corners in (1, 4):
+        lc, rc = both(sc, recon_min_corners=corners)
+        a, b = S.rgb(rc).mean(-1), S.rgb(lc).mean(-1)
+        signed = (a - b) / np.maximum(b, 0.01 * b.mean())
+        print(f"min corners {corners}: brighter by {signed.max():.3f}, darker by {-signed.min():.3f}")
+        assert np.isfinite(signed).all()
+        # One corner: the bound keeps over-estimates below 40% (without it: +117% on the
+        # back wall's top row); four corners never extrapolate.
+        assert signed.max() < (0.4 if corners == 1 else 0.1)
+        if corners == 4:
+            assert -signed.min() < 0.3
