@@ -388,7 +388,7 @@ class Renderer:
             if width * width != npixels:
                 raise ValueError("render(width=...) is needed for the RECONSTRUCTION integrator")
         rs = self.settings.reconstruction or recon_mod.ReconstructionSettings()
-        (rad, sr, ln, cs, env), corner_rays, dec, info = recon_mod.shade(
+        (rad, sr, ln, cs, env, ind), corner_rays, dec, info = recon_mod.shade(
             self, cam, width, spp, hit, t, pts, material, rs, should_stop, on_progress, Cancelled)
         st = self.stats
         for k, name in enumerate(("recon_interpolated", "recon_discarded", "recon_recursed", "recon_shadow_rayed",
@@ -397,7 +397,7 @@ class Renderer:
         for k, v in info.items():
             setattr(st, "recon_" + k, getattr(st, "recon_" + k, 0) + v)
         st.recon_corner_rays = getattr(st, "recon_corner_rays", 0) + int(corner_rays.sum())
-        return rad, sr, ln, cs, env, np.zeros_like(env), (corner_rays, dec)
+        return rad, sr, ln, cs, env, ind, (corner_rays, dec)
 
 
 def filter_weights(kind, width, spp, seed):

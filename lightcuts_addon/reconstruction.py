@@ -160,7 +160,7 @@ def drive(renderer, integs, should_stop, on_progress, cancelled):
 def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_progress, cancelled):
     """Reconstruction-cut shading of every hit sample of a tile.
 
-    Returns (radiance, shadow_rays, lights, cut_size, environment) for the hit samples (as
+    Returns (radiance, shadow_rays, lights, cut_size, environment, indirect) for the hit samples (as
     `Renderer._run_wavefront`), corner shadow rays per pixel (npixels,), and per hit sample
     the decision counts (interpolated, discarded, recursed, shadow-rayed, own lightcut)."""
     core = _core()
@@ -177,7 +177,8 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
     eye = _Points(n, hit, t, pts, material, sig)
     model = _fit_camera(cam, sx, sy)
     cos_thr = float(np.cos(np.radians(rs.normal_angle)))
-    common = dict(min_distance=renderer.min_distance, ray_epsilon=renderer.ray_epsilon, far=renderer.far)
+    common = dict(min_distance=renderer.min_distance, ray_epsilon=renderer.ray_epsilon, far=renderer.far,
+                  vpl_clamp_distance=float(s.vpl_clamp_distance))
 
     # Corner registry on the (w+1) x (h+1) grid of pixel corners.
     gw = w + 1
@@ -335,16 +336,18 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
         drive(renderer, integs, should_stop, on_progress, cancelled)
     rad = np.zeros((n, 3), np.float32)
     env = np.zeros((n, 3), np.float32)
+    ind = np.zeros((n, 3), np.float32)
     sr, ln, cs = (np.zeros(n, np.float64) for _ in range(3))
     dec = np.zeros((n, 5), np.float64)
     for g, sel in zip(integs, parts):
         r, a, b, c = g.result()
         rad[sel], sr[sel], ln[sel], cs[sel] = r, a, b, c
         env[sel] = g.environment()
+        ind[sel] = g.indirect()
         if hasattr(g, "decisions"):
             dec[sel, :4] = g.decisions()
         else:
             dec[sel, 4] = 1.0
     info = dict(corners=int(sum(len(c.visible_fraction()) for c in corner_sets)),
                 blocks=len(final), own_lightcut_samples=int(own.sum()))
-    return (rad[hit], sr[hit], ln[hit], cs[hit], env[hit]), corner_rays_px, dec[hit], info
+    return (rad[hit], sr[hit], ln[hit], cs[hit], env[hit], ind[hit]), corner_rays_px, dec[hit], info

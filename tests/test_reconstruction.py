@@ -167,3 +167,16 @@ def test_no_extrapolation_beyond_what_the_sample_receives(addon):
         assert signed.max() < (0.4 if corners == 1 else 0.1)
         if corners == 4:
             assert -signed.min() < 0.3
+
+
+def test_indirect_light_is_clamped_and_reported_as_in_lightcuts(addon):
+    # VPLs are a light group of their own: the reconstruction cuts must evaluate and bound
+    # them with the same 1/d^2 clamp as the lightcuts and report them in `LC Indirect`.
+    sc = open_sample("cornell_box", (40, 40))
+    lc, rc = both(sc, indirect_bounces=1, vpl_count=4000, vpl_clamp_distance=0.3)
+    a, b = S.rgb(rc), S.rgb(lc)
+    ia, ib = rc["LC Indirect"][..., :3], lc["LC Indirect"][..., :3]
+    print(f"image mean ratio {a.mean() / b.mean():.4f}, indirect mean ratio {ia.mean() / ib.mean():.4f}")
+    assert np.isfinite(a).all() and ib.mean() > 0.05 * b.mean()
+    np.testing.assert_allclose(a.mean(), b.mean(), rtol=0.02)
+    np.testing.assert_allclose(ia.mean(), ib.mean(), rtol=0.03)

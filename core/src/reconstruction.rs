@@ -40,10 +40,10 @@ use rayon::prelude::*;
 use crate::bounds::{cluster_bound, cluster_bound_bsdf};
 use crate::brdf::Bsdf;
 use crate::light_tree::{LightTree, Node, NONE};
-use crate::lights::{LightKind, LightSet};
-use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
+use crate::lights::LightSet;
+use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, GROUP_INDIRECT, INV_PI};
 use crate::vec3::{Rgb, Vec3};
-use crate::wavefront::{Estimate, Integrator, RayBatch};
+use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
 
 /// Clusters a corner refines per wave (as `cut::DEFAULT_RAYS_PER_WAVE`).
 pub const RAYS_PER_WAVE: usize = 8;
@@ -121,6 +121,51 @@ fn lum(c: Rgb) -> f64 {
 
 fn lum_f64(c: [f64; 3]) -> f64 {
     c[0] + c[1] + c[2]
+}
+
+/// Shading parameters per light group, as `cut.rs` uses them: VPLs (the indirect group) get
+/// the instant-radiosity clamp of `ShadingParams::for_group`, in estimates and bounds alike.
+#[derive(Clone, Copy, Debug)]
+struct GroupParams {
+    direct: ShadingParams,
+    indirect: ShadingParams,
+}
+
+impl GroupParams {
+    fn new(p: ShadingParams) -> Self {
+        GroupParams { direct: p, indirect: p.for_group(GROUP_INDIRECT) }
+    }
+
+    /// Parameters of the cluster represented by `light` (a cluster never mixes groups).
+    #[inline]
+    fn of(&self, tree: &LightTree, light: u32) -> &ShadingParams {
+        if tree.group(light) == GROUP_INDIRECT {
+            &self.indirect
+        } else {
+            &self.direct
+        }
+    }
+}
+
+#[inline]
+fn component(lights: &LightSet, tree: &LightTree, light: u32) -> Component {
+    Component::of(lights.lights[light as usize].kind, tree.group(light))
+}
+
+/// Adds `v` to the radiance and to the part (environment or indirect) it belongs to.
+#[inline]
+fn accumulate(acc: &mut [f64; 3], env: &mut [f64; 3], ind: &mut [f64; 3], part: Component, v: [f64; 3]) {
+    for c in 0..3 {
+        acc[c] += v[c];
+    }
+    let to = match part {
+        Component::Environment => env,
+        Component::Indirect => ind,
+        Component::Direct => return,
+    };
+    for c in 0..3 {
+        to[c] += v[c];
+    }
 }
 
 #[inline]
@@ -251,7 +296,7 @@ struct CornerState {
 struct CornerCtx<'a> {
     lights: &'a LightSet,
     tree: &'a LightTree,
-    params: &'a ShadingParams,
+    params: &'a GroupParams,
     ratio: f64,
     max_cut: u32,
 }
@@ -261,7 +306,7 @@ impl CornerState {
         let n = &ctx.tree.nodes[node as usize];
         self.total += lum(estimate_of(sp, b, n, mgv));
         self.size += 1;
-        let bound = node_bound(ctx.lights, sp, b, n, ctx.params);
+        let bound = node_bound(ctx.lights, sp, b, n, ctx.params.of(ctx.tree, n.rep));
         if bound > 0.0 {
             self.heap.push(Entry { key: ((bound.to_bits() as u64) << 32) | (u32::MAX - node) as u64, mgv });
         } else {
@@ -272,12 +317,13 @@ impl CornerState {
     fn evaluate(&mut self, ctx: &CornerCtx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32) {
         self.evals += 1;
         let n = &ctx.tree.nodes[node as usize];
-        let (w, dist, _g, s) = rep_term(ctx.lights, sp, b, n, ctx.params);
+        let prm = ctx.params.of(ctx.tree, n.rep);
+        let (w, dist, _g, s) = rep_term(ctx.lights, sp, b, n, prm);
         let black = estimate_of(sp, b, n, s).iter().all(|&v| v <= 0.0);
         if !ctx.lights.lights[n.rep as usize].cast_shadow || black {
             self.insert(ctx, sp, b, node, s);
         } else {
-            self.pending.push((node, s, shadow_ray(sp, w, dist, ctx.params), false));
+            self.pending.push((node, s, shadow_ray(sp, w, dist, prm), false));
         }
     }
 
@@ -337,14 +383,14 @@ fn build_impostors(
     parent: &[u32],
     sp: &ShadingPoint,
     b: Option<&Bsdf>,
-    params: &ShadingParams,
+    params: &GroupParams,
     cut: &[(u32, Rgb)],
 ) -> CornerCut {
     let mut acc: HashMap<u32, Acc> = HashMap::with_capacity(cut.len() * 2);
     let (mut total, mut vis_est, mut uns_est) = (0.0f64, 0.0f64, 0.0f64);
     for &(node, mgv) in cut {
         let n = &tree.nodes[node as usize];
-        let (w, _dist, g, s) = rep_term(lights, sp, b, n, params);
+        let (w, _dist, g, s) = rep_term(lights, sp, b, n, params.of(tree, n.rep));
         let est = lum(estimate_of(sp, b, n, mgv));
         let unshadowed = lum(estimate_of(sp, b, n, s));
         total += est;
@@ -389,7 +435,7 @@ pub struct CornerIntegrator {
     tree: Arc<LightTree>,
     points: Vec<ShadingPoint>,
     bsdfs: Option<Vec<Bsdf>>,
-    params: ShadingParams,
+    params: GroupParams,
     error_ratio: f32,
     max_cut_size: u32,
     states: Vec<CornerState>,
@@ -416,7 +462,7 @@ impl CornerIntegrator {
             tree,
             points,
             bsdfs: None,
-            params,
+            params: GroupParams::new(params),
             error_ratio: error_ratio.max(0.0),
             max_cut_size: max_cut_size.max(1),
             states,
@@ -457,21 +503,15 @@ impl CornerIntegrator {
             .collect();
         for (i, s) in self.states.iter().enumerate() {
             let b = glossy(&self.bsdfs, i);
-            let mut acc = [0.0f64; 3];
-            let mut env = [0.0f64; 3];
+            let (mut acc, mut env, mut ind) = ([0.0f64; 3], [0.0f64; 3], [0.0f64; 3]);
             for (node, mgv) in s.cut() {
                 let n = &self.tree.nodes[node as usize];
                 let est = estimate_of(&self.points[i], b, n, mgv);
-                let is_env = self.lights.lights[n.rep as usize].kind == LightKind::Directional;
-                for c in 0..3 {
-                    acc[c] += est[c] as f64;
-                    if is_env {
-                        env[c] += est[c] as f64;
-                    }
-                }
+                accumulate(&mut acc, &mut env, &mut ind, component(&self.lights, &self.tree, n.rep), est.map(|v| v as f64));
             }
             self.estimate.radiance[i] = acc.map(|v| v as f32);
             self.estimate.environment[i] = env.map(|v| v as f32);
+            self.estimate.indirect[i] = ind.map(|v| v as f32);
             self.estimate.shadow_rays[i] = s.rays;
             self.estimate.lights_evaluated[i] = s.evals;
             self.estimate.cut_size[i] = s.size;
@@ -582,10 +622,17 @@ struct EyeWork {
     index: u32,
     base: [f64; 3],
     base_env: [f64; 3],
-    /// (estimate without V, directional?, ray)
-    rays: Vec<(Rgb, bool, ShadowRay)>,
+    base_ind: [f64; 3],
+    /// (estimate without V, the part it feeds, ray)
+    rays: Vec<(Rgb, Component, ShadowRay)>,
     counts: [u32; 4],
     evals: u32,
+}
+
+impl EyeWork {
+    fn new(index: u32) -> Self {
+        EyeWork { index, base: [0.0; 3], base_env: [0.0; 3], base_ind: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 }
+    }
 }
 
 /// Per eye ray: up to four corners (index into the corner list, -1 = none) and weights.
@@ -598,7 +645,7 @@ pub struct ReconstructionIntegrator {
     points: Vec<ShadingPoint>,
     bsdfs: Option<Vec<Bsdf>>,
     links: Vec<CornerLinks>,
-    params: ShadingParams,
+    params: GroupParams,
     settings: ReconSettings,
     cursor: usize,
     chunk: Vec<EyeWork>,
@@ -632,7 +679,7 @@ impl ReconstructionIntegrator {
             points,
             bsdfs: None,
             links,
-            params,
+            params: GroupParams::new(params),
             settings,
             cursor: 0,
             chunk: Vec::new(),
@@ -673,10 +720,10 @@ impl ReconstructionIntegrator {
     /// value for a leaf, the lightcut bound `M_ub G_ub I_C` otherwise.
     fn upper_bound(&self, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node) -> f64 {
         if n.is_leaf() {
-            let (_w, _dist, _g, s) = rep_term(&self.lights, sp, b, n, &self.params);
+            let (_w, _dist, _g, s) = rep_term(&self.lights, sp, b, n, self.params.of(&self.tree, n.rep));
             lum(estimate_of(sp, b, n, s))
         } else {
-            node_bound(&self.lights, sp, b, n, &self.params) as f64
+            node_bound(&self.lights, sp, b, n, self.params.of(&self.tree, n.rep)) as f64
         }
     }
 
@@ -696,14 +743,15 @@ impl ReconstructionIntegrator {
             }
         }
         let wsum: f64 = corners[..nc].iter().map(|c| c.1).sum();
-        let mut work = EyeWork { index: i as u32, base: [0.0; 3], base_env: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 };
+        let mut work = EyeWork::new(i as u32);
         let threshold = st.error_ratio as f64 * total;
         let sim = 1.0 + st.similarity.max(0.0) as f64;
         let mut stack: Vec<u32> = self.tree.roots.iter().rev().copied().collect();
         let mut imps: [Option<&Impostor>; 4] = [None; 4];
         while let Some(node) = stack.pop() {
             let n = &self.tree.nodes[node as usize];
-            let is_env = self.lights.lights[n.rep as usize].kind == LightKind::Directional;
+            let part = component(&self.lights, &self.tree, n.rep);
+            let prm = self.params.of(&self.tree, n.rep);
             let mut all = nc > 0;
             for k in 0..nc {
                 imps[k] = corners[k].0.unwrap().get(node);
@@ -735,12 +783,7 @@ impl ReconstructionIntegrator {
                     // below it, or one extrapolated from the corners on one side of it. The
                     // cluster's unshadowed bound at the sample itself catches such cases.
                     if lum_f64(v) <= sim * self.upper_bound(sp, b, n) {
-                        for c in 0..3 {
-                            work.base[c] += v[c];
-                            if is_env {
-                                work.base_env[c] += v[c];
-                            }
-                        }
+                        accumulate(&mut work.base, &mut work.base_env, &mut work.base_ind, part, v);
                         work.counts[INTERPOLATED] += 1;
                         continue;
                     }
@@ -748,23 +791,18 @@ impl ReconstructionIntegrator {
             }
             let used = work.counts[INTERPOLATED] + work.counts[DISCARDED] + work.counts[SHADOW_RAYED];
             let forced = used + stack.len() as u32 + 2 > st.max_cut_size;
-            if n.is_leaf() || forced || (node_bound(&self.lights, sp, b, n, &self.params) as f64) <= threshold {
+            if n.is_leaf() || forced || (node_bound(&self.lights, sp, b, n, prm) as f64) <= threshold {
                 work.counts[SHADOW_RAYED] += 1;
                 work.evals += 1;
-                let (w, dist, _g, s) = rep_term(&self.lights, sp, b, n, &self.params);
+                let (w, dist, _g, s) = rep_term(&self.lights, sp, b, n, prm);
                 let est = estimate_of(sp, b, n, s);
                 if est.iter().all(|&v| v <= 0.0) {
                     continue;
                 }
                 if !self.lights.lights[n.rep as usize].cast_shadow {
-                    for c in 0..3 {
-                        work.base[c] += est[c] as f64;
-                        if is_env {
-                            work.base_env[c] += est[c] as f64;
-                        }
-                    }
+                    accumulate(&mut work.base, &mut work.base_env, &mut work.base_ind, part, est.map(|v| v as f64));
                 } else {
-                    work.rays.push((est, is_env, shadow_ray(sp, w, dist, &self.params)));
+                    work.rays.push((est, part, shadow_ray(sp, w, dist, prm)));
                 }
             } else {
                 work.counts[RECURSED] += 1;
@@ -776,20 +814,16 @@ impl ReconstructionIntegrator {
     }
 
     fn finalize(&mut self, w: &EyeWork, vis: &[bool]) {
-        let (mut acc, mut env) = (w.base, w.base_env);
+        let (mut acc, mut env, mut ind) = (w.base, w.base_env, w.base_ind);
         for (r, &v) in w.rays.iter().zip(vis) {
             if v {
-                for c in 0..3 {
-                    acc[c] += r.0[c] as f64;
-                    if r.1 {
-                        env[c] += r.0[c] as f64;
-                    }
-                }
+                accumulate(&mut acc, &mut env, &mut ind, r.1, r.0.map(|v| v as f64));
             }
         }
         let i = w.index as usize;
         self.estimate.radiance[i] = acc.map(|v| v as f32);
         self.estimate.environment[i] = env.map(|v| v as f32);
+        self.estimate.indirect[i] = ind.map(|v| v as f32);
         self.estimate.shadow_rays[i] = w.rays.len() as u32;
         self.estimate.lights_evaluated[i] = w.evals;
         self.estimate.cut_size[i] = w.counts[INTERPOLATED] + w.counts[DISCARDED] + w.counts[SHADOW_RAYED];
@@ -818,7 +852,7 @@ impl Integrator for ReconstructionIntegrator {
             while self.chunk_pos < self.chunk.len() {
                 let np = self.chunk[self.chunk_pos].rays.len();
                 if np == 0 {
-                    let w = std::mem::replace(&mut self.chunk[self.chunk_pos], EyeWork { index: 0, base: [0.0; 3], base_env: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 });
+                    let w = std::mem::replace(&mut self.chunk[self.chunk_pos], EyeWork::new(0));
                     self.finalize(&w, &[]);
                     self.chunk_pos += 1;
                     continue;
@@ -846,7 +880,7 @@ impl Integrator for ReconstructionIntegrator {
         let mut at = 0;
         let slots = std::mem::take(&mut self.in_flight);
         for slot in slots {
-            let w = std::mem::replace(&mut self.chunk[slot as usize], EyeWork { index: 0, base: [0.0; 3], base_env: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 });
+            let w = std::mem::replace(&mut self.chunk[slot as usize], EyeWork::new(0));
             let k = w.rays.len();
             self.finalize(&w, &unoccluded[at..at + k]);
             at += k;
@@ -873,7 +907,7 @@ impl Integrator for ReconstructionIntegrator {
 #[cfg(feature = "python")]
 pub(crate) mod py {
     use super::*;
-    use crate::python::{materials, params, shading_points, LightTreePy};
+    use crate::python::{materials, params_with_clamp, shading_points, LightTreePy};
     use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
     use pyo3::exceptions::{PyRuntimeError, PyValueError};
     use pyo3::prelude::*;
@@ -914,9 +948,9 @@ pub(crate) mod py {
         ))
     }
 
-    fn environment<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let flat: Vec<f32> = e.environment.iter().flat_map(|c| c.iter().copied()).collect();
-        Ok(PyArray1::from_vec(py, flat).reshape([e.environment.len(), 3])?)
+    fn rgb_array<'py>(py: Python<'py>, v: &[Rgb]) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let flat: Vec<f32> = v.iter().flat_map(|c| c.iter().copied()).collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([v.len(), 3])?)
     }
 
     /// Lightcuts at block-corner samples that keep, per corner, the impostors of every node
@@ -931,7 +965,7 @@ pub(crate) mod py {
     #[pymethods]
     impl CornerCuts {
         #[new]
-        #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
+        #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
         #[allow(clippy::too_many_arguments)]
         fn new(
             py: Python<'_>,
@@ -948,12 +982,13 @@ pub(crate) mod py {
             view: Option<PyReadonlyArray2<f32>>,
             material_kind: Option<PyReadonlyArray1<u8>>,
             material_params: Option<PyReadonlyArray2<f32>>,
+            vpl_clamp_distance: f32,
         ) -> PyResult<Self> {
             if !(error_ratio >= 0.0 && error_ratio.is_finite()) || max_cut_size < 1 {
                 return Err(PyValueError::new_err("error_ratio must be finite and >= 0, max_cut_size >= 1"));
             }
             let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-            let p = params(min_distance, ray_epsilon, far)?;
+            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
             let mats = materials(&pts, view, material_kind, material_params)?;
             let (ls, tr) = tree.shared();
             let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
@@ -985,7 +1020,12 @@ pub(crate) mod py {
         }
 
         fn environment<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-            environment(py, self.inner.estimate())
+            rgb_array(py, &self.inner.estimate().environment)
+        }
+
+        /// The part of the radiance from VPLs (indirect light), (n,3) float32.
+        fn indirect<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+            rgb_array(py, &self.inner.estimate().indirect)
         }
 
         /// Shadowed over unshadowed cut estimate per corner (the local shadowing
@@ -1019,7 +1059,7 @@ pub(crate) mod py {
     #[pymethods]
     impl ReconstructionCuts {
         #[new]
-        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.98, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None))]
+        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.98, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
         #[allow(clippy::too_many_arguments)]
         fn new(
             py: Python<'_>,
@@ -1041,6 +1081,7 @@ pub(crate) mod py {
             view: Option<PyReadonlyArray2<f32>>,
             material_kind: Option<PyReadonlyArray1<u8>>,
             material_params: Option<PyReadonlyArray2<f32>>,
+            vpl_clamp_distance: f32,
         ) -> PyResult<Self> {
             for (name, v) in [("error_ratio", error_ratio), ("similarity", similarity), ("glossy_coherence", glossy_coherence)] {
                 if !(v >= 0.0 && v.is_finite()) {
@@ -1078,7 +1119,7 @@ pub(crate) mod py {
                 }
                 links.push(l);
             }
-            let p = params(min_distance, ray_epsilon, far)?;
+            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
             let mats = materials(&pts, view, material_kind, material_params)?;
             let (ls, tr) = tree.shared();
             let settings = ReconSettings { error_ratio, similarity, glossy_coherence, max_cut_size: max_cut_size.min(u32::MAX as i64) as u32 };
@@ -1111,7 +1152,12 @@ pub(crate) mod py {
         }
 
         fn environment<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-            environment(py, self.inner.estimate())
+            rgb_array(py, &self.inner.estimate().environment)
+        }
+
+        /// The part of the radiance from VPLs (indirect light), (n,3) float32.
+        fn indirect<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+            rgb_array(py, &self.inner.estimate().indirect)
         }
 
         /// (n,4) uint32: nodes interpolated, discarded, recursed, shadow-rayed per eye ray.
