@@ -162,7 +162,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         bounces, bounce_source = indirect_bounces(scene)
         settings = Settings(integrator=s.integrator, error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
                             seed=s.seed, threads=s.threads, indirect_bounces=bounces, vpl_count=s.vpl_count,
-                            vpl_clamp_distance=s.vpl_clamp_distance)
+                            vpl_clamp_distance=s.vpl_clamp_distance, vpl_glossy_clamp=s.vpl_glossy_clamp)
         settings.pixel_filter, settings.filter_width = s.pixel_filter, s.filter_width
         if s.integrator == 'RECONSTRUCTION':
             from .reconstruction import ReconstructionSettings
@@ -228,6 +228,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             "vpl_seconds": st.vpl_seconds,
             "indirect_bounces": bounces,
             "vpl_clamp_distance": s.vpl_clamp_distance,
+            "vpl_glossy_clamp": s.vpl_glossy_clamp,
             "lights_by_type": {k: {"sources": v[0], "points": v[1]} for k, v in lights.counts.items()},
             "triangles": int(mesh.triangle_count),
             "export_seconds": t_export,

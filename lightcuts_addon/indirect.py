@@ -64,6 +64,13 @@ class VplResult:
     seconds: float = 0.0
 
 
+def vpl_glossy_clamp(factor):
+    """The core's `vpl_glossy_clamp` (largest material term, 1/sr; 0 = off) from the setting
+    in multiples of a white diffuse surface's 1/pi (values below 1 count as 1)."""
+    f = float(factor)
+    return 0.0 if f <= 0.0 else max(f, 1.0) / np.pi
+
+
 def _r2(n, offset):
     """n points of the R2 low-discrepancy sequence in [0,1)^2, shifted by `offset` (2,)."""
     i = np.arange(1, n + 1, dtype=np.float64)[:, None]

@@ -38,6 +38,9 @@ class Settings:
     vpl_count: int = 10000
     #: VPL 1/d^2 clamp distance, scene units (see core ShadingParams::vpl_min_distance).
     vpl_clamp_distance: float = 0.1
+    #: VPL glossy clamp, in multiples of a white diffuse surface's material term 1/pi
+    #: (core ShadingParams::vpl_max_material); values below 1 count as 1, 0 = off.
+    vpl_glossy_clamp: float = 16.0
     #: Pixel filter: 'BOX' or 'BLACKMAN_HARRIS' (width in pixels; see `filter_weights`).
     pixel_filter: str = "BOX"
     filter_width: float = 1.5
@@ -240,7 +243,8 @@ class Renderer:
         core = _core()
         s = self.settings
         common = dict(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far,
-                      vpl_clamp_distance=float(s.vpl_clamp_distance))
+                      vpl_clamp_distance=float(s.vpl_clamp_distance),
+                      vpl_glossy_clamp=indirect.vpl_glossy_clamp(s.vpl_glossy_clamp))
         if material is not None:
             common.update(view=material[0], material_kind=material[1], material_params=material[2])
         if s.integrator == "LIGHTCUTS":

@@ -78,6 +78,13 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
                     "at the cost of some short-range indirect light; smaller with more VPLs)",
         default=0.1, min=0.0, soft_max=1.0, precision=3, subtype='DISTANCE', unit='LENGTH',
     )
+    vpl_glossy_clamp: FloatProperty(
+        name="VPL Glossy Clamp",
+        description="On glossy surfaces the material term of a VPL is clamped at this many times a white diffuse "
+                    "surface's (1/pi): a lobe narrower than the patch a VPL stands for would show the VPL itself as "
+                    "a highlight. Values below 1 count as 1 (diffuse reflection is never clamped); 0 = off",
+        default=16.0, min=0.0, soft_max=100.0,
+    )
     pixel_filter: EnumProperty(
         name="Pixel Filter", description="How the samples of a pixel are weighted",
         items=[('BOX', "Box", "Every sample of the pixel counts the same"),

@@ -31,6 +31,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from .export.camera import stratified_offsets
+from .indirect import vpl_glossy_clamp
 
 #: Largest block side in pixels (the paper's 4x4).
 BLOCK = 4
@@ -178,7 +179,8 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
     model = _fit_camera(cam, sx, sy)
     cos_thr = float(np.cos(np.radians(rs.normal_angle)))
     common = dict(min_distance=renderer.min_distance, ray_epsilon=renderer.ray_epsilon, far=renderer.far,
-                  vpl_clamp_distance=float(s.vpl_clamp_distance))
+                  vpl_clamp_distance=float(s.vpl_clamp_distance),
+                  vpl_glossy_clamp=vpl_glossy_clamp(s.vpl_glossy_clamp))
 
     # Corner registry on the (w+1) x (h+1) grid of pixel corners.
     gw = w + 1

@@ -68,6 +68,7 @@ class RENDER_PT_lightcuts(LightcutsPanel, bpy.types.Panel):
         sub.prop(s, "indirect_bounces")
         col.prop(s, "vpl_count")
         col.prop(s, "vpl_clamp_distance")
+        col.prop(s, "vpl_glossy_clamp")
         layout.prop(s, "seed")
         col = layout.column(heading="Performance")
         col.prop(s, "tile_size")

@@ -191,3 +191,59 @@ def test_bounces_from_cycles_light_paths(addon):
     st = addon.engine.LAST_STATS
     assert st["indirect_bounces"] == 2
     assert "Cycles light paths" in st["simulated"]["indirect light"]
+
+
+def glossy_floor_cornell(roughness=0.2):
+    sc = cornell()
+    m = bpy.data.materials.new("GlossyFloor")
+    m.use_nodes = True
+    p = m.node_tree.nodes["Principled BSDF"]
+    p.inputs["Base Color"].default_value = (0.3, 0.3, 0.3, 1.0)
+    p.inputs["Roughness"].default_value = roughness
+    p.inputs["Metallic"].default_value = 1.0
+    floor = bpy.data.objects["Floor"]
+    floor.data.materials.clear()
+    floor.data.materials.append(m)
+    return sc
+
+
+def test_vpl_glossy_clamp_removes_vpl_highlights_and_leaves_diffuse_alone(addon):
+    """A metal floor (roughness 0.2) lit by VPLs shows the VPLs themselves as highlights;
+    the glossy clamp (default 16) flattens them, at a stated bias on the floor, and does
+    not touch diffuse surfaces."""
+    kw = dict(indirect_bounces=1, vpl_count=VPLS, vpl_clamp_distance=CLAMP)
+    off = S.render_lightcuts(glossy_floor_cornell(), 'LIGHTCUTS', vpl_glossy_clamp=0.0, **kw)
+    on = S.render_lightcuts(glossy_floor_cornell(), 'LIGHTCUTS', **kw)
+    assert bpy.context.scene.lightcuts.vpl_glossy_clamp == 16.0
+    key = surface_key(on["Normal"])
+    floor = on["Normal"][..., 2] > 0.99
+    ratios = {}
+    for name, p in (("off", off), ("on", on)):
+        y = p["LC Indirect"].mean(-1)
+        assert np.isfinite(y).all()
+        spike = y / np.maximum(same_surface_median(y, key), 0.05 * y[floor].mean())
+        ratios[name] = (spike[floor].max(), y[floor].mean())
+    removed = 1.0 - ratios["on"][1] / ratios["off"][1]
+    print(f"floor highlights (max / same-surface 3x3 median): off {ratios['off'][0]:.1f}, on {ratios['on'][0]:.1f}; "
+          f"floor indirect removed {removed:.3f}")
+    assert ratios["on"][0] < 0.6 * ratios["off"][0]
+    assert 0.0 < removed < 0.5
+    # Diffuse surfaces: the same pixels, bit for bit.
+    np.testing.assert_array_equal(on["LC Indirect"][~floor], off["LC Indirect"][~floor])
+
+
+def test_vpl_glossy_clamp_setting_is_validated(addon):
+    import importlib
+    import lightcuts_core as core
+    indirect = importlib.import_module(addon.__name__ + ".indirect")
+    assert indirect.vpl_glossy_clamp(0.0) == 0.0
+    assert indirect.vpl_glossy_clamp(0.5) == pytest.approx(1 / np.pi)  # never below diffuse
+    assert indirect.vpl_glossy_clamp(16.0) == pytest.approx(16 / np.pi)
+    lights = core.Lights(np.uint8([0]), np.float32([[0, 0, 1]]), np.float32([[0, 0, -1]]), np.ones((1, 3), np.float32),
+                         np.float32([-2.0]), np.float32([1.0]), np.bool_([True]))
+    p = np.zeros((1, 3), np.float32)
+    n = np.float32([[0, 0, 1]])
+    core.Integrator.reference(lights, p, n, n, n, vpl_glossy_clamp=1 / np.pi)
+    for bad in (0.1, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="vpl_glossy_clamp"):
+            core.Integrator.reference(lights, p, n, n, n, vpl_glossy_clamp=bad)

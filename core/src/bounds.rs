@@ -493,6 +493,9 @@ pub fn cluster_bound_bsdf(
         LightKind::Directional => bsdf.bound_box(bbox, None),
         _ => bsdf.bound_box(bbox, Some(p)),
     };
+    // The estimate clamps M at max_material, so max(min(M, k)) = min(max M, k) bounds it.
+    let k = params.max_material as f64;
+    let m = m.map(|v| v.min(k));
     if m.iter().all(|&v| v <= 0.0) {
         return [0.0; 3];
     }

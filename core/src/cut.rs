@@ -276,7 +276,7 @@ impl PointState {
                     return false;
                 }
                 // Same expression as sample_light_bsdf: M_c * g.
-                let m = bsdf.eval(w);
+                let m = crate::shading::clamp_material(bsdf.eval(w), prm);
                 [m[0] * g, m[1] * g, m[2] * g]
             }
         };

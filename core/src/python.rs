@@ -268,13 +268,26 @@ pub fn eval_brdf<'py>(
     Ok(PyArray1::from_vec(py, out).reshape([k, 3])?)
 }
 
-/// `params` plus the VPL distance clamp (`ShadingParams::vpl_min_distance`).
-pub(crate) fn params_with_clamp(min_distance: f32, ray_epsilon: f32, far: f32, vpl_clamp_distance: f32) -> PyResult<ShadingParams> {
+/// `params` plus the VPL clamps: distance (`ShadingParams::vpl_min_distance`) and the
+/// glossy material term (`ShadingParams::vpl_max_material`, 0 = off).
+pub(crate) fn params_with_clamp(
+    min_distance: f32,
+    ray_epsilon: f32,
+    far: f32,
+    vpl_clamp_distance: f32,
+    vpl_glossy_clamp: f32,
+) -> PyResult<ShadingParams> {
     if !(vpl_clamp_distance >= 0.0 && vpl_clamp_distance.is_finite()) {
         return Err(PyValueError::new_err("vpl_clamp_distance must be finite and >= 0"));
     }
+    if !(vpl_glossy_clamp == 0.0 || vpl_glossy_clamp >= crate::shading::INV_PI) {
+        return Err(PyValueError::new_err(format!(
+            "vpl_glossy_clamp must be 0 (off) or at least 1/pi (a white diffuse surface's material term), got {vpl_glossy_clamp}"
+        )));
+    }
     let p = params(min_distance, ray_epsilon, far)?;
-    Ok(ShadingParams { vpl_min_distance: vpl_clamp_distance, ..p })
+    let vpl_max_material = if vpl_glossy_clamp == 0.0 { f32::INFINITY } else { vpl_glossy_clamp };
+    Ok(ShadingParams { vpl_min_distance: vpl_clamp_distance, vpl_max_material, ..p })
 }
 
 pub(crate) fn params(min_distance: f32, ray_epsilon: f32, far: f32) -> PyResult<ShadingParams> {
@@ -284,7 +297,7 @@ pub(crate) fn params(min_distance: f32, ray_epsilon: f32, far: f32) -> PyResult<
     if !(ray_epsilon >= 0.0 && ray_epsilon.is_finite()) || !(far > 0.0) {
         return Err(PyValueError::new_err("ray_epsilon must be >= 0 and far > 0"));
     }
-    Ok(ShadingParams { min_distance, ray_epsilon, far, vpl_min_distance: 0.0 })
+    Ok(ShadingParams { min_distance, ray_epsilon, far, ..ShadingParams::default() })
 }
 
 /// A wavefront integrator: `next_rays` hands out shadow rays, `set_visibility` takes
@@ -310,7 +323,7 @@ impl Integrator {
     /// ward: kd rgb, ks rgb, alpha; unused columns are ignored. Roughness is clamped to
     /// [1e-3, 1]; NaN raises ValueError.
     #[staticmethod]
-    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
+    #[pyo3(signature = (lights, position, normal, geom_normal, albedo, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn reference(
         lights: &Lights,
@@ -325,9 +338,10 @@ impl Integrator {
         material_kind: Option<PyReadonlyArray1<u8>>,
         material_params: Option<PyReadonlyArray2<f32>>,
         vpl_clamp_distance: f32,
+        vpl_glossy_clamp: f32,
     ) -> PyResult<Self> {
         let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-        let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
+        let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp)?;
         let mats = materials(&pts, view, material_kind, material_params)?;
         let mut integ = ReferenceIntegrator::new(lights.inner.clone(), pts, p).with_groups(lights.groups.clone());
         if let Some(m) = mats {
@@ -343,7 +357,7 @@ impl Integrator {
     /// in `reference` (estimates use the material, error bounds its conservative bound,
     /// the error criterion stays the sum of RGB).
     #[staticmethod]
-    #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
+    #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn lightcuts(
         py: Python<'_>,
@@ -361,6 +375,7 @@ impl Integrator {
         material_kind: Option<PyReadonlyArray1<u8>>,
         material_params: Option<PyReadonlyArray2<f32>>,
         vpl_clamp_distance: f32,
+        vpl_glossy_clamp: f32,
     ) -> PyResult<Self> {
         if !(error_ratio >= 0.0 && error_ratio.is_finite()) {
             return Err(PyValueError::new_err(format!("error_ratio must be finite and >= 0, got {error_ratio}")));
@@ -369,7 +384,7 @@ impl Integrator {
             return Err(PyValueError::new_err(format!("max_cut_size must be >= 1, got {max_cut_size}")));
         }
         let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-        let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
+        let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp)?;
         let mats = materials(&pts, view, material_kind, material_params)?;
         let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
         let (ls, tr) = (tree.lights.clone(), tree.tree.clone());

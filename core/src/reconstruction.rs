@@ -196,7 +196,7 @@ fn rep_term(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, pa
             if g <= 0.0 {
                 [0.0; 3]
             } else {
-                let m = bsdf.eval(w);
+                let m = crate::shading::clamp_material(bsdf.eval(w), params);
                 [m[0] * g, m[1] * g, m[2] * g]
             }
         }
@@ -701,7 +701,7 @@ impl ReconstructionIntegrator {
 
     /// The impostor evaluated at the eye point with its material.
     #[inline]
-    fn eval_impostor(sp: &ShadingPoint, b: Option<&Bsdf>, imp: &Impostor) -> [f64; 3] {
+    fn eval_impostor(sp: &ShadingPoint, b: Option<&Bsdf>, imp: &Impostor, params: &ShadingParams) -> [f64; 3] {
         match b {
             None => std::array::from_fn(|k| sp.albedo[k] as f64 * (sp.normal.dot(imp.f[k]).max(0.0) * INV_PI) as f64),
             Some(bsdf) => {
@@ -710,7 +710,7 @@ impl ReconstructionIntegrator {
                 if len <= 0.0 {
                     return [0.0; 3];
                 }
-                let m = bsdf.eval(d / len);
+                let m = crate::shading::clamp_material(bsdf.eval(d / len), params);
                 std::array::from_fn(|k| m[k] as f64 * len as f64 * imp.e[k] as f64)
             }
         }
@@ -773,7 +773,7 @@ impl ReconstructionIntegrator {
                 if !occ && lo > 0.0 && hi <= sim * lo && (b.is_none() || coherent) {
                     let mut v = [0.0f64; 3];
                     for k in 0..nc {
-                        let e = Self::eval_impostor(sp, b, imps[k].unwrap());
+                        let e = Self::eval_impostor(sp, b, imps[k].unwrap(), prm);
                         for c in 0..3 {
                             v[c] += corners[k].1 / wsum * e[c];
                         }
@@ -965,7 +965,7 @@ pub(crate) mod py {
     #[pymethods]
     impl CornerCuts {
         #[new]
-        #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
+        #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
         #[allow(clippy::too_many_arguments)]
         fn new(
             py: Python<'_>,
@@ -983,12 +983,13 @@ pub(crate) mod py {
             material_kind: Option<PyReadonlyArray1<u8>>,
             material_params: Option<PyReadonlyArray2<f32>>,
             vpl_clamp_distance: f32,
+            vpl_glossy_clamp: f32,
         ) -> PyResult<Self> {
             if !(error_ratio >= 0.0 && error_ratio.is_finite()) || max_cut_size < 1 {
                 return Err(PyValueError::new_err("error_ratio must be finite and >= 0, max_cut_size >= 1"));
             }
             let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
+            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp)?;
             let mats = materials(&pts, view, material_kind, material_params)?;
             let (ls, tr) = tree.shared();
             let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
@@ -1059,7 +1060,7 @@ pub(crate) mod py {
     #[pymethods]
     impl ReconstructionCuts {
         #[new]
-        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.98, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0))]
+        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.98, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
         #[allow(clippy::too_many_arguments)]
         fn new(
             py: Python<'_>,
@@ -1082,6 +1083,7 @@ pub(crate) mod py {
             material_kind: Option<PyReadonlyArray1<u8>>,
             material_params: Option<PyReadonlyArray2<f32>>,
             vpl_clamp_distance: f32,
+            vpl_glossy_clamp: f32,
         ) -> PyResult<Self> {
             for (name, v) in [("error_ratio", error_ratio), ("similarity", similarity), ("glossy_coherence", glossy_coherence)] {
                 if !(v >= 0.0 && v.is_finite()) {
@@ -1119,7 +1121,7 @@ pub(crate) mod py {
                 }
                 links.push(l);
             }
-            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance)?;
+            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp)?;
             let mats = materials(&pts, view, material_kind, material_params)?;
             let (ls, tr) = tree.shared();
             let settings = ReconSettings { error_ratio, similarity, glossy_coherence, max_cut_size: max_cut_size.min(u32::MAX as i64) as u32 };

@@ -34,11 +34,28 @@ pub struct ShadingParams {
     /// and in corners at the price of a bias (energy removed at short range); 0 = only
     /// `min_distance`.
     pub vpl_min_distance: f32,
+    /// The material term `M = f cos` of a non-diffuse receiver is clamped per channel to
+    /// at most this (`clamp_material`), in the estimate and the cluster bounds alike:
+    /// infinite for direct lights, `vpl_max_material` for VPLs (`for_group`).
+    pub max_material: f32,
+    /// Instant-radiosity clamp of the material term for VPLs on glossy receivers: a VPL
+    /// stands for light spread over a patch, and a lobe narrower than the patch would show
+    /// the VPL itself as a highlight (a firefly). The distance clamp's counterpart for
+    /// the material term; infinite = off. Diffuse receivers are never affected (their
+    /// `M <= 1/pi`, and the bound `1/pi` is the smallest value accepted).
+    pub vpl_max_material: f32,
 }
 
 impl Default for ShadingParams {
     fn default() -> Self {
-        ShadingParams { min_distance: 1e-4, ray_epsilon: 1e-5, far: 1e7, vpl_min_distance: 0.0 }
+        ShadingParams {
+            min_distance: 1e-4,
+            ray_epsilon: 1e-5,
+            far: 1e7,
+            vpl_min_distance: 0.0,
+            max_material: f32::INFINITY,
+            vpl_max_material: f32::INFINITY,
+        }
     }
 }
 
@@ -54,11 +71,23 @@ impl ShadingParams {
     #[inline]
     pub fn for_group(&self, group: u8) -> ShadingParams {
         if group == GROUP_INDIRECT {
-            ShadingParams { min_distance: self.min_distance.max(self.vpl_min_distance), ..*self }
+            ShadingParams {
+                min_distance: self.min_distance.max(self.vpl_min_distance),
+                max_material: self.max_material.min(self.vpl_max_material),
+                ..*self
+            }
         } else {
             *self
         }
     }
+}
+
+/// The material term `M` (per channel) clamped to `params.max_material` (a no-op for
+/// direct lights, whose limit is infinite).
+#[inline]
+pub fn clamp_material(m: Rgb, params: &ShadingParams) -> Rgb {
+    let k = params.max_material;
+    [m[0].min(k), m[1].min(k), m[2].min(k)]
 }
 
 /// A shadow ray: origin already offset off the surface, unit direction, and `tfar`.
@@ -143,7 +172,7 @@ pub fn sample_light_bsdf(light: &PointLight, sp: &ShadingPoint, bsdf: Option<&Bs
     if g <= 0.0 {
         return None;
     }
-    let m = b.eval(w);
+    let m = clamp_material(b.eval(w), params);
     let value = [light.intensity[0] * (m[0] * g), light.intensity[1] * (m[1] * g), light.intensity[2] * (m[2] * g)];
     if value[0] <= 0.0 && value[1] <= 0.0 && value[2] <= 0.0 {
         return None;

@@ -281,3 +281,95 @@ fn lightcuts_on_glossy_points_match_the_reference() {
         assert!(mean <= if ratio == 0.0 { 1e-5 } else { 0.025 }, "mean error {mean}");
     }
 }
+
+/// The VPL glossy clamp (`ShadingParams::vpl_max_material`): VPLs on glossy points are
+/// evaluated with `M = min(f cos, k)` by the reference (checked against an independent sum),
+/// the lightcuts at ratio 0 agree, and every indirect cluster's bound stays above each of
+/// its lights' clamped `M G` at every point (the bound clamps at `k` too).
+#[test]
+fn vpl_glossy_clamp_is_applied_to_estimates_and_bounds_alike() {
+    use lightcuts_core::bounds::cluster_bound_bsdf;
+    use lightcuts_core::light_tree::LightTree;
+    use lightcuts_core::shading::{geometry, GROUP_DIRECT, GROUP_INDIRECT};
+    let lights = Arc::new(common::scene(400, 21));
+    let groups: Arc<Vec<u8>> = Arc::new((0..lights.lights.len()).map(|i| if i % 2 == 0 { GROUP_INDIRECT } else { GROUP_DIRECT }).collect());
+    let pts = common::points(200, 22);
+    let mut r = Rng(23);
+    let bsdfs: Vec<Bsdf> = pts
+        .iter()
+        .enumerate()
+        .map(|(i, sp)| {
+            let lobe = [Lobe::Dielectric, Lobe::Metal, Lobe::Glossy, Lobe::Phong, Lobe::Ward][i % 5];
+            let m = material(&mut r, lobe);
+            let wo = view(&mut r, sp.normal);
+            Bsdf::new(&m, wo, sp.normal)
+        })
+        .collect();
+    let k = 0.5f32;
+    let prm = ShadingParams { vpl_max_material: k, ..ShadingParams::default() };
+    let ind = prm.for_group(GROUP_INDIRECT);
+    assert_eq!(prm.for_group(GROUP_DIRECT).max_material, f32::INFINITY);
+    let mut refi = ReferenceIntegrator::new(lights.clone(), pts.clone(), prm).with_materials(bsdfs.clone()).with_groups(groups.clone());
+    run_with(&mut refi, 1 << 16, |b| vec![true; b.len()]);
+    let mut clamped = 0;
+    for (j, sp) in pts.iter().enumerate() {
+        let mut want = [0.0f64; 3];
+        for (l, &g) in lights.lights.iter().zip(groups.iter()) {
+            if g != GROUP_INDIRECT {
+                continue;
+            }
+            let (w, _d, gg) = geometry(l, sp.position, &ind);
+            if gg <= 0.0 {
+                continue;
+            }
+            let m = bsdfs[j].eval(w);
+            for c in 0..3 {
+                clamped += (m[c] > k) as usize;
+                want[c] += l.intensity[c] as f64 * (m[c].min(k) * gg) as f64;
+            }
+        }
+        for c in 0..3 {
+            let got = refi.estimate().indirect[j][c] as f64;
+            assert!((got - want[c]).abs() <= 1e-4 * want[c].abs().max(1e-6), "point {j}: indirect {got} vs {}", want[c]);
+        }
+    }
+    assert!(clamped > 100, "the test must exercise the clamp ({clamped} clamped terms)");
+    let tree = Arc::new(LightTree::build_grouped(&lights, &groups, 5));
+    let mut lc = LightcutIntegrator::new(lights.clone(), tree.clone(), pts.clone(), prm, 0.0, u32::MAX).with_materials(bsdfs.clone());
+    run_with(&mut lc, 1 << 16, |b| vec![true; b.len()]);
+    for j in 0..pts.len() {
+        for c in 0..3 {
+            let (a, b) = (lc.estimate().indirect[j][c], refi.estimate().indirect[j][c]);
+            assert!((a - b).abs() <= 1e-4 * b.abs().max(1e-6), "point {j}: lightcuts indirect {a} vs reference {b}");
+        }
+    }
+    // Bounds: every indirect node against each of its lights.
+    let mut checked = 0usize;
+    for (j, sp) in pts.iter().enumerate() {
+        let b = &bsdfs[j];
+        for (ni, node) in tree.nodes.iter().enumerate() {
+            if tree.group(node.rep) != GROUP_INDIRECT {
+                continue;
+            }
+            let kind = lights.lights[node.rep as usize].kind;
+            let bound = cluster_bound_bsdf(kind, &node.bbox, &node.cone, sp, b, &ind);
+            let mut st = vec![ni as u32];
+            while let Some(m) = st.pop() {
+                let x = &tree.nodes[m as usize];
+                if !x.is_leaf() {
+                    st.push(x.left);
+                    st.push(x.right);
+                    continue;
+                }
+                let (w, _d, gg) = geometry(&lights.lights[x.rep as usize], sp.position, &ind);
+                let mv = b.eval(w);
+                for c in 0..3 {
+                    let t = (mv[c].min(k) * gg.max(0.0)) as f64;
+                    assert!(bound[c] >= t * (1.0 - 1e-5), "point {j} node {ni}: bound {} < clamped term {t}", bound[c]);
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 100_000, "{checked} cases");
+}
