@@ -111,10 +111,9 @@ def render_lightcuts(scene, integrator='REFERENCE', **settings):
     return render_to_exr(scene)
 
 
-def render_cycles(scene, samples=256, seed=0, bounces=0, glossy_bounces=0):
+def render_cycles(scene, samples=256, seed=0, bounces=0):
     """Direct light only (or `bounces` diffuse bounces: max_bounces = diffuse_bounces =
-    bounces, the other kinds 0, or `glossy_bounces` of them), point-sampled pixel centres,
-    no denoising (NOTES.md)."""
+    bounces, the other kinds 0), point-sampled pixel centres, no denoising (NOTES.md)."""
     scene.render.engine = 'CYCLES'
     c = scene.cycles
     c.device = 'CPU'
@@ -128,7 +127,6 @@ def render_cycles(scene, samples=256, seed=0, bounces=0, glossy_bounces=0):
         setattr(c, attr, 0)
     if bounces:
         c.max_bounces = c.diffuse_bounces = bounces
-        c.glossy_bounces = glossy_bounces
         # No clamping, no caustic filter: the reference must be unbiased.
         c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
         c.blur_glossy = 0.0
