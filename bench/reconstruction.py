@@ -43,7 +43,7 @@ def errors(row, img, ref):
 
 def sample_scenes(lc, percent, spp):
     rows = []
-    for name in ("cornell_box", "spot_and_sun", "many_lights"):
+    for name in ("cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"):
         sc = common.open_scene(name, percent)
         npix = sc.render.resolution_x * sc.render.resolution_y * percent // 100 * percent // 100
         imgs = {}

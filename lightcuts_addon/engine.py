@@ -169,7 +169,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             settings.reconstruction = ReconstructionSettings(
                 similarity=s.recon_similarity, glossy_coherence=s.recon_glossy_coherence,
                 normal_angle=s.recon_normal_angle, depth_ratio=s.recon_depth_ratio,
-                shadow_difference=s.recon_shadow_difference, min_corners=s.recon_min_corners)
+                shadow_difference=s.recon_shadow_difference, min_corners=s.recon_min_corners,
+                verify_fraction=s.recon_verify_fraction)
         self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
         try:
             renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,

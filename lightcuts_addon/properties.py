@@ -132,6 +132,13 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
                     "lightcut. 4 never extrapolates past the corners (silhouettes, creases); fewer is faster",
         default=4, min=1, max=4,
     )
+    recon_verify_fraction: FloatProperty(
+        name="Verify Fraction",
+        description="An interpolated cluster carrying more than this fraction of a sample's light still gets one "
+                    "shadow ray from the sample, so that a shadow thinner than a block that misses its corners "
+                    "is kept (0 = every interpolated cluster, 1 = none: plain interpolation)",
+        default=0.1, min=0.0, max=1.0, subtype='FACTOR',
+    )
     seed: IntProperty(name="Seed", description="Seed for light sampling and stratification", default=0, min=0)
     tile_size: IntProperty(
         name="Tile Size", description="Pixels per tile side; each finished tile appears in the image",

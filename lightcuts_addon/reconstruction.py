@@ -46,6 +46,7 @@ class ReconstructionSettings:
     depth_ratio: float = 0.02  # split blocks whose points leave each other's tangent plane by this x distance
     shadow_difference: float = 0.1  # split blocks whose corners' visible fractions differ more
     min_corners: int = 4  # fewer compatible corners than this: the sample gets its own lightcut
+    verify_fraction: float = 0.1  # interpolated clusters above this share of the estimate get a shadow ray
 
 
 def _core():
@@ -325,6 +326,7 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
         rc = core.ReconstructionCuts(renderer.tree, corner_sets, *pp, np.ascontiguousarray(gidx[linked]),
                                      np.ascontiguousarray(wts[linked]), error_ratio=s.error_ratio,
                                      similarity=rs.similarity, glossy_coherence=rs.glossy_coherence,
+                                     verify_fraction=rs.verify_fraction,
                                      max_cut_size=s.max_cut_size, **common, **extra)
         integs.append(rc)
         parts.append(linked)

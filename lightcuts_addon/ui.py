@@ -55,6 +55,7 @@ class RENDER_PT_lightcuts(LightcutsPanel, bpy.types.Panel):
             col.prop(s, "recon_depth_ratio")
             col.prop(s, "recon_shadow_difference")
             col.prop(s, "recon_min_corners")
+            col.prop(s, "recon_verify_fraction")
         col = layout.column(heading="Lights to Points")
         col.prop(s, "area_light_samples")
         col.prop(s, "soft_light_samples")

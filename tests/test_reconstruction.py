@@ -180,3 +180,21 @@ def test_indirect_light_is_clamped_and_reported_as_in_lightcuts(addon):
     assert np.isfinite(a).all() and ib.mean() > 0.05 * b.mean()
     np.testing.assert_allclose(a.mean(), b.mean(), rtol=0.02)
     np.testing.assert_allclose(ia.mean(), ib.mean(), rtol=0.03)
+
+
+def test_thin_shadow_between_corners_is_kept(addon):
+    # sun_sky at 160x100: the slab's shadow on the ground is a line a pixel or two wide that
+    # passes between the corners of 4x4 blocks (the paper's known limit: with plain
+    # interpolation those pixels were lit, 7.7x too bright). Interpolated clusters that carry
+    # more than `recon_verify_fraction` of a sample's light and look like one light get one
+    # shadow ray from the sample.
+    sc = open_sample("sun_sky", (160, 100))
+    b = S.rgb(S.render_lightcuts(sc, 'LIGHTCUTS', samples=5)).mean(-1)
+    worst = {}
+    for v in (1.0, 0.1):
+        a = S.rgb(S.render_lightcuts(sc, 'RECONSTRUCTION', samples=5, recon_verify_fraction=v)).mean(-1)
+        assert np.isfinite(a).all()
+        worst[v] = float((np.abs(a - b) / np.maximum(b, 0.01 * b.mean())).max())
+    print(f"largest pixel error against lightcuts: plain interpolation {worst[1.0]:.2f}, verified {worst[0.1]:.2f}")
+    assert worst[1.0] > 2.0  # the scene exercises the case
+    assert worst[0.1] < 0.6

@@ -608,6 +608,25 @@ impl Bsdf {
         self.albedo
     }
 
+    /// Angular half-width (radians) of the glossy lobe over light directions, roughly:
+    /// GGX and Ward `2 atan(alpha)` (the half-vector spread, doubled by the reflection),
+    /// Phong where `cos^e` falls to a half; pi/2 without a lobe. Reconstruction cuts
+    /// interpolate only clusters narrower than a fraction of it.
+    pub fn lobe_half_angle(&self) -> f64 {
+        match self.lobe {
+            Lobe::None => std::f64::consts::FRAC_PI_2,
+            Lobe::Ggx(g) => 2.0 * g.a2.sqrt().atan(),
+            Lobe::Ward { a2, .. } => 2.0 * a2.sqrt().atan(),
+            Lobe::Phong { e, .. } => {
+                if e > 0.0 {
+                    0.5f64.powf(1.0 / e).clamp(-1.0, 1.0).acos()
+                } else {
+                    std::f64::consts::FRAC_PI_2
+                }
+            }
+        }
+    }
+
     /// `f(wo, wi) cos(n, wi)` in f64; zero below the shading horizon.
     pub fn eval64(&self, wi: Vec3) -> [f64; 3] {
         let wi = norm(v64(wi));
@@ -823,15 +842,6 @@ pub fn apply_diffuse_albedo(points: &mut [crate::shading::ShadingPoint], bsdfs: 
 /// Contribution clamp for virtual point lights: not used. The engine clamps VPLs by
 /// distance instead (`ShadingParams::vpl_min_distance`, estimate and bounds); kept for a
 /// future per-value clamp of glossy receivers.
-/// A VPL's unshadowed contribution `M G I` is clamped per channel to `clamp` (radiance
-/// units), glossy or not, so glossy receivers of a VPL do not spike where `D` or `1/d^2`
-/// does. The indirect integrator must apply the same clamp in its estimate and bound
-/// (the bound becomes `min(bound, clamp * cluster light count)`) and report the energy
-/// it removed. `clamp = inf` disables it.
-#[inline]
-pub fn clamp_vpl_contribution(value: Rgb, clamp: f32) -> Rgb {
-    [value[0].min(clamp), value[1].min(clamp), value[2].min(clamp)]
-}
 
 #[cfg(test)]
 mod tests {

@@ -106,11 +106,17 @@ pub struct ReconSettings {
     pub glossy_coherence: f32,
     /// Nodes in one reconstruction cut at most; beyond it every open node gets a ray.
     pub max_cut_size: u32,
+    /// An interpolated cluster that carries more than this fraction of the interpolated
+    /// corner estimate still gets one shadow ray to its representative from the eye point
+    /// (interpolated value times that visibility): a shadow thinner than the block that
+    /// touches none of its corners (a beam's shadow on the ground) is then kept. 0 = every
+    /// interpolated cluster, >= 1 = none (the paper's plain interpolation).
+    pub verify_fraction: f32,
 }
 
 impl Default for ReconSettings {
     fn default() -> Self {
-        ReconSettings { error_ratio: 0.02, similarity: 0.25, glossy_coherence: 0.98, max_cut_size: 1000 }
+        ReconSettings { error_ratio: 0.02, similarity: 0.25, glossy_coherence: 0.995, max_cut_size: 1000, verify_fraction: 0.1 }
     }
 }
 
@@ -235,6 +241,24 @@ fn node_bound(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, 
         }
     }
 }
+
+/// The cluster looks like one light from all corners (its lit part within about 0.8
+/// degrees) and the representative, seen from the eye point, lies in that direction: one
+/// shadow ray then stands for the cluster's visibility without cutting a penumbra in two
+/// (and never tests a representative that does not light the point).
+#[inline]
+fn point_like(imps: &[Option<&Impostor>], w: Vec3) -> bool {
+    imps.iter().all(|i| {
+        i.map_or(false, |i| {
+            let d = i.mean_direction();
+            let l = d.length();
+            l >= POINT_LIKE && w.dot(d) >= POINT_LIKE * l
+        })
+    })
+}
+
+/// `|D|` of a cluster whose lights lie within about 0.8 degrees of each other.
+const POINT_LIKE: f32 = 0.9999;
 
 /// Parent of every node (`NONE` for roots).
 pub fn parents(tree: &LightTree) -> Vec<u32> {
@@ -745,7 +769,11 @@ impl ReconstructionIntegrator {
         let wsum: f64 = corners[..nc].iter().map(|c| c.1).sum();
         let mut work = EyeWork::new(i as u32);
         let threshold = st.error_ratio as f64 * total;
+        let verify = st.verify_fraction.max(0.0) as f64 * total;
         let sim = 1.0 + st.similarity.max(0.0) as f64;
+        // Glossy points: a cluster must be narrower than half the lobe (|D| ~ cos of its
+        // spread), and never wider than `glossy_coherence` allows.
+        let coherence = b.map_or(0.0, |b| st.glossy_coherence.max((0.5 * b.lobe_half_angle()).cos() as f32));
         let mut stack: Vec<u32> = self.tree.roots.iter().rev().copied().collect();
         let mut imps: [Option<&Impostor>; 4] = [None; 4];
         while let Some(node) = stack.pop() {
@@ -764,7 +792,7 @@ impl ReconstructionIntegrator {
                     lo = lo.min(s);
                     hi = hi.max(s);
                     occ |= imp.occluded;
-                    coherent &= b.is_none() || imp.mean_direction().length() >= st.glossy_coherence;
+                    coherent &= b.is_none() || imp.mean_direction().length() >= coherence;
                 }
                 if hi <= 0.0 {
                     work.counts[DISCARDED] += 1;
@@ -783,8 +811,18 @@ impl ReconstructionIntegrator {
                     // below it, or one extrapolated from the corners on one side of it. The
                     // cluster's unshadowed bound at the sample itself catches such cases.
                     if lum_f64(v) <= sim * self.upper_bound(sp, b, n) {
-                        accumulate(&mut work.base, &mut work.base_env, &mut work.base_ind, part, v);
                         work.counts[INTERPOLATED] += 1;
+                        let (w, dist) = if lum_f64(v) > verify && self.lights.lights[n.rep as usize].cast_shadow {
+                            let (w, dist, _g, _s) = rep_term(&self.lights, sp, b, n, prm);
+                            (w, dist)
+                        } else {
+                            (Vec3::ZERO, 0.0)
+                        };
+                        if w != Vec3::ZERO && point_like(&imps[..nc], w) {
+                            work.rays.push((v.map(|x| x as f32), part, shadow_ray(sp, w, dist, prm)));
+                        } else {
+                            accumulate(&mut work.base, &mut work.base_env, &mut work.base_ind, part, v);
+                        }
                         continue;
                     }
                 }
@@ -1060,7 +1098,7 @@ pub(crate) mod py {
     #[pymethods]
     impl ReconstructionCuts {
         #[new]
-        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.98, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
+        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.995, max_cut_size=1000, verify_fraction=0.1, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
         #[allow(clippy::too_many_arguments)]
         fn new(
             py: Python<'_>,
@@ -1076,6 +1114,7 @@ pub(crate) mod py {
             similarity: f32,
             glossy_coherence: f32,
             max_cut_size: i64,
+            verify_fraction: f32,
             min_distance: f32,
             ray_epsilon: f32,
             far: f32,
@@ -1085,7 +1124,7 @@ pub(crate) mod py {
             vpl_clamp_distance: f32,
             vpl_glossy_clamp: f32,
         ) -> PyResult<Self> {
-            for (name, v) in [("error_ratio", error_ratio), ("similarity", similarity), ("glossy_coherence", glossy_coherence)] {
+            for (name, v) in [("error_ratio", error_ratio), ("similarity", similarity), ("glossy_coherence", glossy_coherence), ("verify_fraction", verify_fraction)] {
                 if !(v >= 0.0 && v.is_finite()) {
                     return Err(PyValueError::new_err(format!("{name} must be finite and >= 0, got {v}")));
                 }
@@ -1124,7 +1163,13 @@ pub(crate) mod py {
             let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp)?;
             let mats = materials(&pts, view, material_kind, material_params)?;
             let (ls, tr) = tree.shared();
-            let settings = ReconSettings { error_ratio, similarity, glossy_coherence, max_cut_size: max_cut_size.min(u32::MAX as i64) as u32 };
+            let settings = ReconSettings {
+                error_ratio,
+                similarity,
+                glossy_coherence,
+                max_cut_size: max_cut_size.min(u32::MAX as i64) as u32,
+                verify_fraction,
+            };
             let inner = py.detach(|| {
                 let i = ReconstructionIntegrator::new(ls, tr, Arc::new(all), pts, links, p, settings);
                 match mats {
