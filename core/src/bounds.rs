@@ -11,7 +11,7 @@ use crate::lights::LightKind;
 use crate::shading::{ShadingParams, ShadingPoint};
 use crate::vec3::Vec3;
 
-use std::f64::consts::{FRAC_1_PI, FRAC_PI_2, PI};
+use std::f64::consts::{FRAC_1_PI, PI};
 
 /// Relative widening of every returned bound (covers f32 evaluation of the bounded term).
 const REL_SLACK: f64 = 1e-5;
@@ -19,6 +19,9 @@ const REL_SLACK: f64 = 1e-5;
 const ANGLE_SLACK: f64 = 1e-5;
 /// Relative widening of re-boxed intervals (f32 rounding of `x - p`, about 6e-8 relative).
 const BOX_SLACK: f64 = 1e-6;
+/// `cos(ANGLE_SLACK)` and `sin(ANGLE_SLACK)` (to double precision) for the angle-sum form of the cone bounds.
+const COS_ANGLE_SLACK: f64 = 0.999_999_999_95;
+const SIN_ANGLE_SLACK: f64 = 9.999_999_999_833_333e-6;
 
 #[derive(Clone, Copy, Debug, Default)]
 struct D3 {
@@ -293,6 +296,15 @@ fn cos_bound_box_d(n: D3, vmin: D3, vmax: D3) -> f64 {
         return 0.0;
     }
     let (t, b) = frame(n);
+    cos_bound_box_frame(t, b, n, vmin, vmax)
+}
+
+/// `cos_bound_box_d` with the frame `(t, b, n)` of the unit axis `n` given (the frame of
+/// a shading normal is computed once per point, not once per cluster). The z interval is
+/// computed first: a box entirely behind the plane (z_max < 0, about half of the clusters
+/// a point sees) returns 0 before x and y are computed; the result is the same.
+#[inline]
+fn cos_bound_box_frame(t: D3, b: D3, n: D3, vmin: D3, vmax: D3) -> f64 {
     let c = vmin.add(vmax).scale(0.5);
     let h = vmax.sub(vmin).scale(0.5);
     let (ca, ha) = (c.abs(), h.abs());
@@ -304,12 +316,17 @@ fn cos_bound_box_d(n: D3, vmin: D3, vmax: D3) -> f64 {
         let e = BOX_SLACK * (ua.dot(ca) + rad) + 1e-300;
         (mid - rad - e, mid + rad + e)
     };
-    let (x, y, z) = (iv(t), iv(b), iv(n));
+    let z = iv(n);
+    let z_max = z.1;
+    if z_max < 0.0 {
+        // z does not hold 0, so this is not the "box holds the zero vector" case.
+        return 0.0;
+    }
+    let (x, y) = (iv(t), iv(b));
     let holds0 = |(lo, hi): (f64, f64)| lo <= 0.0 && hi >= 0.0;
     if holds0(x) && holds0(y) && holds0(z) {
         return 1.0 + REL_SLACK;
     }
-    let z_max = z.1;
     if z_max <= 0.0 {
         return 0.0;
     }
@@ -317,6 +334,20 @@ fn cos_bound_box_d(n: D3, vmin: D3, vmax: D3) -> f64 {
     let (xm, ym) = (mn(x), mn(y));
     let cos = z_max / (xm * xm + ym * ym + z_max * z_max).sqrt();
     cos.min(1.0) * (1.0 + REL_SLACK)
+}
+
+/// `cos` and `sin` of `half_angle + ANGLE_SLACK` of a (non-full) cone, without acos/cos:
+/// `sin(h) = sqrt(1 - cos_half^2)` (h in [0, pi], so sin h >= 0; `cos_half` is an f32, its
+/// square is exact in f64) and the angle-sum formulas. `None` when `h + ANGLE_SLACK >= pi`
+/// (the widened cone holds every direction).
+#[inline]
+fn widened_half_angle_cos_sin(cone: &Cone) -> Option<(f64, f64)> {
+    let ch = (cone.cos_half as f64).clamp(-1.0, 1.0);
+    if ch <= -COS_ANGLE_SLACK {
+        return None;
+    }
+    let sh = (1.0 - ch * ch).max(0.0).sqrt();
+    Some((ch * COS_ANGLE_SLACK - sh * SIN_ANGLE_SLACK, sh * COS_ANGLE_SLACK + ch * SIN_ANGLE_SLACK))
 }
 
 /// Upper bound of `max(0, cos(axis, v))` for `v` in the box *when the directions of
@@ -339,15 +370,20 @@ fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
         // cut would waste its max cut size refining clusters that contribute nothing.
         c = cos_bound_box_behind(axis, vmin, vmax);
     }
-    // theta_min: smallest angle between the axis and any v (c is an upper bound, so
-    // acos(c) is a lower bound); the closest emitter normal is half_angle nearer.
-    let t = safe_acos(c) - cone.half_angle() - ANGLE_SLACK;
-    if t <= 0.0 {
-        1.0 + REL_SLACK
-    } else if t >= FRAC_PI_2 {
+    // theta_min >= acos(c) (c is an upper bound of the cosine); the closest emitter normal
+    // is the half-angle h nearer, widened by ANGLE_SLACK: the bound is cos(t) with
+    // t = acos(c) - (h + slack), 1 when t <= 0, 0 when t >= pi/2. Without acos/cos:
+    // t <= 0 iff c >= cos(h + slack), and then (0 < t < pi)
+    // cos(t) = c cos(h + slack) + sqrt(1 - c^2) sin(h + slack).
+    let Some((cw, sw)) = widened_half_angle_cos_sin(cone) else { return 1.0 + REL_SLACK };
+    if c >= cw {
+        return 1.0 + REL_SLACK;
+    }
+    let v = c * cw + (1.0 - c * c).max(0.0).sqrt() * sw;
+    if v <= 0.0 {
         0.0
     } else {
-        t.cos() * (1.0 + REL_SLACK)
+        v.min(1.0) * (1.0 + REL_SLACK)
     }
 }
 
@@ -386,8 +422,10 @@ fn spot_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
     if cone.is_full() {
         return 1.0 + REL_SLACK;
     }
+    // Some direction is inside iff acos(c) - slack < h, i.e. c > cos(h + slack) (no acos).
+    let Some((cw, _)) = widened_half_angle_cos_sin(cone) else { return 1.0 + REL_SLACK };
     let c = cos_bound_box_d(D3::from(cone.axis).normalized(), vmin, vmax);
-    if c >= 1.0 || safe_acos(c) - ANGLE_SLACK < cone.half_angle() {
+    if c >= 1.0 || c >= cw {
         1.0 + REL_SLACK
     } else {
         0.0
@@ -449,15 +487,61 @@ pub fn material_bound_diffuse(normal: Vec3, bbox: &Aabb, p: Option<Vec3>) -> f64
     cos_bound_box_d(D3::from(normal).normalized(), lo, hi) * FRAC_1_PI
 }
 
+/// Per-shading-point constants of the bounds: the frame of the (normalised) shading
+/// normal, computed once per point instead of once per cluster bound. The bounds computed
+/// with it are bit-identical to those computed from the `ShadingPoint` alone.
+#[derive(Clone, Copy, Debug)]
+pub struct PointFrame {
+    position: Vec3,
+    /// Unit normal in f64 and its frame; `zero`: the normal is the zero vector.
+    n: D3,
+    t: D3,
+    b: D3,
+    zero: bool,
+}
+
+impl PointFrame {
+    #[inline]
+    pub fn new(sp: &ShadingPoint) -> PointFrame {
+        let n = D3::from(sp.normal).normalized();
+        let zero = n.dot(n) == 0.0;
+        let (t, b) = if zero { (D3::default(), D3::default()) } else { frame(n) };
+        PointFrame { position: sp.position, n, t, b, zero }
+    }
+
+    /// `material_bound_diffuse(normal, bbox, p)` with the point's normal.
+    #[inline]
+    fn material_bound_diffuse(&self, bbox: &Aabb, p: Option<Vec3>) -> f64 {
+        if self.zero {
+            return 0.0;
+        }
+        let (lo, hi) = match p {
+            Some(p) => {
+                let q = D3::from(p);
+                (D3::from(bbox.min).sub(q), D3::from(bbox.max).sub(q))
+            }
+            None => (D3::from(bbox.min), D3::from(bbox.max)),
+        };
+        cos_bound_box_frame(self.t, self.b, self.n, lo, hi) * FRAC_1_PI
+    }
+}
+
 /// `M_ub * G_ub` of a cluster for a diffuse point, without albedo and intensity: the
 /// error bound of a cluster is this times `sum_c albedo_c * I_c` (V_ub = 1).
 /// The material bound is tested first, so a cluster behind the surface never
 /// multiplies 0 by a huge G (0 * inf = NaN when min_distance is tiny).
 pub fn cluster_bound(kind: LightKind, bbox: &Aabb, cone: &Cone, sp: &ShadingPoint, params: &ShadingParams) -> f64 {
-    let p = sp.position;
+    cluster_bound_at(kind, bbox, cone, &PointFrame::new(sp), params)
+}
+
+/// `cluster_bound` with the point's constants precomputed (`PointFrame::new(sp)`): the
+/// same value, bit for bit.
+#[inline]
+pub fn cluster_bound_at(kind: LightKind, bbox: &Aabb, cone: &Cone, pf: &PointFrame, params: &ShadingParams) -> f64 {
+    let p = pf.position;
     let m = match kind {
-        LightKind::Directional => material_bound_diffuse(sp.normal, bbox, None),
-        _ => material_bound_diffuse(sp.normal, bbox, Some(p)),
+        LightKind::Directional => pf.material_bound_diffuse(bbox, None),
+        _ => pf.material_bound_diffuse(bbox, Some(p)),
     };
     if m == 0.0 {
         return 0.0;
@@ -549,6 +633,95 @@ mod tests {
         let bbox = Aabb { min: Vec3::new(-1.0, -1.0, -1.0), max: Vec3::new(1.0, 1.0, 1.0) };
         let b = cluster_bound(LightKind::Oriented, &bbox, &Cone::direction(Vec3::new(0.0, 0.0, -1.0)), &sp, &params);
         assert!(b.is_finite() && b >= 1.0 / (PI * 1e-80));
+    }
+
+    /// The acos/cos form of the cone bounds (before the angle-sum form), kept as the
+    /// reference the fast form must match to rounding.
+    fn cone_cos_bound_acos(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
+        if cone.is_full() {
+            return 1.0 + REL_SLACK;
+        }
+        let axis = D3::from(cone.axis).normalized();
+        let mut c = cos_bound_box_d(axis, vmin, vmax);
+        if c >= 1.0 {
+            return 1.0 + REL_SLACK;
+        }
+        if c == 0.0 {
+            c = cos_bound_box_behind(axis, vmin, vmax);
+        }
+        let t = safe_acos(c) - cone.half_angle() - ANGLE_SLACK;
+        if t <= 0.0 {
+            1.0 + REL_SLACK
+        } else if t >= std::f64::consts::FRAC_PI_2 {
+            0.0
+        } else {
+            t.cos() * (1.0 + REL_SLACK)
+        }
+    }
+
+    fn spot_bound_acos(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
+        if cone.is_full() {
+            return 1.0 + REL_SLACK;
+        }
+        let c = cos_bound_box_d(D3::from(cone.axis).normalized(), vmin, vmax);
+        if c >= 1.0 || safe_acos(c) - ANGLE_SLACK < cone.half_angle() {
+            1.0 + REL_SLACK
+        } else {
+            0.0
+        }
+    }
+
+    #[test]
+    fn angle_sum_cone_bounds_match_the_acos_form() {
+        // 2e5 random boxes of vectors and cones (half-angles 0, tiny, generic, near pi,
+        // axes equal/opposite to the box direction): the acos-free bounds equal the acos
+        // form up to rounding (1e-9 absolute: far below the 1e-5 slacks), so they are as
+        // conservative as the property-tested originals and no looser.
+        let mut st = 0x1234_5678u64;
+        let mut u = || {
+            st = st.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            (crate::light_tree::splitmix64(st) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut n, mut mid) = (0, 0);
+        for _ in 0..200_000 {
+            let dir = |u: &mut dyn FnMut() -> f64| {
+                let z = 2.0 * u() - 1.0;
+                let a = 2.0 * PI * u();
+                let r = (1.0 - z * z).sqrt();
+                D3::new(r * a.cos(), r * a.sin(), z)
+            };
+            let axis = dir(&mut u);
+            let center = match (u() * 4.0) as u32 {
+                0 => axis.scale(2.0 * u() + 0.1),
+                1 => axis.scale(-(2.0 * u() + 0.1)),
+                _ => dir(&mut u).scale(3.0 * u() + 0.01),
+            };
+            let ext = match (u() * 3.0) as u32 {
+                0 => D3::default(),
+                1 => D3::new(u(), u(), u()).scale(1e-4),
+                _ => D3::new(u(), u(), u()).scale(2.0 * u()),
+            };
+            let (lo, hi) = (center.sub(ext), center.add(ext));
+            let cos_half = match (u() * 6.0) as u32 {
+                0 => 1.0,
+                1 => 1.0 - 1e-7 * u() as f32,
+                2 => -1.0 + 1e-5 * u() as f32,
+                3 => -0.999_99,
+                _ => (2.0 * u() - 1.0) as f32,
+            };
+            let cone = Cone { axis: axis.to_f32(), cos_half };
+            let (fast, acos) = (cone_cos_bound(&cone, lo, hi), cone_cos_bound_acos(&cone, lo, hi));
+            assert!(fast.is_finite() && (fast - acos).abs() <= 1e-9, "cone {cone:?} box {lo:?} {hi:?}: {fast} vs {acos}");
+            mid += (acos > 0.0 && acos < 1.0) as usize;
+            let (a, b) = (spot_bound(&cone, lo, hi), spot_bound_acos(&cone, lo, hi));
+            // The two forms may round differently exactly at the cone's edge only.
+            if a != b {
+                let c = cos_bound_box_d(D3::from(cone.axis).normalized(), lo, hi);
+                assert!((safe_acos(c) - ANGLE_SLACK - cone.half_angle()).abs() < 1e-7, "spot {cone:?}: {a} vs {b}");
+            }
+            n += 1;
+        }
+        assert!(n == 200_000 && mid > 10_000, "the cases must reach the formula's middle branch ({mid})");
     }
 
     #[test]
