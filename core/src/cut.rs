@@ -12,16 +12,14 @@
 //! visibility answers, never on batching or threads, so results are bit-identical
 //! for any `max_rays`, any number of points in flight and any thread count.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::bounds::{cluster_bound, cluster_bound_bsdf};
+use crate::bounds::{cluster_bound_at, cluster_bound_bsdf, PointFrame};
 use crate::brdf::Bsdf;
 use crate::light_tree::{LightTree, Node};
-use crate::lights::LightSet;
+use crate::lights::{LightKind, LightSet};
 use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
 use crate::vec3::Rgb;
 use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
@@ -34,30 +32,22 @@ pub const DEFAULT_MAX_ACTIVE: usize = 32 * 1024;
 /// Clusters a point refines per wave; see `PointState::advance`.
 pub const DEFAULT_RAYS_PER_WAVE: usize = 8;
 
-/// A cluster in the cut. `mgv` is the representative's `M G V` without intensity (and,
-/// for diffuse points, without albedo: then all three channels are equal), so the
-/// cluster estimate is `albedo * I_C * mgv` (diffuse) or `I_C * mgv` (other materials)
-/// and the child that shares the representative reuses it as is. 24 bytes.
-///
-/// The heap orders on one integer: the bound's bits (positive finite floats order like
-/// their bit patterns) above the complement of the node index, so ties go to the
-/// smaller node, a total and input-determined order that compares in one instruction.
+/// A cluster in the cut: 16 bytes. The heap orders on `key`: the bound's bits (positive
+/// finite floats order like their bit patterns) above the complement of the node index, so
+/// ties go to the smaller node, a total and input-determined order that compares in one
+/// instruction. `mgv` is the representative's `M G V` without intensity: for diffuse points
+/// (all three channels equal, without albedo) the f32 bits of that value, otherwise an
+/// index into `PointState::mgvs`. The cluster estimate is `albedo * I_C * mgv` (diffuse) or
+/// `I_C * mgv` (other materials), and the child that shares the representative reuses it.
 #[derive(Clone, Copy, Debug)]
 struct Entry {
     key: u64,
-    mgv: Rgb,
+    mgv: u32,
 }
-
-impl PartialEq for Entry {
-    fn eq(&self, o: &Self) -> bool {
-        self.key == o.key
-    }
-}
-impl Eq for Entry {}
 
 impl Entry {
     #[inline]
-    fn new(bound: f32, node: u32, mgv: Rgb) -> Self {
+    fn new(bound: f32, node: u32, mgv: u32) -> Self {
         debug_assert!(bound > 0.0 && bound.is_finite());
         Entry { key: ((bound.to_bits() as u64) << 32) | (u32::MAX - node) as u64, mgv }
     }
@@ -71,25 +61,93 @@ impl Entry {
     }
 }
 
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
+/// Max-heap of `Entry` on `key`, `HEAP_D`-ary (8): a pop walks a third of the levels of a
+/// binary heap and reads the eight children of a level from two adjacent cache lines (the
+/// heaps of thousands of points in flight do not stay in cache between waves, so a pop is
+/// bound by cache misses, not by comparisons; measured with `examples/cut_throughput`:
+/// 2-ary slowest, 8-ary a little faster than 4-ary).
+/// Keys are unique (a node is at most once in a cut), so the pop order is the key order,
+/// exactly as with `std::collections::BinaryHeap`.
+/// Children per heap node.
+const HEAP_D: usize = 8;
+
+#[derive(Default)]
+struct Heap {
+    v: Vec<Entry>,
 }
-impl Ord for Entry {
+
+impl Heap {
     #[inline]
-    fn cmp(&self, o: &Self) -> Ordering {
-        self.key.cmp(&o.key)
+    fn peek(&self) -> Option<&Entry> {
+        self.v.first()
+    }
+    #[inline]
+    fn push(&mut self, e: Entry) {
+        let mut i = self.v.len();
+        self.v.push(e);
+        while i > 0 {
+            let p = (i - 1) / HEAP_D;
+            let pe = self.v[p];
+            if pe.key >= e.key {
+                break;
+            }
+            self.v[i] = pe;
+            i = p;
+        }
+        self.v[i] = e;
+    }
+    #[inline]
+    fn pop(&mut self) -> Option<Entry> {
+        let last = self.v.pop()?;
+        let n = self.v.len();
+        if n == 0 {
+            return Some(last);
+        }
+        let top = self.v[0];
+        let mut i = 0;
+        loop {
+            let c = HEAP_D * i + 1;
+            if c >= n {
+                break;
+            }
+            let end = (c + HEAP_D).min(n);
+            let mut m = c;
+            let mut mk = self.v[c].key;
+            for j in c + 1..end {
+                let k = self.v[j].key;
+                if k > mk {
+                    m = j;
+                    mk = k;
+                }
+            }
+            if mk <= last.key {
+                break;
+            }
+            self.v[i] = self.v[m];
+            i = m;
+        }
+        self.v[i] = last;
+        Some(top)
+    }
+    #[inline]
+    fn iter(&self) -> std::slice::Iter<'_, Entry> {
+        self.v.iter()
     }
 }
 
 #[derive(Clone, Copy, Debug)]
 struct Pending {
     node: u32,
+    /// The node's error bound, computed when the node is evaluated (it does not depend on
+    /// visibility), so the answer needs no second read of the node.
+    bound: f32,
+    /// The node's intensity and component, for the same reason.
+    intensity: Rgb,
+    comp: Component,
+    vis: bool,
     /// Unshadowed `M G` of the representative (per channel).
     s: Rgb,
     ray: ShadowRay,
-    vis: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,7 +165,9 @@ enum Stage {
 struct PointState {
     index: u32,
     stage: Stage,
-    heap: BinaryHeap<Entry>,
+    heap: Heap,
+    /// `M G V` of the heap's entries for a non-diffuse point (`Entry::mgv` indexes it).
+    mgvs: Vec<Rgb>,
     /// Leaves and zero-bound clusters: exact, never refined.
     done: [f64; 3],
     /// The directional-light (environment) part of `done`.
@@ -126,9 +186,40 @@ struct PointState {
     result_ind: Rgb,
 }
 
+/// What a node's tree says about all its nodes: every tree holds one light kind of one
+/// group, and its nodes are the index range ending at its root (`LightTree::build_*`
+/// appends a tree's leaves and then its internal nodes, the root last). Looking these up
+/// by node index spares a read of the representative light per node.
+#[derive(Clone, Copy, Debug)]
+struct TreeInfo {
+    /// Last node index of the tree (its root).
+    end: u32,
+    kind: LightKind,
+    comp: Component,
+    indirect: bool,
+}
+
+fn tree_infos(lights: &LightSet, tree: &LightTree) -> Vec<TreeInfo> {
+    let mut prev: Option<u32> = None;
+    let mut out = Vec::with_capacity(tree.roots.len());
+    for &r in &tree.roots {
+        assert!(prev.map_or(true, |p| r > p), "light tree roots must be in increasing node order");
+        prev = Some(r);
+        let rep = tree.nodes[r as usize].rep;
+        let kind = lights.lights[rep as usize].kind;
+        let group = tree.group(rep);
+        out.push(TreeInfo { end: r, kind, comp: Component::of(kind, group), indirect: group == crate::shading::GROUP_INDIRECT });
+    }
+    if let Some(&last) = tree.roots.last() {
+        assert_eq!(last as usize + 1, tree.nodes.len(), "the last root must be the last node");
+    }
+    out
+}
+
 struct Ctx<'a> {
     lights: &'a LightSet,
     tree: &'a LightTree,
+    trees: &'a [TreeInfo],
     params: &'a ShadingParams,
     /// `params.for_group(GROUP_INDIRECT)`: the VPL clamp, for estimates and bounds alike.
     vpl_params: ShadingParams,
@@ -140,13 +231,13 @@ struct Ctx<'a> {
 }
 
 #[inline]
-fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, mgv: Rgb) -> Rgb {
+fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, intensity: &Rgb, mgv: Rgb) -> Rgb {
     // Same operation order as `shading::sample_light` (albedo * I * s) and
     // `sample_light_bsdf` (I * s): a leaf's estimate is bit-identical to the reference
     // integrator's term.
     match b {
-        None => [sp.albedo[0] * n.intensity[0] * mgv[0], sp.albedo[1] * n.intensity[1] * mgv[1], sp.albedo[2] * n.intensity[2] * mgv[2]],
-        Some(_) => [n.intensity[0] * mgv[0], n.intensity[1] * mgv[1], n.intensity[2] * mgv[2]],
+        None => [sp.albedo[0] * intensity[0] * mgv[0], sp.albedo[1] * intensity[1] * mgv[1], sp.albedo[2] * intensity[2] * mgv[2]],
+        Some(_) => [intensity[0] * mgv[0], intensity[1] * mgv[1], intensity[2] * mgv[2]],
     }
 }
 
@@ -157,19 +248,23 @@ fn glossy_of<'a>(ctx: &Ctx<'a>, i: u32) -> Option<&'a Bsdf> {
 }
 
 impl<'a> Ctx<'a> {
-    /// Parameters for the cluster whose representative is `light` (a cluster never mixes
-    /// groups, so its representative's group is the cluster's).
+    /// The tree of a node (a handful of trees at most: a short scan).
     #[inline]
-    fn params_of(&self, light: u32) -> &ShadingParams {
-        if self.tree.group(light) == crate::shading::GROUP_INDIRECT {
+    fn tree_of(&self, node: u32) -> &TreeInfo {
+        let mut k = 0;
+        while k + 1 < self.trees.len() && node > self.trees[k].end {
+            k += 1;
+        }
+        &self.trees[k]
+    }
+    /// Parameters for a cluster of tree `t` (a cluster never mixes groups).
+    #[inline]
+    fn params_for(&self, t: &TreeInfo) -> &ShadingParams {
+        if t.indirect {
             &self.vpl_params
         } else {
             self.params
         }
-    }
-    #[inline]
-    fn component(&self, light: u32) -> Component {
-        Component::of(self.lights.lights[light as usize].kind, self.tree.group(light))
     }
 }
 
@@ -178,12 +273,44 @@ fn scalar(c: Rgb) -> f64 {
     c[0] as f64 + c[1] as f64 + c[2] as f64
 }
 
+/// Error bound of a node for a point (0: exact, never refined).
+#[inline]
+fn bound_of(ctx: &Ctx, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, n: &Node, t: &TreeInfo) -> f32 {
+    match b {
+        None => {
+            let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
+                + sp.albedo[1] as f64 * n.intensity[1] as f64
+                + sp.albedo[2] as f64 * n.intensity[2] as f64;
+            if n.is_leaf() || weight <= 0.0 {
+                0.0
+            } else {
+                (cluster_bound_at(t.kind, &n.bbox, &n.cone, pf, ctx.params_for(t)) * weight).min(f32::MAX as f64) as f32
+            }
+        }
+        Some(b) => {
+            if n.is_leaf() || n.intensity.iter().all(|&v| v <= 0.0) {
+                0.0
+            } else {
+                // Scalar error criterion: sum over channels of M_ub,c G_ub I_c.
+                let m = cluster_bound_bsdf(t.kind, &n.bbox, &n.cone, sp, b, ctx.params_for(t));
+                let s = m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64;
+                if s.is_finite() {
+                    s.min(f32::MAX as f64) as f32
+                } else {
+                    f32::MAX
+                }
+            }
+        }
+    }
+}
+
 impl PointState {
     fn new(index: u32) -> Self {
         PointState {
             index,
             stage: Stage::Fresh,
-            heap: BinaryHeap::new(),
+            heap: Heap::default(),
+            mgvs: Vec::new(),
             done: [0.0; 3],
             done_env: [0.0; 3],
             done_ind: [0.0; 3],
@@ -202,44 +329,43 @@ impl PointState {
         self.pending.len()
     }
 
+    #[inline]
+    fn mgv_of(&self, b: Option<&Bsdf>, e: &Entry) -> Rgb {
+        match b {
+            None => {
+                let s = f32::from_bits(e.mgv);
+                [s, s, s]
+            }
+            Some(_) => self.mgvs[e.mgv as usize],
+        }
+    }
+
     /// Add a node to the cut with its representative's `M G V`.
-    fn insert(&mut self, ctx: &Ctx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, mgv: Rgb) {
+    #[inline]
+    fn insert(&mut self, ctx: &Ctx, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, node: u32, mgv: Rgb) {
         let n = &ctx.tree.nodes[node as usize];
-        let est = estimate_of(sp, b, n, mgv);
+        let t = ctx.tree_of(node);
+        let bound = bound_of(ctx, sp, pf, b, n, t);
+        self.insert_known(sp, b, node, &n.intensity, t.comp, mgv, bound);
+    }
+
+    /// `insert` with the node's bound, intensity and component already known.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn insert_known(&mut self, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, intensity: &Rgb, comp: Component, mgv: Rgb, bound: f32) {
+        let est = estimate_of(sp, b, intensity, mgv);
         self.total += scalar(est);
         self.cut_size += 1;
-        let bound = match b {
-            None => {
-                let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
-                    + sp.albedo[1] as f64 * n.intensity[1] as f64
-                    + sp.albedo[2] as f64 * n.intensity[2] as f64;
-                if n.is_leaf() || weight <= 0.0 {
-                    0.0
-                } else {
-                    let kind = ctx.lights.lights[n.rep as usize].kind;
-                    (cluster_bound(kind, &n.bbox, &n.cone, sp, ctx.params_of(n.rep)) * weight).min(f32::MAX as f64) as f32
-                }
-            }
-            Some(b) => {
-                if n.is_leaf() || n.intensity.iter().all(|&v| v <= 0.0) {
-                    0.0
-                } else {
-                    // Scalar error criterion: sum over channels of M_ub,c G_ub I_c.
-                    let kind = ctx.lights.lights[n.rep as usize].kind;
-                    let m = cluster_bound_bsdf(kind, &n.bbox, &n.cone, sp, b, ctx.params_of(n.rep));
-                    let s = m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64;
-                    if s.is_finite() {
-                        s.min(f32::MAX as f64) as f32
-                    } else {
-                        f32::MAX
-                    }
-                }
-            }
-        };
         if bound > 0.0 {
-            self.heap.push(Entry::new(bound, node, mgv));
+            let m = match b {
+                None => mgv[0].to_bits(),
+                Some(_) => {
+                    self.mgvs.push(mgv);
+                    (self.mgvs.len() - 1) as u32
+                }
+            };
+            self.heap.push(Entry::new(bound, node, m));
         } else {
-            let comp = ctx.component(n.rep);
             for c in 0..3 {
                 self.done[c] += est[c] as f64;
                 match comp {
@@ -253,17 +379,18 @@ impl PointState {
 
     /// Evaluate a node's representative; queue a ray or insert the node directly.
     /// Returns true when a ray is needed.
-    fn evaluate(&mut self, ctx: &Ctx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32) -> bool {
+    fn evaluate(&mut self, ctx: &Ctx, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, node: u32) -> bool {
         self.evals += 1;
         let n = &ctx.tree.nodes[node as usize];
+        let t = ctx.tree_of(node);
         let light = &ctx.lights.lights[n.rep as usize];
-        let prm = ctx.params_of(n.rep);
+        let prm = ctx.params_for(t);
         let (w, dist, g) = geometry(light, sp.position, prm);
         let s = match b {
             None => {
                 let cos = sp.normal.dot(w);
                 if cos <= 0.0 || g <= 0.0 {
-                    self.insert(ctx, sp, b, node, [0.0; 3]);
+                    self.insert(ctx, sp, pf, b, node, [0.0; 3]);
                     return false;
                 }
                 // Same expression as sample_light: (cos / pi) * g.
@@ -272,7 +399,7 @@ impl PointState {
             }
             Some(bsdf) => {
                 if g <= 0.0 {
-                    self.insert(ctx, sp, b, node, [0.0; 3]);
+                    self.insert(ctx, sp, pf, b, node, [0.0; 3]);
                     return false;
                 }
                 // Same expression as sample_light_bsdf: M_c * g.
@@ -280,28 +407,30 @@ impl PointState {
                 [m[0] * g, m[1] * g, m[2] * g]
             }
         };
-        let black = estimate_of(sp, b, n, s).iter().all(|&v| v <= 0.0);
+        let black = estimate_of(sp, b, &n.intensity, s).iter().all(|&v| v <= 0.0);
         if !light.cast_shadow || black || s.iter().all(|&v| v <= 0.0) {
-            self.insert(ctx, sp, b, node, s);
+            self.insert(ctx, sp, pf, b, node, s);
             return false;
         }
-        self.pending.push(Pending { node, s, ray: shadow_ray(sp, w, dist, prm), vis: false });
+        let bound = bound_of(ctx, sp, pf, b, n, t);
+        self.pending.push(Pending { node, bound, intensity: n.intensity, comp: t.comp, vis: false, s, ray: shadow_ray(sp, w, dist, prm) });
         true
     }
 
     /// Run until a shadow ray is needed or the cut is final.
     fn advance(&mut self, ctx: &Ctx, sp: &ShadingPoint) {
         let b = glossy_of(ctx, self.index);
+        let pf = PointFrame::new(sp);
         match self.stage {
             Stage::Fresh => {
                 for &r in &ctx.tree.roots {
-                    self.evaluate(ctx, sp, b, r);
+                    self.evaluate(ctx, sp, &pf, b, r);
                 }
             }
             Stage::Answered => {
                 let pending = std::mem::take(&mut self.pending);
                 for p in &pending {
-                    self.insert(ctx, sp, b, p.node, if p.vis { p.s } else { [0.0; 3] });
+                    self.insert_known(sp, b, p.node, &p.intensity, p.comp, if p.vis { p.s } else { [0.0; 3] }, p.bound);
                 }
                 self.pending = pending;
                 self.pending.clear();
@@ -321,13 +450,14 @@ impl PointState {
             }
             self.heap.pop();
             let n = &ctx.tree.nodes[top.node() as usize];
-            self.total -= scalar(estimate_of(sp, b, n, top.mgv));
+            let mgv = self.mgv_of(b, &top);
+            self.total -= scalar(estimate_of(sp, b, &n.intensity, mgv));
             self.cut_size -= 1;
             let (shared, other) = if ctx.tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
             // Both children's estimates are computed; the shared one needs no ray.
             self.evals += 1;
-            self.insert(ctx, sp, b, shared, top.mgv);
-            self.evaluate(ctx, sp, b, other);
+            self.insert(ctx, sp, &pf, b, shared, mgv);
+            self.evaluate(ctx, sp, &pf, b, other);
         }
         if self.pending.is_empty() {
             self.finish(sp, ctx);
@@ -340,9 +470,10 @@ impl PointState {
         let b = glossy_of(ctx, self.index);
         let (mut acc, mut env, mut ind) = (self.done, self.done_env, self.done_ind);
         for e in self.heap.iter() {
-            let n = &ctx.tree.nodes[e.node() as usize];
-            let est = estimate_of(sp, b, n, e.mgv);
-            let comp = ctx.component(n.rep);
+            let node = e.node();
+            let n = &ctx.tree.nodes[node as usize];
+            let est = estimate_of(sp, b, &n.intensity, self.mgv_of(b, e));
+            let comp = ctx.tree_of(node).comp;
             for c in 0..3 {
                 acc[c] += est[c] as f64;
                 match comp {
@@ -355,7 +486,8 @@ impl PointState {
         self.result = [acc[0] as f32, acc[1] as f32, acc[2] as f32];
         self.result_env = [env[0] as f32, env[1] as f32, env[2] as f32];
         self.result_ind = [ind[0] as f32, ind[1] as f32, ind[2] as f32];
-        self.heap = BinaryHeap::new();
+        self.heap = Heap::default();
+        self.mgvs = Vec::new();
         self.stage = Stage::Finished;
     }
 }
@@ -363,6 +495,7 @@ impl PointState {
 pub struct LightcutIntegrator {
     lights: Arc<LightSet>,
     tree: Arc<LightTree>,
+    trees: Vec<TreeInfo>,
     points: Vec<ShadingPoint>,
     bsdfs: Option<Vec<Bsdf>>,
     params: ShadingParams,
@@ -395,9 +528,11 @@ impl LightcutIntegrator {
         max_cut_size: u32,
     ) -> Self {
         let n = points.len();
+        let trees = tree_infos(&lights, &tree);
         LightcutIntegrator {
             lights,
             tree,
+            trees,
             points,
             bsdfs: None,
             params,
@@ -496,6 +631,7 @@ impl Integrator for LightcutIntegrator {
             let ctx = Ctx {
                 lights: &self.lights,
                 tree: &self.tree,
+                trees: &self.trees,
                 params: &self.params,
                 vpl_params: self.params.for_group(crate::shading::GROUP_INDIRECT),
                 bsdfs: self.bsdfs.as_deref(),
@@ -570,5 +706,42 @@ impl Integrator for LightcutIntegrator {
 
     fn estimate(&self) -> &Estimate {
         &self.estimate
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn heap_pops_in_the_order_of_std_binary_heap() {
+        // Interleaved pushes and pops of unique keys (as in a cut: bound bits over the node
+        // complement): the d-ary heap must pop exactly the sequence BinaryHeap pops.
+        let mut st = 99u64;
+        let mut next = || {
+            st = crate::light_tree::splitmix64(st);
+            st
+        };
+        let mut h = Heap::default();
+        let mut r = std::collections::BinaryHeap::new();
+        let mut node = 0u32;
+        for _ in 0..200_000 {
+            if next() % 3 != 0 || r.is_empty() {
+                // Few distinct bounds, so equal bounds (ties on the node) are common.
+                let bound = 1.0 + (next() % 64) as f32;
+                node += 1 + (next() % 5) as u32;
+                let e = Entry::new(bound, node, node ^ 0x55);
+                h.push(e);
+                r.push(e.key);
+            } else {
+                let (a, b) = (h.pop().unwrap(), r.pop().unwrap());
+                assert_eq!(a.key, b);
+                assert_eq!(a.mgv, a.node() ^ 0x55);
+                assert_eq!(h.peek().map(|e| e.key), r.peek().copied());
+            }
+        }
+        let mut keys: Vec<u64> = h.iter().map(|e| e.key).collect();
+        keys.sort_unstable();
+        assert_eq!(keys, r.into_sorted_vec());
     }
 }
