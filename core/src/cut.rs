@@ -162,10 +162,41 @@ enum Stage {
     Finished,
 }
 
+/// The vectors of a finished point, for reuse.
+struct Buffers {
+    heap: Vec<Entry>,
+    cold: Vec<Entry>,
+    pending: Vec<Pending>,
+    mgvs: Vec<Rgb>,
+}
+
+/// A hint to the CPU to fetch the cache line at `p` (no effect on the result).
+#[inline(always)]
+fn prefetch(p: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetch never faults, whatever the address.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
+
+/// Points a rayon task advances in sequence, and how far ahead it prefetches.
+const CHUNK: usize = 64;
+const PREFETCH_AHEAD: usize = 3;
+
 struct PointState {
     index: u32,
     stage: Stage,
     heap: Heap,
+    /// Cut nodes whose bound was already below `ratio * total` when they were inserted:
+    /// most of a final cut, and most of them never refined. Kept out of the heap (an
+    /// append instead of a push; the heap stays a few levels deep) and moved into it only
+    /// if the threshold drops below them (see `top_above`).
+    cold: Vec<Entry>,
+    /// Largest key in `cold` (0: empty; valid keys are > 0).
+    cold_max: u64,
     /// `M G V` of the heap's entries for a non-diffuse point (`Entry::mgv` indexes it).
     mgvs: Vec<Rgb>,
     /// Leaves and zero-bound clusters: exact, never refined.
@@ -310,6 +341,8 @@ impl PointState {
             index,
             stage: Stage::Fresh,
             heap: Heap::default(),
+            cold: Vec::new(),
+            cold_max: 0,
             mgvs: Vec::new(),
             done: [0.0; 3],
             done_env: [0.0; 3],
@@ -329,6 +362,53 @@ impl PointState {
         self.pending.len()
     }
 
+    /// A new point with the (empty) buffers of a finished one: a cut's vectors grow to a
+    /// few kB each, and growing them anew for every point cost reallocations and page faults.
+    fn with_buffers(index: u32, b: Buffers) -> Self {
+        let mut p = PointState::new(index);
+        p.heap.v = b.heap;
+        p.cold = b.cold;
+        p.pending = b.pending;
+        p.mgvs = b.mgvs;
+        p
+    }
+
+    fn take_buffers(&mut self) -> Buffers {
+        let mut b = Buffers {
+            heap: std::mem::take(&mut self.heap.v),
+            cold: std::mem::take(&mut self.cold),
+            pending: std::mem::take(&mut self.pending),
+            mgvs: std::mem::take(&mut self.mgvs),
+        };
+        b.heap.clear();
+        b.cold.clear();
+        b.pending.clear();
+        b.mgvs.clear();
+        b
+    }
+
+    /// Ask for the cache lines `advance` will read first: the answered rays, the top of the
+    /// heap and the end of `cold`. Issued a few points ahead, so that the misses of one
+    /// point overlap the work on the previous ones instead of stalling it.
+    #[inline]
+    fn prefetch(&self) {
+        if self.stage != Stage::Answered {
+            return;
+        }
+        let pend = self.pending.as_ptr() as *const u8;
+        for k in 0..(self.pending.len() * std::mem::size_of::<Pending>()).div_ceil(64) {
+            prefetch(pend.wrapping_add(64 * k));
+        }
+        let heap = self.heap.v.as_ptr() as *const u8;
+        // The whole heap while it is small (it usually is: see `cold`), else its top levels.
+        for k in 0..((self.heap.v.len() + 1).min(1 + HEAP_D + HEAP_D * HEAP_D) * std::mem::size_of::<Entry>()).div_ceil(64).min(24) {
+            prefetch(heap.wrapping_add(64 * k));
+        }
+        if !self.cold.is_empty() {
+            prefetch(self.cold.as_ptr().wrapping_add(self.cold.len() - 1) as *const u8);
+        }
+    }
+
     #[inline]
     fn mgv_of(&self, b: Option<&Bsdf>, e: &Entry) -> Rgb {
         match b {
@@ -346,13 +426,13 @@ impl PointState {
         let n = &ctx.tree.nodes[node as usize];
         let t = ctx.tree_of(node);
         let bound = bound_of(ctx, sp, pf, b, n, t);
-        self.insert_known(sp, b, node, &n.intensity, t.comp, mgv, bound);
+        self.insert_known(ctx, sp, b, node, &n.intensity, t.comp, mgv, bound);
     }
 
     /// `insert` with the node's bound, intensity and component already known.
     #[inline]
     #[allow(clippy::too_many_arguments)]
-    fn insert_known(&mut self, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, intensity: &Rgb, comp: Component, mgv: Rgb, bound: f32) {
+    fn insert_known(&mut self, ctx: &Ctx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, intensity: &Rgb, comp: Component, mgv: Rgb, bound: f32) {
         let est = estimate_of(sp, b, intensity, mgv);
         self.total += scalar(est);
         self.cut_size += 1;
@@ -364,7 +444,13 @@ impl PointState {
                     (self.mgvs.len() - 1) as u32
                 }
             };
-            self.heap.push(Entry::new(bound, node, m));
+            let e = Entry::new(bound, node, m);
+            if (bound as f64) <= ctx.ratio * self.total {
+                self.cold.push(e);
+                self.cold_max = self.cold_max.max(e.key);
+            } else {
+                self.heap.push(e);
+            }
         } else {
             for c in 0..3 {
                 self.done[c] += est[c] as f64;
@@ -430,7 +516,7 @@ impl PointState {
             Stage::Answered => {
                 let pending = std::mem::take(&mut self.pending);
                 for p in &pending {
-                    self.insert_known(sp, b, p.node, &p.intensity, p.comp, if p.vis { p.s } else { [0.0; 3] }, p.bound);
+                    self.insert_known(ctx, sp, b, p.node, &p.intensity, p.comp, if p.vis { p.s } else { [0.0; 3] }, p.bound);
                 }
                 self.pending = pending;
                 self.pending.clear();
@@ -444,16 +530,22 @@ impl PointState {
         // has every bound below `ratio * total`. It divides the number of waves, and with
         // it the per-wave overhead, by up to `rays_per_wave`.
         while self.pending.len() < ctx.rays_per_wave {
-            let Some(&top) = self.heap.peek() else { break };
-            if self.cut_size + self.pending.len() as u32 >= ctx.max_cut || (top.bound() as f64) <= ctx.ratio * self.total {
+            if self.cut_size + self.pending.len() as u32 >= ctx.max_cut {
                 break;
             }
+            let Some(top) = self.top_above(ctx.ratio * self.total) else { break };
             self.heap.pop();
-            let n = &ctx.tree.nodes[top.node() as usize];
+            let nodes = &ctx.tree.nodes;
+            let n = &nodes[top.node() as usize];
+            // Both children are read below: start both misses now, and the other child's
+            // light as soon as its node is known, so they overlap the shared child's bound.
+            prefetch(&nodes[n.left as usize] as *const Node as *const u8);
+            prefetch(&nodes[n.right as usize] as *const Node as *const u8);
             let mgv = self.mgv_of(b, &top);
             self.total -= scalar(estimate_of(sp, b, &n.intensity, mgv));
             self.cut_size -= 1;
-            let (shared, other) = if ctx.tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
+            let (shared, other) = if nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
+            prefetch(&ctx.lights.lights[nodes[other as usize].rep as usize] as *const _ as *const u8);
             // Both children's estimates are computed; the shared one needs no ray.
             self.evals += 1;
             self.insert(ctx, sp, &pf, b, shared, mgv);
@@ -466,10 +558,46 @@ impl PointState {
         }
     }
 
+    /// The cut's largest-bound node (the heap's top once `cold` is merged as needed) if
+    /// its bound exceeds `t`, else `None`: exactly the node a single heap over the whole
+    /// cut would pop, or the same decision to stop.
+    #[inline]
+    fn top_above(&mut self, t: f64) -> Option<Entry> {
+        let exceeds = |e: &Entry| !((e.bound() as f64) <= t);
+        let hk = self.heap.peek().map_or(0, |e| e.key);
+        if self.cold_max > hk {
+            // The cut's largest bound is in `cold`.
+            if !exceeds(&Entry { key: self.cold_max, mgv: 0 }) {
+                return None;
+            }
+            // Move every cold node that would be popped before the heap's top (larger key)
+            // and exceeds t. What stays is below the heap's new top or does not exceed t,
+            // so the heap's top is the cut's largest bound whenever that exceeds t.
+            let (mut i, mut max) = (0, 0);
+            while i < self.cold.len() {
+                let e = self.cold[i];
+                if e.key > hk && exceeds(&e) {
+                    self.heap.push(e);
+                    self.cold.swap_remove(i);
+                } else {
+                    max = max.max(e.key);
+                    i += 1;
+                }
+            }
+            self.cold_max = max;
+        }
+        let top = *self.heap.peek()?;
+        if exceeds(&top) {
+            Some(top)
+        } else {
+            None
+        }
+    }
+
     fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
         let b = glossy_of(ctx, self.index);
         let (mut acc, mut env, mut ind) = (self.done, self.done_env, self.done_ind);
-        for e in self.heap.iter() {
+        for e in self.heap.iter().chain(self.cold.iter()) {
             let node = e.node();
             let n = &ctx.tree.nodes[node as usize];
             let est = estimate_of(sp, b, &n.intensity, self.mgv_of(b, e));
@@ -486,8 +614,11 @@ impl PointState {
         self.result = [acc[0] as f32, acc[1] as f32, acc[2] as f32];
         self.result_env = [env[0] as f32, env[1] as f32, env[2] as f32];
         self.result_ind = [ind[0] as f32, ind[1] as f32, ind[2] as f32];
-        self.heap = Heap::default();
-        self.mgvs = Vec::new();
+        // Emptied but kept: the integrator hands the buffers to a new point.
+        self.heap.v.clear();
+        self.cold.clear();
+        self.cold_max = 0;
+        self.mgvs.clear();
         self.stage = Stage::Finished;
     }
 }
@@ -508,6 +639,8 @@ pub struct LightcutIntegrator {
     cursor: usize,
     finished: usize,
     active: Vec<PointState>,
+    /// Buffers of finished points, for the next points started.
+    spare: Vec<Buffers>,
     /// Slots of `active` whose rays are in the batch handed out, in batch order.
     in_flight: Vec<u32>,
     in_flight_rays: usize,
@@ -543,6 +676,7 @@ impl LightcutIntegrator {
             cursor: 0,
             finished: 0,
             active: Vec::new(),
+            spare: Vec::new(),
             in_flight: Vec::new(),
             in_flight_rays: 0,
             rr: 0,
@@ -591,8 +725,10 @@ impl LightcutIntegrator {
     fn retire_and_refill(&mut self) {
         let est = &mut self.estimate;
         let mut fin = 0;
-        self.active.retain(|s| {
+        let spare = &mut self.spare;
+        self.active.retain_mut(|s| {
             if s.stage == Stage::Finished {
+                spare.push(s.take_buffers());
                 let i = s.index as usize;
                 est.radiance[i] = s.result;
                 est.environment[i] = s.result_env;
@@ -608,8 +744,15 @@ impl LightcutIntegrator {
         });
         self.finished += fin;
         while self.active.len() < self.max_active && self.cursor < self.points.len() {
-            self.active.push(PointState::new(self.cursor as u32));
+            let i = self.cursor as u32;
+            self.active.push(match self.spare.pop() {
+                Some(b) => PointState::with_buffers(i, b),
+                None => PointState::new(i),
+            });
             self.cursor += 1;
+        }
+        if self.cursor >= self.points.len() {
+            self.spare = Vec::new();
         }
         if self.rr >= self.active.len() {
             self.rr = 0;
@@ -640,9 +783,22 @@ impl Integrator for LightcutIntegrator {
                 rays_per_wave: self.rays_per_wave,
             };
             let points = &self.points;
-            self.active.par_iter_mut().for_each(|s| {
-                if matches!(s.stage, Stage::Fresh | Stage::Answered) {
-                    s.advance(&ctx, &points[s.index as usize]);
+            self.active.par_chunks_mut(CHUNK).for_each(|chunk| {
+                for j in 0..chunk.len() {
+                    if let Some(ahead) = chunk.get(j + PREFETCH_AHEAD) {
+                        ahead.prefetch();
+                    }
+                    if let Some(next) = chunk.get(j + 1) {
+                        // Its heap's first line was asked for PREFETCH_AHEAD points ago: the
+                        // node on top is most likely the first it refines.
+                        if let (Stage::Answered, Some(e)) = (next.stage, next.heap.peek()) {
+                            prefetch(&ctx.tree.nodes[e.node() as usize] as *const Node as *const u8);
+                        }
+                    }
+                    let s = &mut chunk[j];
+                    if matches!(s.stage, Stage::Fresh | Stage::Answered) {
+                        s.advance(&ctx, &points[s.index as usize]);
+                    }
                 }
             });
             let n = self.active.len();
