@@ -541,6 +541,10 @@ impl PointState {
             // light as soon as its node is known, so they overlap the shared child's bound.
             prefetch(&nodes[n.left as usize] as *const Node as *const u8);
             prefetch(&nodes[n.right as usize] as *const Node as *const u8);
+            // The heap's new top is the likely next node to refine (unless a child beats it).
+            if let Some(next) = self.heap.peek() {
+                prefetch(&nodes[next.node() as usize] as *const Node as *const u8);
+            }
             let mgv = self.mgv_of(b, &top);
             self.total -= scalar(estimate_of(sp, b, &n.intensity, mgv));
             self.cut_size -= 1;
