@@ -210,6 +210,8 @@ struct PointState {
     cut_size: u32,
     rays: u32,
     evals: u32,
+    /// Index of this point's first ray in the batch handed out (while `InFlight`).
+    batch_at: u32,
     /// Clusters whose representative's visibility is being traced, in evaluation order.
     pending: Vec<Pending>,
     result: Rgb,
@@ -351,6 +353,7 @@ impl PointState {
             cut_size: 0,
             rays: 0,
             evals: 0,
+            batch_at: 0,
             pending: Vec::new(),
             result: [0.0; 3],
             result_env: [0.0; 3],
@@ -805,20 +808,22 @@ impl Integrator for LightcutIntegrator {
                     }
                 }
             });
+            // Which points go into the batch (in round-robin order from `rr`) and where
+            // their rays start: a pass over the point states only. The rays themselves are
+            // then copied in parallel (each point's pending rays are a cache miss away).
             let n = self.active.len();
-            let mut batch = RayBatch::with_capacity(max_rays.min(n * 3));
+            let mut total = 0usize;
             let mut k = 0;
             while k < n {
                 let slot = (self.rr + k) % n;
                 let s = &mut self.active[slot];
                 if s.stage == Stage::HasRays {
                     let np = s.n_pending();
-                    if !batch.is_empty() && batch.len() + np > max_rays {
+                    if total > 0 && total + np > max_rays {
                         break;
                     }
-                    for p in &s.pending {
-                        batch.push(&p.ray);
-                    }
+                    s.batch_at = total as u32;
+                    total += np;
                     s.rays += np as u32;
                     s.stage = Stage::InFlight;
                     self.in_flight.push(slot as u32);
@@ -826,8 +831,31 @@ impl Integrator for LightcutIntegrator {
                 k += 1;
             }
             self.rr = (self.rr + k) % n;
-            if !batch.is_empty() {
-                self.in_flight_rays = batch.len();
+            if total > 0 {
+                let mut batch = RayBatch { origins: vec![0.0; 3 * total], directions: vec![0.0; 3 * total], tfar: vec![0.0; total] };
+                {
+                    type Work<'s, 'b> = (&'s PointState, &'b mut [f32], &'b mut [f32], &'b mut [f32]);
+                    let mut work: Vec<Work> = Vec::with_capacity(self.in_flight.len());
+                    let (mut o, mut d, mut t) = (&mut batch.origins[..], &mut batch.directions[..], &mut batch.tfar[..]);
+                    for &slot in &self.in_flight {
+                        let s = &self.active[slot as usize];
+                        let np = s.n_pending();
+                        let (o1, o2) = std::mem::take(&mut o).split_at_mut(3 * np);
+                        let (d1, d2) = std::mem::take(&mut d).split_at_mut(3 * np);
+                        let (t1, t2) = std::mem::take(&mut t).split_at_mut(np);
+                        (o, d, t) = (o2, d2, t2);
+                        work.push((s, o1, d1, t1));
+                    }
+                    work.par_iter_mut().with_min_len(256).for_each(|(s, o, d, t)| {
+                        for (j, p) in s.pending.iter().enumerate() {
+                            let r = &p.ray;
+                            o[3 * j..3 * j + 3].copy_from_slice(&[r.origin.x, r.origin.y, r.origin.z]);
+                            d[3 * j..3 * j + 3].copy_from_slice(&[r.direction.x, r.direction.y, r.direction.z]);
+                            t[j] = r.tfar;
+                        }
+                    });
+                }
+                self.in_flight_rays = total;
                 return Some(batch);
             }
         }
@@ -841,15 +869,16 @@ impl Integrator for LightcutIntegrator {
                 self.in_flight_rays
             ));
         }
-        let mut at = 0;
-        for &slot in &self.in_flight {
-            let s = &mut self.active[slot as usize];
-            for p in s.pending.iter_mut() {
-                p.vis = unoccluded[at];
-                at += 1;
+        // Every point in flight is in this batch, at its `batch_at`.
+        self.active.par_iter_mut().with_min_len(256).for_each(|s| {
+            if s.stage == Stage::InFlight {
+                let at = s.batch_at as usize;
+                for (j, p) in s.pending.iter_mut().enumerate() {
+                    p.vis = unoccluded[at + j];
+                }
+                s.stage = Stage::Answered;
             }
-            s.stage = Stage::Answered;
-        }
+        });
         self.in_flight.clear();
         self.in_flight_rays = 0;
         Ok(())
