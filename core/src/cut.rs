@@ -185,6 +185,8 @@ fn prefetch(p: *const u8) {
 /// Points a rayon task advances in sequence, and how far ahead it prefetches.
 const CHUNK: usize = 64;
 const PREFETCH_AHEAD: usize = 3;
+/// Batches at least this large are copied out by the rayon pool.
+const PARALLEL_COPY_RAYS: usize = 16 * 1024;
 
 struct PointState {
     index: u32,
@@ -395,7 +397,7 @@ impl PointState {
     /// point overlap the work on the previous ones instead of stalling it.
     #[inline]
     fn prefetch(&self) {
-        if self.stage != Stage::Answered {
+        if !matches!(self.stage, Stage::InFlight | Stage::Answered) {
             return;
         }
         let pend = self.pending.as_ptr() as *const u8;
@@ -651,6 +653,9 @@ pub struct LightcutIntegrator {
     /// Slots of `active` whose rays are in the batch handed out, in batch order.
     in_flight: Vec<u32>,
     in_flight_rays: usize,
+    /// The answers to the last batch, applied to its points (`InFlight`, at `batch_at`) at
+    /// the start of the next wave, inside its parallel loop: no parallel region of its own.
+    answers: Vec<bool>,
     /// Round-robin start of ray collection, so no point waits behind others forever.
     rr: usize,
     estimate: Estimate,
@@ -686,6 +691,7 @@ impl LightcutIntegrator {
             spare: Vec::new(),
             in_flight: Vec::new(),
             in_flight_rays: 0,
+            answers: Vec::new(),
             rr: 0,
             estimate: Estimate::new(n),
         }
@@ -790,6 +796,7 @@ impl Integrator for LightcutIntegrator {
                 rays_per_wave: self.rays_per_wave,
             };
             let points = &self.points;
+            let answers = &self.answers;
             self.active.par_chunks_mut(CHUNK).for_each(|chunk| {
                 for j in 0..chunk.len() {
                     if let Some(ahead) = chunk.get(j + PREFETCH_AHEAD) {
@@ -798,16 +805,24 @@ impl Integrator for LightcutIntegrator {
                     if let Some(next) = chunk.get(j + 1) {
                         // Its heap's first line was asked for PREFETCH_AHEAD points ago: the
                         // node on top is most likely the first it refines.
-                        if let (Stage::Answered, Some(e)) = (next.stage, next.heap.peek()) {
+                        if let (Stage::InFlight | Stage::Answered, Some(e)) = (next.stage, next.heap.peek()) {
                             prefetch(&ctx.tree.nodes[e.node() as usize] as *const Node as *const u8);
                         }
                     }
                     let s = &mut chunk[j];
+                    if s.stage == Stage::InFlight {
+                        let at = s.batch_at as usize;
+                        for (k, p) in s.pending.iter_mut().enumerate() {
+                            p.vis = answers[at + k];
+                        }
+                        s.stage = Stage::Answered;
+                    }
                     if matches!(s.stage, Stage::Fresh | Stage::Answered) {
                         s.advance(&ctx, &points[s.index as usize]);
                     }
                 }
             });
+            self.answers.clear();
             // Which points go into the batch (in round-robin order from `rr`) and where
             // their rays start: a pass over the point states only. The rays themselves are
             // then copied in parallel (each point's pending rays are a cache miss away).
@@ -846,14 +861,21 @@ impl Integrator for LightcutIntegrator {
                         (o, d, t) = (o2, d2, t2);
                         work.push((s, o1, d1, t1));
                     }
-                    work.par_iter_mut().with_min_len(256).for_each(|(s, o, d, t)| {
+                    let copy = |(s, o, d, t): &mut Work| {
                         for (j, p) in s.pending.iter().enumerate() {
                             let r = &p.ray;
                             o[3 * j..3 * j + 3].copy_from_slice(&[r.origin.x, r.origin.y, r.origin.z]);
                             d[3 * j..3 * j + 3].copy_from_slice(&[r.direction.x, r.direction.y, r.direction.z]);
                             t[j] = r.tfar;
                         }
-                    });
+                    };
+                    // A parallel region costs a wake-up of the pool (and idle spinning after):
+                    // only for batches large enough to gain from it.
+                    if total >= PARALLEL_COPY_RAYS {
+                        work.par_iter_mut().with_min_len(256).for_each(copy);
+                    } else {
+                        work.iter_mut().for_each(copy);
+                    }
                 }
                 self.in_flight_rays = total;
                 return Some(batch);
@@ -869,16 +891,9 @@ impl Integrator for LightcutIntegrator {
                 self.in_flight_rays
             ));
         }
-        // Every point in flight is in this batch, at its `batch_at`.
-        self.active.par_iter_mut().with_min_len(256).for_each(|s| {
-            if s.stage == Stage::InFlight {
-                let at = s.batch_at as usize;
-                for (j, p) in s.pending.iter_mut().enumerate() {
-                    p.vis = unoccluded[at + j];
-                }
-                s.stage = Stage::Answered;
-            }
-        });
+        // Every point in flight is in this batch, at its `batch_at`; `next_rays` applies them.
+        self.answers.clear();
+        self.answers.extend_from_slice(unoccluded);
         self.in_flight.clear();
         self.in_flight_rays = 0;
         Ok(())
