@@ -358,7 +358,13 @@ fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
         return 1.0 + REL_SLACK;
     }
     let axis = D3::from(cone.axis).normalized();
-    let mut c = cos_bound_box_d(axis, vmin, vmax);
+    if axis.dot(axis) == 0.0 {
+        // cos_bound_box_d's zero-axis case (0), then the behind-plane refinement below.
+        return cone_cos_bound_from(cone, cos_bound_box_behind(axis, vmin, vmax));
+    }
+    // One frame of the axis for both box bounds.
+    let (t, b) = frame(axis);
+    let mut c = cos_bound_box_frame(t, b, axis, vmin, vmax);
     if c >= 1.0 {
         return 1.0 + REL_SLACK;
     }
@@ -368,8 +374,15 @@ fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
         // emitters' planes (coplanar VPLs, a wall's VPLs seen from that wall) would bound
         // at sin(half_angle) > 0 (f32 cones of equal normals keep ~3.5e-4 rad), and the
         // cut would waste its max cut size refining clusters that contribute nothing.
-        c = cos_bound_box_behind(axis, vmin, vmax);
+        c = cos_bound_box_behind_frame(t, b, axis, vmin, vmax);
     }
+    cone_cos_bound_from(cone, c)
+}
+
+/// The emitter-cosine bound of `cone_cos_bound` from `c`, an upper bound of the cosine
+/// between the axis and the box of vectors.
+#[inline]
+fn cone_cos_bound_from(cone: &Cone, c: f64) -> f64 {
     // theta_min >= acos(c) (c is an upper bound of the cosine); the closest emitter normal
     // is the half-angle h nearer, widened by ANGLE_SLACK: the bound is cos(t) with
     // t = acos(c) - (h + slack), 1 when t <= 0, 0 when t >= pi/2. Without acos/cos:
@@ -393,6 +406,12 @@ fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
 /// the box reaches the plane (z_max >= 0 after widening), so it is never tighter than exact.
 fn cos_bound_box_behind(n: D3, vmin: D3, vmax: D3) -> f64 {
     let (t, b) = frame(n);
+    cos_bound_box_behind_frame(t, b, n, vmin, vmax)
+}
+
+/// `cos_bound_box_behind` with the frame of `n` given.
+#[inline]
+fn cos_bound_box_behind_frame(t: D3, b: D3, n: D3, vmin: D3, vmax: D3) -> f64 {
     let c = vmin.add(vmax).scale(0.5);
     let h = vmax.sub(vmin).scale(0.5);
     let (ca, ha) = (c.abs(), h.abs());
