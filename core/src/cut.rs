@@ -25,7 +25,7 @@ use crate::vec3::Rgb;
 use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
 
 /// Shading points whose cuts are being refined at once: bounds the memory of the
-/// per-point heaps (a cut of 1000 nodes is 12 kB) while keeping waves large enough
+/// per-point cuts (a cut of 1000 nodes is 16 kB) while keeping waves large enough
 /// to amortise a round trip to the ray tracer.
 pub const DEFAULT_MAX_ACTIVE: usize = 32 * 1024;
 
@@ -61,6 +61,9 @@ impl Entry {
     }
 }
 
+/// Children per heap node.
+const HEAP_D: usize = 8;
+
 /// Max-heap of `Entry` on `key`, `HEAP_D`-ary (8): a pop walks a third of the levels of a
 /// binary heap and reads the eight children of a level from two adjacent cache lines (the
 /// heaps of thousands of points in flight do not stay in cache between waves, so a pop is
@@ -68,9 +71,6 @@ impl Entry {
 /// 2-ary slowest, 8-ary a little faster than 4-ary).
 /// Keys are unique (a node is at most once in a cut), so the pop order is the key order,
 /// exactly as with `std::collections::BinaryHeap`.
-/// Children per heap node.
-const HEAP_D: usize = 8;
-
 #[derive(Default)]
 struct Heap {
     v: Vec<Entry>,
@@ -238,7 +238,7 @@ fn tree_infos(lights: &LightSet, tree: &LightTree) -> Vec<TreeInfo> {
     let mut prev: Option<u32> = None;
     let mut out = Vec::with_capacity(tree.roots.len());
     for &r in &tree.roots {
-        assert!(prev.map_or(true, |p| r > p), "light tree roots must be in increasing node order");
+        assert!(prev.is_none_or(|p| r > p), "light tree roots must be in increasing node order");
         prev = Some(r);
         let rep = tree.nodes[r as usize].rep;
         let kind = lights.lights[rep as usize].kind;
@@ -571,7 +571,9 @@ impl PointState {
     /// its bound exceeds `t`, else `None`: exactly the node a single heap over the whole
     /// cut would pop, or the same decision to stop.
     #[inline]
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn top_above(&mut self, t: f64) -> Option<Entry> {
+        // The negation of the stop test `bound <= ratio * total` (also for a NaN total).
         let exceeds = |e: &Entry| !((e.bound() as f64) <= t);
         let hk = self.heap.peek().map_or(0, |e| e.key);
         if self.cold_max > hk {
