@@ -356,3 +356,129 @@ fn max_cut_size_caps_the_cut() {
     let e = lightcut(&ls, &pts, 0.0, 20, 1 << 20);
     assert!(e.cut_size.iter().all(|&c| c <= 20));
 }
+
+/// The paper's cut selection written plainly for one diffuse point: one `BinaryHeap` over
+/// the whole cut, the integrator's wave order (up to `rays_per_wave` refinements between
+/// visibility answers) and its operation order for the running total.
+/// Returns (radiance, shadow rays, lights evaluated, cut size).
+fn plain_lightcut(ls: &LightSet, tree: &LightTree, sp: &ShadingPoint, ratio: f64, max_cut: u32, rays_per_wave: usize) -> ([f64; 3], u32, u32, u32) {
+    use lightcuts_core::shading::{geometry, shadow_ray, INV_PI};
+    use std::collections::BinaryHeap;
+    let prm = ShadingParams::default();
+    struct S {
+        heap: BinaryHeap<(u64, u32)>,
+        done: [f64; 3],
+        total: f64,
+        cut: u32,
+        evals: u32,
+        pending: Vec<(u32, f32, lightcuts_core::shading::ShadowRay)>,
+    }
+    let est = |node: u32, s: f32| {
+        let n = &tree.nodes[node as usize];
+        [sp.albedo[0] * n.intensity[0] * s, sp.albedo[1] * n.intensity[1] * s, sp.albedo[2] * n.intensity[2] * s]
+    };
+    let insert = |st: &mut S, node: u32, s: f32| {
+        let n = &tree.nodes[node as usize];
+        let e = est(node, s);
+        st.total += e[0] as f64 + e[1] as f64 + e[2] as f64;
+        st.cut += 1;
+        let w = sp.albedo[0] as f64 * n.intensity[0] as f64 + sp.albedo[1] as f64 * n.intensity[1] as f64 + sp.albedo[2] as f64 * n.intensity[2] as f64;
+        let bound = if n.is_leaf() || w <= 0.0 {
+            0.0
+        } else {
+            let kind = ls.lights[n.rep as usize].kind;
+            (cluster_bound(kind, &n.bbox, &n.cone, sp, &prm) * w).min(f32::MAX as f64) as f32
+        };
+        if bound > 0.0 {
+            st.heap.push((((bound.to_bits() as u64) << 32) | (u32::MAX - node) as u64, s.to_bits()));
+        } else {
+            for c in 0..3 {
+                st.done[c] += e[c] as f64;
+            }
+        }
+    };
+    let evaluate = |st: &mut S, node: u32| {
+        st.evals += 1;
+        let n = &tree.nodes[node as usize];
+        let l = &ls.lights[n.rep as usize];
+        let (w, dist, g) = geometry(l, sp.position, &prm);
+        let cos = sp.normal.dot(w);
+        if cos <= 0.0 || g <= 0.0 {
+            return insert(st, node, 0.0);
+        }
+        let s = cos * INV_PI * g;
+        if !l.cast_shadow || est(node, s).iter().all(|&v| v <= 0.0) || s <= 0.0 {
+            return insert(st, node, s);
+        }
+        st.pending.push((node, s, shadow_ray(sp, w, dist, &prm)));
+    };
+    let mut st = S { heap: BinaryHeap::new(), done: [0.0; 3], total: 0.0, cut: 0, evals: 0, pending: Vec::new() };
+    let mut rays = 0;
+    for &r in &tree.roots {
+        evaluate(&mut st, r);
+    }
+    loop {
+        while st.pending.len() < rays_per_wave {
+            let Some(&(key, s)) = st.heap.peek() else { break };
+            let bound = f32::from_bits((key >> 32) as u32);
+            if st.cut + st.pending.len() as u32 >= max_cut || (bound as f64) <= ratio * st.total {
+                break;
+            }
+            st.heap.pop();
+            let node = u32::MAX - key as u32;
+            let s = f32::from_bits(s);
+            let e = est(node, s);
+            st.total -= e[0] as f64 + e[1] as f64 + e[2] as f64;
+            st.cut -= 1;
+            let n = &tree.nodes[node as usize];
+            let (shared, other) = if tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
+            st.evals += 1;
+            insert(&mut st, shared, s);
+            evaluate(&mut st, other);
+        }
+        if st.pending.is_empty() {
+            break;
+        }
+        rays += st.pending.len() as u32;
+        let mut b = RayBatch::default();
+        for p in &st.pending {
+            b.push(&p.2);
+        }
+        let vis = occluder(&b);
+        for (p, v) in std::mem::take(&mut st.pending).into_iter().zip(vis) {
+            insert(&mut st, p.0, if v { p.1 } else { 0.0 });
+        }
+    }
+    let mut acc = st.done;
+    for &(key, s) in st.heap.iter() {
+        let e = est(u32::MAX - key as u32, f32::from_bits(s));
+        for c in 0..3 {
+            acc[c] += e[c] as f64;
+        }
+    }
+    (acc, rays, st.evals, st.cut)
+}
+
+#[test]
+fn cuts_match_a_plain_single_heap_implementation() {
+    // The integrator keeps most of a cut out of its heap (`cold`), prefetches, answers
+    // visibility inside the next wave: none of it may change a decision. Same rays,
+    // evaluations and cut sizes as the plain version; radiance equal up to the order of
+    // the final f64 sum.
+    let ls = Arc::new(scene(3000, 71));
+    let pts = points(400, 72);
+    let tree = Arc::new(LightTree::build(&ls, 9));
+    for (ratio, max_cut) in [(0.02f32, 1000u32), (0.002, 1000), (0.05, 60)] {
+        let mut integ = LightcutIntegrator::new(ls.clone(), tree.clone(), pts.clone(), ShadingParams::default(), ratio, max_cut);
+        run_with(&mut integ, 777, occluder);
+        let e = integ.estimate();
+        for (j, sp) in pts.iter().enumerate() {
+            let (rad, rays, evals, cut) = plain_lightcut(&ls, &tree, sp, ratio as f64, max_cut, lightcuts_core::cut::DEFAULT_RAYS_PER_WAVE);
+            assert_eq!((e.shadow_rays[j], e.lights_evaluated[j], e.cut_size[j]), (rays, evals, cut), "point {j} ratio {ratio}");
+            for c in 0..3 {
+                let want = rad[c] as f32;
+                assert!((e.radiance[j][c] - want).abs() <= 1e-6 * want.abs().max(1e-30), "point {j}: {} vs {want}", e.radiance[j][c]);
+            }
+        }
+    }
+}
