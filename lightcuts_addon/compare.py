@@ -341,6 +341,9 @@ def configure_cycles(scene, samples, seed, world=None, bounces=0):
             setattr(c, attr, 0)
     if bounces:
         c.max_bounces = c.diffuse_bounces = int(bounces)
+        # Lightcuts gathers VPL light at any receiver, glossy ones too: in Cycles' terms the
+        # camera ray's first scatter on a glossy surface is a glossy bounce.
+        c.glossy_bounces = 1
     for attr in ("use_guiding", "use_light_tree"):
         if hasattr(c, attr):
             setattr(c, attr, attr == "use_light_tree")

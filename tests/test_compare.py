@@ -190,8 +190,9 @@ def test_world_kept_only_when_lightcuts_simulates_it(cmp):
 def test_cycles_gets_the_bounces_lightcuts_simulated(cmp, empty_scene):
     sc = empty_scene
     cmp.configure_cycles(sc, 4, 0, None, bounces=0)
-    assert sc.cycles.max_bounces == 0 and sc.cycles.diffuse_bounces == 0
+    assert sc.cycles.max_bounces == 0 and sc.cycles.diffuse_bounces == 0 and sc.cycles.glossy_bounces == 0
     cmp.configure_cycles(sc, 4, 0, None, bounces=3)
     assert sc.cycles.max_bounces == 3 and sc.cycles.diffuse_bounces == 3
-    assert sc.cycles.glossy_bounces == 0 and sc.cycles.transmission_bounces == 0
+    # The glossy receivers of VPL light: one glossy bounce at the camera ray's first hit.
+    assert sc.cycles.glossy_bounces == 1 and sc.cycles.transmission_bounces == 0
     assert sc.cycles.sample_clamp_indirect == 0.0  # Cycles' default clamp would bias the reference
