@@ -219,6 +219,9 @@ struct PointState {
     result: Rgb,
     result_env: Rgb,
     result_ind: Rgb,
+    /// With `keep_cuts`: the final cut as (node, its representative's `M G V`), the exact
+    /// nodes summed into `done` included.
+    cut: Vec<(u32, Rgb)>,
 }
 
 /// What a node's tree says about all its nodes: every tree holds one light kind of one
@@ -263,6 +266,8 @@ struct Ctx<'a> {
     ratio: f64,
     max_cut: u32,
     rays_per_wave: usize,
+    /// Record every point's final cut (`LightcutIntegrator::with_kept_cuts`).
+    keep_cuts: bool,
 }
 
 #[inline]
@@ -360,6 +365,7 @@ impl PointState {
             result: [0.0; 3],
             result_env: [0.0; 3],
             result_ind: [0.0; 3],
+            cut: Vec::new(),
         }
     }
 
@@ -457,6 +463,9 @@ impl PointState {
                 self.heap.push(e);
             }
         } else {
+            if ctx.keep_cuts {
+                self.cut.push((node, mgv));
+            }
             for c in 0..3 {
                 self.done[c] += est[c] as f64;
                 match comp {
@@ -625,6 +634,11 @@ impl PointState {
         self.result = [acc[0] as f32, acc[1] as f32, acc[2] as f32];
         self.result_env = [env[0] as f32, env[1] as f32, env[2] as f32];
         self.result_ind = [ind[0] as f32, ind[1] as f32, ind[2] as f32];
+        if ctx.keep_cuts {
+            let mut cut = std::mem::take(&mut self.cut);
+            cut.extend(self.heap.iter().chain(self.cold.iter()).map(|e| (e.node(), self.mgv_of(b, e))));
+            self.cut = cut;
+        }
         // Emptied but kept: the integrator hands the buffers to a new point.
         self.heap.v.clear();
         self.cold.clear();
@@ -661,6 +675,9 @@ pub struct LightcutIntegrator {
     /// Round-robin start of ray collection, so no point waits behind others forever.
     rr: usize,
     estimate: Estimate,
+    /// Final cut per point, recorded only `with_kept_cuts`.
+    keep_cuts: bool,
+    cuts: Vec<Vec<(u32, Rgb)>>,
 }
 
 impl LightcutIntegrator {
@@ -696,6 +713,8 @@ impl LightcutIntegrator {
             answers: Vec::new(),
             rr: 0,
             estimate: Estimate::new(n),
+            keep_cuts: false,
+            cuts: Vec::new(),
         }
     }
 
@@ -733,6 +752,29 @@ impl LightcutIntegrator {
         self
     }
 
+    /// Record every point's final cut, for `take_cuts` (the corner samples of
+    /// reconstruction cuts turn them into impostors).
+    pub fn with_kept_cuts(mut self) -> Self {
+        self.keep_cuts = true;
+        self.cuts = vec![Vec::new(); self.points.len()];
+        self
+    }
+
+    /// The final cuts as (node, representative's `M G V`), once every point is finished
+    /// (`with_kept_cuts`; empty otherwise). Leaves the integrator without them.
+    pub fn take_cuts(&mut self) -> Vec<Vec<(u32, Rgb)>> {
+        std::mem::take(&mut self.cuts)
+    }
+
+    /// Shading points and materials as the integrator uses them (diffuse albedo applied).
+    pub fn points(&self) -> &[ShadingPoint] {
+        &self.points
+    }
+
+    pub fn materials(&self) -> Option<&[Bsdf]> {
+        self.bsdfs.as_deref()
+    }
+
     pub fn tree(&self) -> &Arc<LightTree> {
         &self.tree
     }
@@ -741,6 +783,7 @@ impl LightcutIntegrator {
         let est = &mut self.estimate;
         let mut fin = 0;
         let spare = &mut self.spare;
+        let (keep, cuts) = (self.keep_cuts, &mut self.cuts);
         self.active.retain_mut(|s| {
             if s.stage == Stage::Finished {
                 spare.push(s.take_buffers());
@@ -751,6 +794,9 @@ impl LightcutIntegrator {
                 est.shadow_rays[i] = s.rays;
                 est.lights_evaluated[i] = s.evals;
                 est.cut_size[i] = s.cut_size;
+                if keep {
+                    cuts[i] = std::mem::take(&mut s.cut);
+                }
                 fin += 1;
                 false
             } else {
@@ -796,6 +842,7 @@ impl Integrator for LightcutIntegrator {
                 ratio: self.error_ratio as f64,
                 max_cut: self.max_cut_size,
                 rays_per_wave: self.rays_per_wave,
+                keep_cuts: self.keep_cuts,
             };
             let points = &self.points;
             let answers = &self.answers;

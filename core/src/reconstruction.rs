@@ -1,8 +1,8 @@
 //! Reconstruction cuts (Walter et al. 2005, section 5) as two wavefront integrators.
 //!
-//! 1. `CornerIntegrator`: a lightcut at every block-corner sample (the same selection as
-//!    `cut::LightcutIntegrator`: max-heap on the error bounds, up to `RAYS_PER_WAVE` clusters
-//!    refined per wave), which keeps the final cut and turns it into **impostors**: for every
+//! 1. `CornerIntegrator`: a lightcut at every block-corner sample (`cut::LightcutIntegrator`
+//!    with its final cuts kept, up to `RAYS_PER_WAVE` clusters refined per wave), each cut
+//!    turned into **impostors**: for every
 //!    node on or above the cut, a directional light that reproduces the cluster's effect at
 //!    the sample. A cut node's impostor is its representative's direction `w` with the
 //!    material-free irradiance `E = I_C G_j V_j` (per channel); a node above the cut sums its
@@ -25,20 +25,24 @@
 //!    * otherwise, **shadow ray** when the node is a leaf or its lightcut error bound at the eye
 //!      point is below `error_ratio` times the interpolated corner total (the lightcut estimate
 //!      `M_j G_j V_j I_C` with one ray to the representative), else **recurse** into both children.
-//!    The walk's decisions depend only on the corners and bounds, never on the eye ray's own
-//!    visibility, so each eye ray emits all its rays in one wave.
+//!
+//!    An interpolated cluster above `verify_fraction` of the estimate that looks like one
+//!    light (`point_like`) counts only if a shadow ray from the eye point to its
+//!    representative is unoccluded (thin shadows between corners). The walk's decisions
+//!    depend only on the corners and bounds, never on the eye ray's own visibility, so each
+//!    eye ray emits all its rays in one wave.
 //!
 //! Deterministic: every decision depends on the point's inputs and visibility answers only,
 //! results are bit-identical for any `max_rays` and thread count.
 
-use std::cmp::Ordering;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
 use crate::bounds::{cluster_bound, cluster_bound_bsdf};
 use crate::brdf::Bsdf;
+use crate::cut::LightcutIntegrator;
 use crate::light_tree::{LightTree, Node, NONE};
 use crate::lights::LightSet;
 use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, GROUP_INDIRECT, INV_PI};
@@ -249,7 +253,7 @@ fn node_bound(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, 
 #[inline]
 fn point_like(imps: &[Option<&Impostor>], w: Vec3) -> bool {
     imps.iter().all(|i| {
-        i.map_or(false, |i| {
+        i.is_some_and(|i| {
             let d = i.mean_direction();
             let l = d.length();
             l >= POINT_LIKE && w.dot(d) >= POINT_LIKE * l
@@ -273,125 +277,6 @@ pub fn parents(tree: &LightTree) -> Vec<u32> {
 }
 
 // -- phase 1: lightcuts at the corners ---------------------------------------------------
-
-#[derive(Clone, Copy, Debug)]
-struct Entry {
-    key: u64,
-    mgv: Rgb,
-}
-impl PartialEq for Entry {
-    fn eq(&self, o: &Self) -> bool {
-        self.key == o.key
-    }
-}
-impl Eq for Entry {}
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Entry {
-    fn cmp(&self, o: &Self) -> Ordering {
-        self.key.cmp(&o.key)
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Stage {
-    Fresh,
-    HasRays,
-    InFlight,
-    Answered,
-    Finished,
-}
-
-struct CornerState {
-    stage: Stage,
-    heap: BinaryHeap<Entry>,
-    /// Final cut nodes that are never refined (leaves, zero bounds), with their `M G V`.
-    fixed: Vec<(u32, Rgb)>,
-    pending: Vec<(u32, Rgb, ShadowRay, bool)>,
-    total: f64,
-    size: u32,
-    rays: u32,
-    evals: u32,
-}
-
-struct CornerCtx<'a> {
-    lights: &'a LightSet,
-    tree: &'a LightTree,
-    params: &'a GroupParams,
-    ratio: f64,
-    max_cut: u32,
-}
-
-impl CornerState {
-    fn insert(&mut self, ctx: &CornerCtx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, mgv: Rgb) {
-        let n = &ctx.tree.nodes[node as usize];
-        self.total += lum(estimate_of(sp, b, n, mgv));
-        self.size += 1;
-        let bound = node_bound(ctx.lights, sp, b, n, ctx.params.of(ctx.tree, n.rep));
-        if bound > 0.0 {
-            self.heap.push(Entry { key: ((bound.to_bits() as u64) << 32) | (u32::MAX - node) as u64, mgv });
-        } else {
-            self.fixed.push((node, mgv));
-        }
-    }
-
-    fn evaluate(&mut self, ctx: &CornerCtx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32) {
-        self.evals += 1;
-        let n = &ctx.tree.nodes[node as usize];
-        let prm = ctx.params.of(ctx.tree, n.rep);
-        let (w, dist, _g, s) = rep_term(ctx.lights, sp, b, n, prm);
-        let black = estimate_of(sp, b, n, s).iter().all(|&v| v <= 0.0);
-        if !ctx.lights.lights[n.rep as usize].cast_shadow || black {
-            self.insert(ctx, sp, b, node, s);
-        } else {
-            self.pending.push((node, s, shadow_ray(sp, w, dist, prm), false));
-        }
-    }
-
-    fn advance(&mut self, ctx: &CornerCtx, sp: &ShadingPoint, b: Option<&Bsdf>) {
-        match self.stage {
-            Stage::Fresh => {
-                for &r in &ctx.tree.roots {
-                    self.evaluate(ctx, sp, b, r);
-                }
-            }
-            Stage::Answered => {
-                let pending = std::mem::take(&mut self.pending);
-                for p in &pending {
-                    self.insert(ctx, sp, b, p.0, if p.3 { p.1 } else { [0.0; 3] });
-                }
-            }
-            _ => return,
-        }
-        while self.pending.len() < RAYS_PER_WAVE {
-            let Some(&top) = self.heap.peek() else { break };
-            let bound = f32::from_bits((top.key >> 32) as u32) as f64;
-            if self.size + self.pending.len() as u32 >= ctx.max_cut || bound <= ctx.ratio * self.total {
-                break;
-            }
-            self.heap.pop();
-            let node = u32::MAX - (top.key as u32);
-            let n = &ctx.tree.nodes[node as usize];
-            self.total -= lum(estimate_of(sp, b, n, top.mgv));
-            self.size -= 1;
-            let (shared, other) = if ctx.tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
-            self.evals += 1;
-            self.insert(ctx, sp, b, shared, top.mgv);
-            self.evaluate(ctx, sp, b, other);
-        }
-        self.stage = if self.pending.is_empty() { Stage::Finished } else { Stage::HasRays };
-    }
-
-    /// The final cut as (node, M G V).
-    fn cut(&self) -> Vec<(u32, Rgb)> {
-        let mut c = self.fixed.clone();
-        c.extend(self.heap.iter().map(|e| (u32::MAX - (e.key as u32), e.mgv)));
-        c
-    }
-}
 
 #[derive(Default, Clone, Copy)]
 struct Acc {
@@ -453,56 +338,29 @@ fn build_impostors(
     }
 }
 
-/// Lightcuts at the corner samples, keeping the impostors (`corners()` once finished).
+/// Lightcuts at the corner samples, keeping the impostors (`corners()` once finished):
+/// the lightcut integrator of `cut.rs` with its final cuts kept, then `build_impostors`.
 pub struct CornerIntegrator {
+    inner: LightcutIntegrator,
     lights: Arc<LightSet>,
-    tree: Arc<LightTree>,
-    points: Vec<ShadingPoint>,
-    bsdfs: Option<Vec<Bsdf>>,
     params: GroupParams,
-    error_ratio: f32,
-    max_cut_size: u32,
-    states: Vec<CornerState>,
-    in_flight: Vec<u32>,
-    in_flight_rays: usize,
-    rr: usize,
-    finished: usize,
-    estimate: Estimate,
     corners: Option<Vec<CornerCut>>,
 }
 
-fn glossy<'a>(bsdfs: &'a Option<Vec<Bsdf>>, i: usize) -> Option<&'a Bsdf> {
-    bsdfs.as_ref().map(|v| &v[i]).filter(|b| !b.is_diffuse())
+fn glossy(bsdfs: Option<&[Bsdf]>, i: usize) -> Option<&Bsdf> {
+    bsdfs.map(|v| &v[i]).filter(|b| !b.is_diffuse())
 }
 
 impl CornerIntegrator {
     pub fn new(lights: Arc<LightSet>, tree: Arc<LightTree>, points: Vec<ShadingPoint>, params: ShadingParams, error_ratio: f32, max_cut_size: u32) -> Self {
-        let n = points.len();
-        let states = (0..n)
-            .map(|_| CornerState { stage: Stage::Fresh, heap: BinaryHeap::new(), fixed: Vec::new(), pending: Vec::new(), total: 0.0, size: 0, rays: 0, evals: 0 })
-            .collect();
-        CornerIntegrator {
-            lights,
-            tree,
-            points,
-            bsdfs: None,
-            params: GroupParams::new(params),
-            error_ratio: error_ratio.max(0.0),
-            max_cut_size: max_cut_size.max(1),
-            states,
-            in_flight: Vec::new(),
-            in_flight_rays: 0,
-            rr: 0,
-            finished: 0,
-            estimate: Estimate::new(n),
-            corners: None,
-        }
+        let inner = LightcutIntegrator::new(lights.clone(), tree, points, params, error_ratio, max_cut_size.max(1))
+            .with_rays_per_wave(RAYS_PER_WAVE)
+            .with_kept_cuts();
+        CornerIntegrator { inner, lights, params: GroupParams::new(params), corners: None }
     }
 
     pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
-        assert_eq!(bsdfs.len(), self.points.len(), "one material per corner");
-        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
-        self.bsdfs = Some(bsdfs);
+        self.inner = self.inner.with_materials(bsdfs);
         self
     }
 
@@ -517,119 +375,45 @@ impl CornerIntegrator {
     }
 
     fn finish_all(&mut self) {
-        let parent = parents(&self.tree);
-        let (lights, tree, params, bsdfs, points) = (&*self.lights, &*self.tree, &self.params, &self.bsdfs, &self.points);
-        let corners: Vec<CornerCut> = self
-            .states
+        let cuts = self.inner.take_cuts();
+        let tree = self.inner.tree().clone();
+        let parent = parents(&tree);
+        let (lights, params, points, bsdfs) = (&*self.lights, &self.params, self.inner.points(), self.inner.materials());
+        let corners: Vec<CornerCut> = cuts
             .par_iter()
             .enumerate()
-            .map(|(i, s)| build_impostors(lights, tree, &parent, &points[i], glossy(bsdfs, i), params, &s.cut()))
+            .map(|(i, cut)| build_impostors(lights, &tree, &parent, &points[i], glossy(bsdfs, i), params, cut))
             .collect();
-        for (i, s) in self.states.iter().enumerate() {
-            let b = glossy(&self.bsdfs, i);
-            let (mut acc, mut env, mut ind) = ([0.0f64; 3], [0.0f64; 3], [0.0f64; 3]);
-            for (node, mgv) in s.cut() {
-                let n = &self.tree.nodes[node as usize];
-                let est = estimate_of(&self.points[i], b, n, mgv);
-                accumulate(&mut acc, &mut env, &mut ind, component(&self.lights, &self.tree, n.rep), est.map(|v| v as f64));
-            }
-            self.estimate.radiance[i] = acc.map(|v| v as f32);
-            self.estimate.environment[i] = env.map(|v| v as f32);
-            self.estimate.indirect[i] = ind.map(|v| v as f32);
-            self.estimate.shadow_rays[i] = s.rays;
-            self.estimate.lights_evaluated[i] = s.evals;
-            self.estimate.cut_size[i] = s.size;
-        }
-        self.states = Vec::new();
         self.corners = Some(corners);
     }
 }
 
 impl Integrator for CornerIntegrator {
     fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch> {
-        assert!(self.in_flight.is_empty(), "next_rays called before set_visibility");
-        if self.corners.is_some() || (self.states.is_empty() && self.points.is_empty()) {
-            if self.corners.is_none() {
-                self.corners = Some(Vec::new());
-            }
+        if self.corners.is_some() {
             return None;
         }
-        let max_rays = max_rays.max(1);
-        loop {
-            let ctx = CornerCtx {
-                lights: &self.lights,
-                tree: &self.tree,
-                params: &self.params,
-                ratio: self.error_ratio as f64,
-                max_cut: self.max_cut_size,
-            };
-            let (points, bsdfs) = (&self.points, &self.bsdfs);
-            self.states.par_iter_mut().enumerate().for_each(|(i, s)| {
-                if matches!(s.stage, Stage::Fresh | Stage::Answered) {
-                    s.advance(&ctx, &points[i], glossy(bsdfs, i));
-                }
-            });
-            self.finished = self.states.iter().filter(|s| s.stage == Stage::Finished).count();
-            let n = self.states.len();
-            if self.finished == n {
-                self.finish_all();
-                return None;
-            }
-            let mut batch = RayBatch::with_capacity(max_rays.min(n * RAYS_PER_WAVE));
-            let mut k = 0;
-            while k < n {
-                let slot = (self.rr + k) % n;
-                let s = &mut self.states[slot];
-                if s.stage == Stage::HasRays {
-                    let np = s.pending.len();
-                    if !batch.is_empty() && batch.len() + np > max_rays {
-                        break;
-                    }
-                    for p in &s.pending {
-                        batch.push(&p.2);
-                    }
-                    s.rays += np as u32;
-                    s.stage = Stage::InFlight;
-                    self.in_flight.push(slot as u32);
-                }
-                k += 1;
-            }
-            self.rr = (self.rr + k) % n;
-            if !batch.is_empty() {
-                self.in_flight_rays = batch.len();
-                return Some(batch);
-            }
+        let b = self.inner.next_rays(max_rays);
+        if b.is_none() {
+            self.finish_all();
         }
+        b
     }
 
     fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        if unoccluded.len() != self.in_flight_rays {
-            return Err(format!("visibility has {} entries but the batch had {} rays", unoccluded.len(), self.in_flight_rays));
-        }
-        let mut at = 0;
-        for &slot in &self.in_flight {
-            let s = &mut self.states[slot as usize];
-            for p in s.pending.iter_mut() {
-                p.3 = unoccluded[at];
-                at += 1;
-            }
-            s.stage = Stage::Answered;
-        }
-        self.in_flight.clear();
-        self.in_flight_rays = 0;
-        Ok(())
+        self.inner.set_visibility(unoccluded)
     }
 
     fn progress(&self) -> f64 {
-        if self.corners.is_some() || self.points.is_empty() {
+        if self.corners.is_some() {
             1.0
         } else {
-            self.finished as f64 / self.points.len() as f64
+            self.inner.progress()
         }
     }
 
     fn estimate(&self) -> &Estimate {
-        &self.estimate
+        self.inner.estimate()
     }
 }
 
@@ -753,7 +537,7 @@ impl ReconstructionIntegrator {
 
     fn walk(&self, i: usize) -> EyeWork {
         let sp = &self.points[i];
-        let b = glossy(&self.bsdfs, i);
+        let b = glossy(self.bsdfs.as_deref(), i);
         let st = &self.settings;
         let mut corners: [(Option<&CornerCut>, f64); 4] = [(None, 0.0); 4];
         let mut nc = 0;
@@ -988,7 +772,7 @@ pub(crate) mod py {
 
     fn rgb_array<'py>(py: Python<'py>, v: &[Rgb]) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let flat: Vec<f32> = v.iter().flat_map(|c| c.iter().copied()).collect();
-        Ok(PyArray1::from_vec(py, flat).reshape([v.len(), 3])?)
+        PyArray1::from_vec(py, flat).reshape([v.len(), 3])
     }
 
     /// Lightcuts at block-corner samples that keep, per corner, the impostors of every node
@@ -1211,7 +995,7 @@ pub(crate) mod py {
         fn decisions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<u32>>> {
             let d = &self.inner.decisions;
             let flat: Vec<u32> = d.iter().flat_map(|c| c.iter().copied()).collect();
-            Ok(PyArray1::from_vec(py, flat).reshape([d.len(), 4])?)
+            PyArray1::from_vec(py, flat).reshape([d.len(), 4])
         }
     }
 
