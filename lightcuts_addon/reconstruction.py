@@ -82,13 +82,24 @@ def _corner_rays(model, cx, cy):
 
 
 def _signature(material, n):
-    """Integer id per shading point of its BRDF (kind and parameters); 0 = diffuse."""
+    """Per shading point, a 63-bit hash of its BRDF (kind and parameter bits); 0 = diffuse.
+
+    Equal BRDFs give equal signatures in any batch, so corners and eye samples are
+    signed independently (a per-level `np.unique` over all of them cost a quarter of a
+    glossy scene's render). A collision (two BRDFs, one signature: about n^2 / 2^63) would
+    only let their impostors be compared."""
     if material is None:
         return np.zeros(n, np.int64)
     kind, prm = material[1], material[2]
-    key = np.column_stack([kind.astype(np.float32), np.where(kind[:, None] == 0, 0.0, prm)])
-    _, inv = np.unique(key, axis=0, return_inverse=True)
-    return inv.reshape(-1).astype(np.int64) + 1
+    words = np.ascontiguousarray(np.where(kind[:, None] == 0, 0.0, prm), np.float32).view(np.uint32)
+    with np.errstate(over='ignore'):
+        h = np.full(len(kind), 0xCBF29CE484222325, np.uint64) ^ kind.astype(np.uint64)
+        for j in range(words.shape[1]):  # FNV-1a over 32-bit words, then a final mix
+            h = (h ^ words[:, j].astype(np.uint64)) * np.uint64(0x100000001B3)
+        h ^= h >> np.uint64(31)
+        h *= np.uint64(0x9E3779B97F4A7C15)
+    sig = ((h >> np.uint64(1)) | np.uint64(1)).astype(np.int64)  # positive, odd: never 0 or -1
+    return np.where(kind == 0, 0, sig)
 
 
 class _Points:
@@ -229,13 +240,7 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
         add_corners(ck.ravel())
         # Rebuild the corner view (all corners so far).
         allk, m, hitv, tv, p, mat = corner_points()
-        cdata = _Points(m, hitv, tv, p, mat, _signature(mat, int(hitv.sum())) if mat is not None else np.zeros(int(hitv.sum()), np.int64))
-        if material is not None:
-            # Signatures of corners and samples must come from one numbering.
-            both = _signature((None, np.concatenate([material[1], mat[1]]), np.concatenate([material[2], mat[2]])),
-                              len(material[1]) + len(mat[1]))
-            eye.sig[hit] = both[:len(material[1])]
-            cdata.sig[hitv] = both[len(material[1]):]
+        cdata = _Points(m, hitv, tv, p, mat, _signature(mat, int(hitv.sum())))
         cid = corner_slot[ck]  # (nb, 4) corner ids
         # Geometric test: the four corners against corner 0, every sample against corner 0.
         ok = np.ones(len(blocks), bool)
