@@ -1,11 +1,14 @@
 """The RenderEngine: reads Blender, calls export/ and the pipeline, writes passes back."""
 import json
+import math
 import time
+import traceback
 
 import bpy
 import numpy as np
 
 from . import passes as passes_mod
+from .errors import RenderError, core_module
 from .export import lights as lights_mod
 from .export.camera import camera_rays, render_region
 from .export.emission import emissive_lights
@@ -16,6 +19,17 @@ from .pipeline import Cancelled, Renderer, SceneArrays, Settings
 
 #: Statistics of the last finished render (also printed and stored in the EXR metadata).
 LAST_STATS = {}
+
+
+#: Eye samples rendered at once, at most: tiles shrink at high sample counts so that memory stays
+#: bounded (1-5 KB per sample in flight, measured by bench/memory.py: camera rays, shading points,
+#: the core's cut state).
+MAX_SAMPLES_PER_TILE = 1 << 16
+
+
+def tile_side(tile_size, spp):
+    """The tile side for `spp` samples per pixel: `tile_size`, or less when its samples would not fit."""
+    return max(1, min(int(tile_size), int(math.isqrt(MAX_SAMPLES_PER_TILE // max(1, spp)))))
 
 
 def _tiles(region, size):
@@ -120,16 +134,37 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             print(f"Lightcuts {level.lower()}: {m}")
 
     def render(self, depsgraph):
+        """Blender's entry point. Nothing may escape it (see errors.py): a failed render is
+        reported as an error, so that Blender writes no frame and `bpy.ops.render.render`
+        raises; an unexpected exception is a bug, reported the same way with its traceback
+        printed to the console."""
+        global LAST_STATS
+        try:
+            self._render(depsgraph)
+        except RenderError as e:
+            LAST_STATS = {"error": str(e)}
+            self._fail(str(e))
+        except Exception as e:  # noqa: BLE001 (a bug must not crash Blender or save a wrong frame)
+            traceback.print_exc()
+            msg = f"internal error ({type(e).__name__}: {e}); the traceback is in the console, please report it"
+            LAST_STATS = {"error": msg}
+            self._fail(msg)
+
+    def _fail(self, message):
+        print(f"Lightcuts error: {message}")
+        self.error_set("Lightcuts: " + message)
+        self.report({'ERROR'}, "Lightcuts: " + message)
+
+    def _render(self, depsgraph):
         global LAST_STATS
         scene = depsgraph.scene
         view_layer = depsgraph.view_layer
         s = scene.lightcuts
         if scene.camera is None:
-            self.report({'ERROR'}, "Lightcuts: the scene has no active camera")
-            return
+            raise RenderError("the scene has no active camera")
         if scene.camera.type != 'CAMERA' or scene.camera.data.type not in {'PERSP', 'ORTHO'}:
-            self.report({'ERROR'}, "Lightcuts: the active camera must be a Perspective or Orthographic camera")
-            return
+            raise RenderError(f"the active camera '{scene.camera.name}' must be a Perspective or Orthographic camera")
+        core_module()
         t_start = time.perf_counter()
         size_x, size_y = self.resolution_x, self.resolution_y
         region = render_region(scene, size_x, size_y)
@@ -148,8 +183,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             world, world_lights = export_world(scene.world, scene.frame_current, s.environment_lights,
                                                s.environment_resolution)
         except RuntimeError as e:
-            self.report({'ERROR'}, f"Lightcuts: {e}")
-            return
+            raise RenderError(f"world '{scene.world.name}': {e}") from e
         lights = lights_mod.concatenate([blender_lights, emitters, world_lights])
         t_export = time.perf_counter() - t0
         warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings)
@@ -172,16 +206,12 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 shadow_difference=s.recon_shadow_difference, min_corners=s.recon_min_corners,
                 verify_fraction=s.recon_verify_fraction)
         self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
-        try:
-            renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
-                                            film_transparent=scene.render.film_transparent), settings)
-        except (ValueError, RuntimeError) as e:
-            self.report({'ERROR'}, f"Lightcuts: {e}")
-            return
+        renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
+                                        film_transparent=scene.render.film_transparent), settings)
         simulated = simulation_report(lights, world, renderer, wanted, bounce_source)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
-        tiles = list(_tiles(region, s.tile_size))
         spp = max(1, s.samples)
+        tiles = list(_tiles(region, tile_side(s.tile_size, spp)))
         done = 0
         cancelled = False
         t_render0 = time.perf_counter()
