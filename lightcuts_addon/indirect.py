@@ -211,7 +211,7 @@ def _surface(mesh, prim, u, v, d):
     return pos, ng, ns, np.clip(albedo, 0.0, 1.0)
 
 
-def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal):
+def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal, extent=None):
     """VPLs for `bounces` diffuse bounces from `count / bounces` photon paths.
 
     `tracer`: a `tracer.Tracer` over the light-blocking triangles (prim ids index `mesh`).
@@ -223,7 +223,10 @@ def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal):
     result = VplResult(LightExport.empty(), bounces, 0)
     if bounces <= 0 or len(lights) == 0 or mesh.triangle_count == 0:
         return result
-    vmin, vmax = mesh.vertices.min(0).astype(np.float64), mesh.vertices.max(0).astype(np.float64)
+    # Photons of directional lights start on a disc over the scene's (robust) extent.
+    if extent is None:
+        extent = (mesh.vertices.min(0), mesh.vertices.max(0))
+    vmin, vmax = (np.asarray(e, np.float64) for e in extent)
     center = 0.5 * (vmin + vmax)
     radius = 0.5 * max(float(np.linalg.norm(vmax - vmin)), 1e-6) * 1.01
     eps = 1e-5 * diagonal
@@ -283,6 +286,8 @@ def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal):
             spot_smooth_inv=np.full(n, NO_SPOT_SMOOTH, np.float32),
             cast_shadow=np.ones(n, bool),
             counts={'VPL': (paths, n)},
+            source=np.zeros(n, np.int32),
+            source_names=["indirect light (VPLs)"],
         )
         result.lights = lx
     result.seconds = time.perf_counter() - t0

@@ -4,6 +4,7 @@ wavefront loop with Embree visibility. Knows nothing of bpy.
 Data flows one way: export (numpy) -> here -> lightcuts_core (Rust) with shadow-ray
 batches traced by `tracer.Tracer` -> pass arrays handed back to the engine.
 """
+import re
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -11,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import indirect
+from .errors import RenderError
 from .export import lights as lights_mod
 from .tracer import Tracer, thread_pool
 
@@ -19,8 +21,8 @@ BACKGROUND_DEPTH = 1e10
 
 
 def _core():
-    import lightcuts_core
-    return lightcuts_core
+    from .errors import core_module
+    return core_module()
 
 
 @dataclass
@@ -120,22 +122,12 @@ class Renderer:
             self.shadow_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow, threads, self.pool)
         lx = scene.lights
         core = _core()
-        # Scene scale sets the ray offsets, the 1/d^2 clamp and the length of rays to infinity.
-        # (VPLs lie on the geometry, so they do not change it.)
-        pts = [mesh.vertices] if len(mesh.vertices) else []
-        finite = lx.position[lx.kind != 2]
-        if len(finite):
-            pts.append(finite)
-        if pts:
-            allp = np.concatenate(pts)
-            lo, hi = allp.min(0), allp.max(0)
-            self.diagonal = float(max(np.linalg.norm(hi - lo), 1e-6))
-            self.magnitude = float(np.abs(allp).max())
-        else:
-            self.diagonal, self.magnitude = 1.0, 1.0
+        # Scene scale sets the ray offsets and the 1/d^2 clamp (from the robust extent of the
+        # geometry: one stray vertex far away must not make them 10^6 times too large), and the
+        # length of rays to infinity (from everything). VPLs lie on the geometry.
+        self.diagonal, self.far, self.extent = scene_scale(mesh.vertices, mesh.triangles, lx.position[lx.kind != 2])
         self.ray_epsilon = 1e-6 * self.diagonal
         self.min_distance = 1e-5 * self.diagonal
-        self.far = 4.0 * (self.diagonal + self.magnitude)
         # Indirect light: VPLs traced from every emitter with the shadow scene (it needs the
         # Embree scene and the scale, and must exist before the trees). Nothing at all
         # happens without a bounce to simulate.
@@ -143,7 +135,8 @@ class Renderer:
         all_lights, group = lx, None
         if settings.indirect_bounces > 0 and len(lx) and mesh.triangle_count:
             self.vpls = indirect.generate_vpls(self.shadow_tracer, mesh, lx, settings.vpl_count,
-                                               settings.indirect_bounces, settings.seed, self.far, self.diagonal)
+                                               settings.indirect_bounces, settings.seed, self.far, self.diagonal,
+                                               extent=self.extent)
             st = self.stats
             st.vpls, st.vpl_paths = len(self.vpls.lights), self.vpls.paths
             st.vpl_rays, st.vpl_seconds = self.vpls.rays, self.vpls.seconds
@@ -152,8 +145,14 @@ class Renderer:
                 group = np.concatenate([np.zeros(len(lx), np.uint8), np.ones(len(self.vpls.lights), np.uint8)])
         self.light_count = len(all_lights)
         kw = {} if group is None else {"group": group}
-        self.lights = core.Lights(all_lights.kind, all_lights.position, all_lights.normal, all_lights.intensity,
-                                  all_lights.spot_cos_half, all_lights.spot_smooth_inv, all_lights.cast_shadow, **kw)
+        try:
+            self.lights = core.Lights(all_lights.kind, all_lights.position, all_lights.normal, all_lights.intensity,
+                                      all_lights.spot_cos_half, all_lights.spot_smooth_inv, all_lights.cast_shadow,
+                                      **kw)
+        except ValueError as e:
+            # The exporters check every input the core checks; should one slip through, name its source.
+            m = re.match(r"light (\d+): (.*)", str(e))
+            raise RenderError(f"{all_lights.source_name(int(m.group(1)))}: {m.group(2)}" if m else str(e)) from e
         # The light trees (one per kind and group) are built once per render and shared by every tile.
         self.tree = None
         if settings.integrator in ("LIGHTCUTS", "RECONSTRUCTION") and self.light_count:
@@ -344,7 +343,9 @@ class Renderer:
         for a in (radiance, environment, indirect_s):
             if not np.isfinite(a).all():
                 # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
-                np.nan_to_num(a, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+                # Inputs are saturated (lights.MAX_INTENSITY), so an overflow is an extremely bright
+                # pixel: it stays the largest float32, not black.
+                np.nan_to_num(a, copy=False, nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
         # Samples of a pixel are contiguous: reduce with a reshape (box filter).
         rs = lambda a: a.reshape((npixels, spp) + a.shape[1:])  # noqa: E731
         alpha = rs(hit.astype(np.float32)).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
@@ -402,6 +403,47 @@ class Renderer:
             setattr(st, "recon_" + k, getattr(st, "recon_" + k, 0) + v)
         st.recon_corner_rays = getattr(st, "recon_corner_rays", 0) + int(corner_rays.sum())
         return rad, sr, ln, cs, env, ind, (corner_rays, dec)
+
+
+#: Fraction of the geometry's surface area allowed outside the robust extent on each side.
+EXTENT_TAIL = 1e-3
+
+
+def _weighted_quantiles(x, w, qs):
+    order = np.argsort(x, kind='stable')
+    cw = np.cumsum(w[order])
+    return [x[order][min(int(np.searchsorted(cw, q * cw[-1])), len(x) - 1)] for q in qs]
+
+
+def scene_scale(vertices, triangles, light_positions):
+    """(diagonal, far, (lo, hi)) of a scene.
+
+    `diagonal` and the box `(lo, hi)` are robust: per axis, the quantiles EXTENT_TAIL and
+    1 - EXTENT_TAIL of the vertex positions weighted by the surface area around each vertex,
+    so that a 1 cm triangle 10^7 m away (or a handful of stray vertices) does not set the ray
+    offsets and the 1/d^2 clamp of a room. Without geometry the lights give the extent.
+    `far` (the length of rays to infinity) covers everything: all vertices and lights."""
+    v = np.asarray(vertices, np.float64)
+    lp = np.asarray(light_positions, np.float64).reshape(-1, 3)
+    everything = np.concatenate([v, lp]) if len(v) or len(lp) else np.zeros((1, 3))
+    full = float(np.linalg.norm(everything.max(0) - everything.min(0)))
+    magnitude = float(np.abs(everything).max())
+    lo, hi = everything.min(0), everything.max(0)
+    if len(triangles):
+        t = np.asarray(triangles)
+        area = 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+        w = np.bincount(t.ravel(), np.repeat(area / 3.0, 3), minlength=len(v))
+        if w.sum() > 0:
+            sel = np.flatnonzero(w > 0)
+            if len(sel) > 400_000:  # a deterministic subsample keeps the sorts cheap on huge meshes
+                sel = sel[:: len(sel) // 200_000]
+            q = [_weighted_quantiles(v[sel, a], w[sel], (EXTENT_TAIL, 1.0 - EXTENT_TAIL)) for a in range(3)]
+            lo, hi = np.array([x[0] for x in q]), np.array([x[1] for x in q])
+    elif len(lp):
+        lo, hi = lp.min(0), lp.max(0)
+    diagonal = float(max(np.linalg.norm(hi - lo), 1e-6))
+    far = 4.0 * (max(full, diagonal) + magnitude)
+    return diagonal, far, (lo, hi)
 
 
 def filter_weights(kind, width, spp, seed):

@@ -20,13 +20,15 @@ class CameraExport:
 
 
 def render_region(scene, size_x, size_y):
-    """Pixel rectangle (x0, y0, width, height) that Blender asks the engine for."""
+    """Pixel rectangle (x0, y0, width, height) that Blender asks the engine for.
+
+    Blender computes the border in float32 (`rctf` border times the integer resolution,
+    truncated): so do we, or a border edge that falls on a rounding case is off by a row."""
     r = scene.render
     if r.use_border:
-        x0 = int(r.border_min_x * size_x)
-        x1 = int(r.border_max_x * size_x)
-        y0 = int(r.border_min_y * size_y)
-        y1 = int(r.border_max_y * size_y)
+        f = lambda a, n: int(np.float32(a) * np.float32(n))  # noqa: E731
+        x0, x1 = f(r.border_min_x, size_x), f(r.border_max_x, size_x)
+        y0, y1 = f(r.border_min_y, size_y), f(r.border_max_y, size_y)
         if x1 > x0 and y1 > y0:
             return x0, y0, x1 - x0, y1 - y0
     return 0, 0, size_x, size_y

@@ -95,4 +95,6 @@ def emissive_lights(mesh, n_points, seed=0):
         cast_shadow=np.ones(m, bool),
         counts={'EMISSIVE_MESH': (int(len(np.unique(mesh.material[cand]))), m)},
         warnings=[],
+        source=np.concatenate([mesh.material[cand[t]][front], mesh.material[cand[t]][back]]).astype(np.int32),
+        source_names=[f"emissive material '{name}'" for name in mesh.material_names],
     )

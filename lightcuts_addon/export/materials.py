@@ -5,6 +5,7 @@ and emission (colour x strength, constant or textured).
 Principled BSDF (diffuse + GGX specular, metallic), Glossy BSDF (GGX) and Diffuse BSDF
 reflect; Emission and the Principled BSDF's emission emit. Anything else gets a grey
 diffuse fallback and a warning that names the material."""
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,10 +56,16 @@ class MaterialInfo:
         return max(self.emission) > 0.0
 
 
+def _finite_colour(rgb):
+    """Non-finite channels (NaN, infinite) as 0, per channel: what Cycles renders (a NaN red
+    channel leaves green and blue)."""
+    return tuple(float(c) if math.isfinite(c) else 0.0 for c in rgb)
+
+
 def _colour_input(mat, sock, info, what):
     """(constant rgb, texture or None) of a colour socket: unlinked, or an Image Texture
     (directly or through a reroute) on the active UV map."""
-    rgb = tuple(sock.default_value[:3])
+    rgb = _finite_colour(sock.default_value[:3])
     if not sock.is_linked:
         return rgb, None
     node = _through_reroutes(sock.links[0].from_node)
@@ -82,11 +89,16 @@ def _colour_input(mat, sock, info, what):
     return rgb, None
 
 
-def _scalar_input(mat, node, name, info):
+def _scalar_input(mat, node, name, info, default=0.0):
+    """The socket's value; a NaN or infinite value counts as `default`, with a warning."""
     sock = compat.node_input(node, name)
     if sock.is_linked:
         info.warnings.append(f"material '{mat.name}': linked {name} is not supported, using its value")
-    return float(sock.default_value)
+    v = float(sock.default_value)
+    if not math.isfinite(v):
+        info.warnings.append(f"material '{mat.name}': {name} is {v}, using {default}")
+        return default
+    return v
 
 
 def material_info(mat):
@@ -109,9 +121,11 @@ def material_info(mat):
         base, info.albedo_texture = _colour_input(mat, node.inputs['Base Color'], info, "Base Color")
         value = lambda name: _scalar_input(mat, node, name, info)  # noqa: E731
         metallic, roughness = value('Metallic'), value('Roughness')
-        tint = tuple(node.inputs['Specular Tint'].default_value[:3])
+        tint = _finite_colour(node.inputs['Specular Tint'].default_value[:3])
+        # IOR 0 (or below): Cycles renders a Fresnel of 1, a mirror; keep the IOR positive.
+        ior = max(_scalar_input(mat, node, 'IOR', info, 1.5), MIN_IOR)
         info.kind = PRINCIPLED
-        info.params = (*base, metallic, roughness, value('Specular IOR Level'), value('IOR'), *tint,
+        info.params = (*base, metallic, roughness, value('Specular IOR Level'), ior, *tint,
                        1.0 if node.distribution == 'MULTI_GGX' else 0.0)
         info.albedo = tuple(c * (1.0 - metallic) for c in base)
         unsupported = [n for n in ('Transmission Weight', 'Coat Weight', 'Sheen Weight', 'Subsurface Weight')
@@ -121,9 +135,10 @@ def material_info(mat):
         strength = compat.node_input(node, 'Emission Strength')
         if strength.is_linked:
             info.warnings.append(f"material '{mat.name}': linked Emission Strength is not supported, using its value")
-        if strength.default_value > 0.0:
+        st = _emission_strength(mat, strength, info)
+        if st > 0.0:
             col, info.emission_texture = _colour_input(mat, compat.node_input(node, 'Emission Color'), info, "Emission Color")
-            info.emission = tuple(c * strength.default_value for c in col)
+            info.emission = _saturate(mat, tuple(c * st for c in col), info)
     elif kind == 'ShaderNodeBsdfDiffuse':
         info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
         if node.inputs['Roughness'].is_linked or node.inputs['Roughness'].default_value > 0.0:
@@ -142,7 +157,7 @@ def material_info(mat):
         if strength.is_linked:
             info.warnings.append(f"material '{mat.name}': linked emission Strength is not supported, using its value")
         col, info.emission_texture = _colour_input(mat, node.inputs['Color'], info, "emission Color")
-        info.emission = tuple(c * strength.default_value for c in col)
+        info.emission = _saturate(mat, tuple(c * _emission_strength(mat, strength, info) for c in col), info)
     else:
         info.warnings.append(f"material '{mat.name}': shader '{kind}' is not supported, "
                              f"using grey {FALLBACK_ALBEDO[0]}")
@@ -150,6 +165,30 @@ def material_info(mat):
         info.emission = (0.0, 0.0, 0.0)
         info.emission_texture = None
     return info
+
+
+#: Smallest IOR passed to the core (a Fresnel reflectance of 1 - 4e-4 at normal incidence).
+MIN_IOR = 1e-4
+#: Largest emitted radiance per channel: emission that would overflow float32 once multiplied
+#: by areas and summed over thousands of lights is saturated here (and said so).
+MAX_RADIANCE = 1e25
+
+
+def _emission_strength(mat, sock, info):
+    v = float(sock.default_value)
+    if not math.isfinite(v) or v < 0.0:
+        info.warnings.append(f"material '{mat.name}': emission strength {v} is not a non-negative number: "
+                             f"the material emits no light")
+        return 0.0
+    return v
+
+
+def _saturate(mat, rgb, info):
+    if max(rgb) > MAX_RADIANCE:
+        info.warnings.append(f"material '{mat.name}': emission {max(rgb):.3g} W/(m^2 sr) saturated at "
+                             f"{MAX_RADIANCE:.0e} (float32 range)")
+        return tuple(min(c, MAX_RADIANCE) for c in rgb)
+    return rgb
 
 
 class MaterialTable:

@@ -3,9 +3,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..sampling import orthonormal_frames
 from .materials import MaterialTable
 
 MESH_TYPES = {'MESH', 'CURVE', 'SURFACE', 'META', 'FONT', 'CURVES', 'POINTCLOUD'}
+
+#: Geometry farther than this from the origin is not rendered (float32 ray tracing is hopeless there).
+MAX_COORDINATE = 1e12
 
 
 @dataclass
@@ -32,8 +36,9 @@ class MeshExport:
         return len(self.triangles)
 
 
-def _local_arrays(obj):
-    """(verts, tris, corner normals, uvs, material slot per tri) of one evaluated object in local space."""
+def _mesh_arrays(obj):
+    """(verts, tris, corner normals, uvs, material slot per tri) of an evaluated mesh-like
+    object (mesh, curve, surface, metaball, text) in local space."""
     mesh = obj.to_mesh()
     try:
         mesh.calc_loop_triangles()
@@ -56,20 +61,145 @@ def _local_arrays(obj):
             uvs = uv.reshape(-1, 2)[loops].reshape(nt, 3, 2)
         else:
             uvs = np.zeros((nt, 3, 2), np.float32)
-        slots = [s.material for s in obj.material_slots] if obj.material_slots else [None]
-        return verts.reshape(nv, 3), tris.reshape(nt, 3), normals, uvs, mat_idx, slots
+        return verts.reshape(nv, 3), tris.reshape(nt, 3), normals, uvs, mat_idx
     finally:
         obj.to_mesh_clear()
 
 
+def _attribute(data, name, n, width, default):
+    """Attribute `name` of a point cloud or curves data-block as (n, width) float32, or `default`."""
+    a = data.attributes.get(name)
+    if a is None or len(a.data) != n:
+        return np.full((n, width), default, np.float32) if width > 1 else np.full(n, default, np.float32)
+    buf = np.empty(n * width, np.float32)
+    a.data.foreach_get('vector' if width == 3 else 'value', buf)
+    return buf.reshape(n, width) if width > 1 else buf
+
+
+def _icosphere():
+    """Unit icosphere (one subdivision of the icosahedron: 42 vertices, 80 triangles)."""
+    t = (1.0 + 5 ** 0.5) / 2.0
+    v = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
+         (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
+    f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2), (10, 7, 6),
+         (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10),
+         (8, 6, 7), (9, 8, 1)]
+    verts = [np.array(p, np.float64) / np.linalg.norm(p) for p in v]
+    mid = {}
+
+    def middle(a, b):
+        key = (min(a, b), max(a, b))
+        if key not in mid:
+            m = verts[a] + verts[b]
+            verts.append(m / np.linalg.norm(m))
+            mid[key] = len(verts) - 1
+        return mid[key]
+
+    faces = []
+    for a, b, c in f:
+        ab, bc, ca = middle(a, b), middle(b, c), middle(c, a)
+        faces += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+    return np.array(verts), np.array(faces, np.int32)
+
+
+_SPHERE = None
+
+
+def _pointcloud_arrays(obj):
+    """Points as small spheres of their radius (Cycles renders point clouds as spheres)."""
+    global _SPHERE
+    if _SPHERE is None:
+        _SPHERE = _icosphere()
+    sv, sf = _SPHERE
+    data = obj.data
+    n = len(data.points)
+    pos = _attribute(data, "position", n, 3, 0.0).astype(np.float64)
+    rad = _attribute(data, "radius", n, 1, 0.01).astype(np.float64)
+    mat = np.clip(_attribute(data, "material_index", n, 1, 0).astype(np.int32), 0, None) \
+        if data.attributes.get("material_index") is not None else np.zeros(n, np.int32)
+    verts = (pos[:, None, :] + rad[:, None, None] * sv[None]).reshape(-1, 3)
+    tris = (sf[None] + (np.arange(n) * len(sv))[:, None, None]).reshape(-1, 3)
+    normals = np.broadcast_to(sv[sf][None], (n,) + sf.shape + (3,)).reshape(-1, 3, 3)
+    return (verts.astype(np.float32), tris.astype(np.int32), normals.astype(np.float32),
+            np.zeros((len(tris), 3, 2), np.float32), np.repeat(mat, len(sf)))
+
+
+#: Sides of the tube a hair curve becomes.
+TUBE_SIDES = 6
+#: Radius of hair curves without a radius attribute (Cycles renders them at 0.005, checked).
+HAIR_RADIUS = 0.005
+
+
+def _curves_arrays(obj):
+    """Hair curves as thin tubes of `TUBE_SIDES` sides following the curve's points and radius
+    (Cycles renders them as round curves; a polyline tube is close at render resolution)."""
+    data = obj.data
+    n = len(data.points)
+    pos = _attribute(data, "position", n, 3, 0.0).astype(np.float64)
+    rad = _attribute(data, "radius", n, 1, HAIR_RADIUS).astype(np.float64)
+    offsets = np.empty(len(data.curves) + 1, np.int32)
+    data.curve_offset_data.foreach_get('value', offsets)
+    # Tangent per point: central differences within each curve (one-sided at its ends).
+    curve_of = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    nxt = np.minimum(np.arange(n) + 1, offsets[curve_of + 1] - 1)
+    prv = np.maximum(np.arange(n) - 1, offsets[curve_of])
+    tan = pos[nxt] - pos[prv]
+    tlen = np.linalg.norm(tan, axis=1, keepdims=True)
+    tan = np.where(tlen > 0, tan / np.maximum(tlen, 1e-300), np.array([0.0, 0.0, 1.0]))
+    t1, t2 = orthonormal_frames(tan)
+    ang = 2.0 * np.pi * np.arange(TUBE_SIDES) / TUBE_SIDES
+    ring = np.cos(ang)[None, :, None] * t1[:, None] + np.sin(ang)[None, :, None] * t2[:, None]  # (n, S, 3)
+    verts = (pos[:, None] + rad[:, None, None] * ring).reshape(-1, 3)
+    normals_v = ring.reshape(-1, 3)
+    # Quads between consecutive points of a curve: point i and i+1 when both are in one curve.
+    seg = np.flatnonzero(curve_of[:-1] == curve_of[1:]) if n > 1 else np.zeros(0, np.int64)
+    k = np.arange(TUBE_SIDES)
+    a = seg[:, None] * TUBE_SIDES + k[None]
+    b = seg[:, None] * TUBE_SIDES + (k[None] + 1) % TUBE_SIDES
+    c, d = a + TUBE_SIDES, b + TUBE_SIDES
+    tris = np.concatenate([np.stack([a, b, d], -1), np.stack([a, d, c], -1)], 1).reshape(-1, 3)
+    return (verts.astype(np.float32), tris.astype(np.int32), normals_v[tris].astype(np.float32),
+            np.zeros((len(tris), 3, 2), np.float32), np.zeros(len(tris), np.int32))
+
+
+def _local_arrays(obj):
+    """(verts, tris, corner normals, uvs, material slot per tri, slots) of one evaluated object,
+    in local space. Raises RuntimeError when Blender cannot give its geometry."""
+    if obj.type == 'POINTCLOUD':
+        arrays = _pointcloud_arrays(obj)
+    elif obj.type == 'CURVES':
+        arrays = _curves_arrays(obj)
+    else:
+        arrays = _mesh_arrays(obj)
+    slots = [s.material for s in obj.material_slots] if obj.material_slots else [None]
+    return arrays + (slots,)
+
+
+def _normal_matrix(m3):
+    """The matrix that maps normals under `m3`: the cofactor matrix, which equals
+    det(m3) inv(m3)^T where m3 is invertible and stays defined where it is not (an object
+    scaled to 0 along one axis still renders, flattened, as in Cycles). The sign of det is
+    taken out so that normals keep pointing out of the surface under mirroring."""
+    c0, c1, c2 = m3[:, 0], m3[:, 1], m3[:, 2]
+    cof = np.column_stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)])
+    det = float(np.dot(c0, np.cross(c1, c2)))
+    return cof * (-1.0 if det < 0 else 1.0), det
+
+
 def export_meshes(depsgraph):
     """Every mesh-like instance of the evaluated depsgraph (instances, modifiers and
-    render visibility already applied by Blender)."""
+    render visibility already applied by Blender).
+
+    Robust to what users can build: objects whose geometry cannot be read, non-finite
+    transforms or vertices (their faces are dropped, with one warning naming the object),
+    transforms scaled to 0 (rendered flattened, as Cycles does), mirrored transforms (the
+    winding is reversed so that geometric and shading normals agree)."""
     table = MaterialTable()
     parts = []
     cache = {}
     offset = 0
     objects = 0
+    warnings = []
     for inst in depsgraph.object_instances:
         obj = inst.object
         if obj.type not in MESH_TYPES:
@@ -78,34 +208,68 @@ def export_meshes(depsgraph):
         vis_shadow = bool(obj.visible_shadow)
         if not vis_cam and not vis_shadow:
             continue
+        m = np.array(inst.matrix_world, dtype=np.float64)
+        if not np.isfinite(m).all():
+            warnings.append(f"object '{obj.name}': its transform is not finite (NaN or infinite location, "
+                            f"rotation or scale), not rendered")
+            continue
         # Instances of one object share its evaluated geometry: convert it once.
         key = (obj.name_full, obj.data.as_pointer() if obj.data is not None else 0)
         local = cache.get(key)
         if local is None:
-            local = _local_arrays(obj)
+            try:
+                local = _local_arrays(obj)
+            except RuntimeError as e:
+                warnings.append(f"object '{obj.name}' ({obj.type.lower()}): its geometry cannot be read ({e}), "
+                                f"not rendered")
+                local = None
+            if local is not None:
+                local = _drop_non_finite(obj, local, warnings)
             cache[key] = local
+        if local is None:
+            continue
         verts, tris, normals, uvs, mat_idx, slots = local
         if len(tris) == 0:
             continue
-        objects += 1
-        m = np.array(inst.matrix_world, dtype=np.float64)
-        wverts = (verts.astype(np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
-        # Normals transform by the inverse transpose; a mirrored transform keeps them outward.
-        nmat = np.linalg.inv(m[:3, :3]).T
+        nmat, det = _normal_matrix(m[:3, :3])
+        if abs(det) <= 1e-12 * max(np.abs(m[:3, :3]).max(), 1e-300) ** 3 and np.abs(nmat).max() > 0:
+            warnings.append(f"object '{obj.name}': scaled to zero along an axis, rendered flattened and lit "
+                            f"(Cycles renders such a surface black: its normals are undefined there)")
+        wv = verts.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+        far = ~(np.abs(wv) <= MAX_COORDINATE).all(1)  # also NaN
+        if far.any():
+            # Blender clamps an infinite location to the largest float; float32 ray tracing breaks
+            # down long before: faces out there are dropped (Cycles shows nothing of them either).
+            drop = far[tris].any(1)
+            warnings.append(f"object '{obj.name}': {int(drop.sum())} face(s) lie more than {MAX_COORDINATE:.0e} units "
+                            f"from the origin, not rendered")
+            wv[far] = 0.0
+            tris, normals, uvs, mat_idx = tris[~drop], normals[~drop], uvs[~drop], mat_idx[~drop]
+            if len(tris) == 0:
+                continue
+        wverts = wv.astype(np.float32)
+        if det < 0.0:
+            # A mirrored transform flips the winding: restore it (Cycles does the same), so that
+            # the winding-based geometric normal and the transformed corner normals agree.
+            tris = tris[:, [0, 2, 1]]
+            normals = normals[:, [0, 2, 1]]
+            uvs = uvs[:, [0, 2, 1]]
         wn = normals.reshape(-1, 3).astype(np.float64) @ nmat.T
         wn /= np.maximum(np.linalg.norm(wn, axis=1, keepdims=True), 1e-30)
+        objects += 1
         slot_to_global = np.array([table.index(s) for s in slots], np.int32)
         gmat = slot_to_global[np.clip(mat_idx, 0, len(slots) - 1)]
         parts.append((wverts, tris + offset, wn.reshape(-1, 3, 3).astype(np.float32), uvs, gmat, vis_cam, vis_shadow,
                       bool(obj.visible_diffuse)))
         offset += len(wverts)
+    warnings = sorted(set(table.warnings)) + list(dict.fromkeys(warnings))  # once per object, not per instance
     if not parts:
         z3 = np.zeros((0, 3), np.float32)
         return MeshExport(z3, np.zeros((0, 3), np.int32), np.zeros((0, 3, 3), np.float32),
                           np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), table.albedo(), table.emission(),
                           table.kinds(), table.params(),
                           np.zeros(0, bool), np.zeros(0, bool), np.zeros(0, bool), table.infos, table.names,
-                          sorted(set(table.warnings)), 0)
+                          warnings, 0)
     return MeshExport(
         vertices=np.ascontiguousarray(np.concatenate([p[0] for p in parts])),
         triangles=np.ascontiguousarray(np.concatenate([p[1] for p in parts])),
@@ -121,6 +285,22 @@ def export_meshes(depsgraph):
         lights_diffuse=np.concatenate([np.full(len(p[1]), p[7]) for p in parts]),
         materials=table.infos,
         material_names=table.names,
-        warnings=sorted(set(table.warnings)),
+        warnings=warnings,
         objects=objects,
     )
+
+
+def _drop_non_finite(obj, local, warnings):
+    """Drop the faces that use a non-finite vertex, UV or normal (one warning per object)."""
+    verts, tris, normals, uvs, mat_idx, slots = local
+    bad_v = ~np.isfinite(verts).all(1)
+    bad = bad_v[tris].any(1) if len(tris) else np.zeros(0, bool)
+    normals = np.where(np.isfinite(normals), normals, 0.0).astype(np.float32)  # zero: falls back to geometric
+    uvs = np.where(np.isfinite(uvs), uvs, 0.0).astype(np.float32)
+    if bad.any():
+        warnings.append(f"object '{obj.name}': {int(bad.sum())} face(s) with non-finite (NaN or infinite) vertices "
+                        f"dropped")
+        keep = ~bad
+        verts = np.where(bad_v[:, None], 0.0, verts).astype(np.float32)
+        tris, normals, uvs, mat_idx = tris[keep], normals[keep], uvs[keep], mat_idx[keep]
+    return verts, tris, normals, uvs, mat_idx, slots

@@ -79,5 +79,12 @@ def image_texture(node):
     elif not img.is_float and space not in LINEAR_SPACES:
         warn = f"image '{img.name}': colour space {space} is read as sRGB"
         px = srgb_to_linear(px)
+    bad = ~np.isfinite(px)
+    if bad.any():
+        # Cycles zeroes non-finite texels of float images when it loads them.
+        px = np.where(bad, 0.0, px)
+        n_bad = int(bad.any(-1).sum())
+        warn = (warn + "; " if warn else "") + f"image '{img.name}': {n_bad} texel(s) with NaN or infinite values " \
+                                                f"read as 0"
     interp = 'Closest' if node.interpolation == 'Closest' else 'Linear'
     return Texture(np.ascontiguousarray(px, np.float32), interp, node.extension, img.name), warn

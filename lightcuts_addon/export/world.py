@@ -110,10 +110,14 @@ def classify(world):
     node = out.inputs['Surface'].links[0].from_node
     if node.bl_idname == 'ShaderNodeBackground':
         col, strength = node.inputs['Color'], node.inputs['Strength']
+        if not strength.is_linked and not math.isfinite(strength.default_value):
+            return 'BLACK', None, f"world strength is {strength.default_value} (not a number: no light)"
         if not strength.is_linked and strength.default_value <= 0.0:
             return 'BLACK', None, "world strength is 0"
         if not col.is_linked and not strength.is_linked:
-            c = np.array(col.default_value[:3], np.float64) * strength.default_value
+            # Non-finite channels count as 0, as in materials (what Cycles renders).
+            c = np.nan_to_num(np.array(col.default_value[:3], np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+            c = c * strength.default_value
             return ('BLACK', None, "world is black") if c.max() <= 0 else ('CONSTANT', c, "constant background")
         src = col.links[0].from_node if col.is_linked else None
         kinds = {'ShaderNodeTexEnvironment': "environment texture", 'ShaderNodeTexSky': "sky texture"}
@@ -376,7 +380,7 @@ def median_cut(env_map, n, dirs=None, omega=None):
     return d[keep], irr[keep]
 
 
-def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', sources=1):
+def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', sources=1, name="the world"):
     n = len(directions)
     return LightExport(
         kind=np.full(n, DIRECTIONAL, np.uint8),
@@ -387,6 +391,8 @@ def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', 
         spot_smooth_inv=np.full(n, NO_SPOT_SMOOTH, np.float32),
         cast_shadow=np.full(n, bool(cast_shadow)),
         counts={label: (sources, n)},
+        source=np.zeros(n, np.int32),
+        source_names=[name],
     )
 
 
@@ -394,14 +400,21 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
     """(WorldExport, LightExport of its directional lights)."""
     kind, constant, what = classify(world)
     if kind == 'BLACK':
-        return WorldExport('BLACK', description=what), LightExport.empty()
+        we = WorldExport('BLACK', description=what)
+        if "not a number" in what:
+            we.warnings.append(f"world '{world.name}': {what}")
+        return we, LightExport.empty()
     n = 1 << max(0, int(round(math.log2(max(1, n_lights)))))
     if kind == 'CONSTANT':
         d = fibonacci_sphere(n)
         irr = np.broadcast_to(constant * (4.0 * math.pi / n), (n, 3))
         return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what),
-                directional_lights(d, irr))
+                directional_lights(d, irr, name=f"world '{world.name}'"))
     env, patch, secs, cached = bake_world(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
+    # A node graph can evaluate to NaN or infinity somewhere (a division, a NaN input): no light there.
+    env = np.nan_to_num(env, nan=0.0, posinf=0.0, neginf=0.0)
+    if patch is not None:
+        patch.radiance = np.nan_to_num(patch.radiance, nan=0.0, posinf=0.0, neginf=0.0)
     note = ""
     if patch is None:
         d, irr = median_cut(env, n)
@@ -418,4 +431,4 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
     we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached,
                      warnings=[f"world ({what}) evaluated by Cycles into a {bake_width}x{bake_width // 2} "
                                f"equirectangular map{note}, split into {len(d)} directional lights"])
-    return we, directional_lights(d, irr)
+    return we, directional_lights(d, irr, name=f"world '{world.name}'")
