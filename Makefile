@@ -26,12 +26,15 @@ $(VENV)/.stamp: requirements.txt
 	$(PIP) install --quiet -r requirements.txt
 	touch $@
 
-# The native core as one abi3 wheel (cp311 and up).
+# The native core as one abi3 wheel (cp311 and up), linked with zig (ziglang from PyPI) against
+# glibc 2.28 like Blender's own Linux builds: a wheel built for this machine's newer glibc would
+# fail to import on older systems, and Blender's installer does not check the tag.
 core: $(WHEELS)/.core.stamp
 $(WHEELS)/.core.stamp: $(VENV)/.stamp $(CORE_SRC)
 	mkdir -p $(WHEELS)
 	rm -f $(WHEELS)/lightcuts_core-*.whl
-	$(VENV)/bin/maturin build --quiet --release -m core/Cargo.toml -o $(WHEELS)
+	PATH=$(CURDIR)/$(VENV)/bin:$$PATH $(VENV)/bin/maturin build --quiet --release --zig \
+	  --compatibility manylinux_2_28 -m core/Cargo.toml -o $(WHEELS)
 	touch $@
 
 # Pinned third-party wheels bundled in the extension (same pins as requirements.txt), one per

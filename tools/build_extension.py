@@ -23,6 +23,20 @@ def blender_ext():
     raise SystemExit(f"cannot find Blender's blender_ext.py under {base}")
 
 
+#: Blender's Linux builds target glibc 2.28 (the VFX reference platform), and Blender's
+#: extension installer does not check a wheel's glibc tag: every bundled wheel must run there.
+MAX_GLIBC = (2, 28)
+
+
+def glibc_needed(wheel_name):
+    """The newest glibc a wheel's platform tags accept ((2, 17) for manylinux2014), or None."""
+    import re
+    tags = wheel_name[:-4].split("-")[-1].split(".")
+    versions = [(2, 17) if t.startswith("manylinux2014") else (int(m[1]), int(m[2]))
+                for t in tags for m in [re.match(r"manylinux_(\d+)_(\d+)_", t)] if m or t.startswith("manylinux2014")]
+    return min(versions) if versions else None
+
+
 def main(wheel_dir, out_dir):
     wheel_dir, out_dir = pathlib.Path(wheel_dir), pathlib.Path(out_dir)
     wheels = sorted(wheel_dir.glob("*.whl"))
@@ -30,6 +44,11 @@ def main(wheel_dir, out_dir):
     for prefix in needed:
         if not any(w.name.lower().startswith(prefix) for w in wheels):
             raise SystemExit(f"missing wheel {prefix}*.whl in {wheel_dir}")
+    for w in (w for w in wheels if not w.name.endswith("-any.whl")):
+        g = glibc_needed(w.name)
+        if g is None or g > MAX_GLIBC:
+            raise SystemExit(f"{w.name} needs glibc {g or '(not a manylinux wheel)'}: Blender's Linux builds run on "
+                             f"glibc {MAX_GLIBC[0]}.{MAX_GLIBC[1]}; build it for manylinux_2_28 or older")
     stage = ROOT / "build" / "extension"
     shutil.rmtree(stage, ignore_errors=True)
     shutil.copytree(ROOT / "lightcuts_addon", stage, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
