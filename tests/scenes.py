@@ -114,6 +114,12 @@ def render_lightcuts(scene, integrator='REFERENCE', **settings):
 def render_cycles(scene, samples=256, seed=0, bounces=0):
     """Direct light only (or `bounces` diffuse bounces: max_bounces = diffuse_bounces =
     bounces, the other kinds 0), point-sampled pixel centres, no denoising (NOTES.md)."""
+    render_cycles_settings(scene, samples, seed, bounces)
+    return render_to_exr(scene)
+
+
+def render_cycles_settings(scene, samples=256, seed=0, bounces=0):
+    """Set `scene` up for `render_cycles` without rendering."""
     scene.render.engine = 'CYCLES'
     c = scene.cycles
     c.device = 'CPU'
@@ -131,7 +137,6 @@ def render_cycles(scene, samples=256, seed=0, bounces=0):
         c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
         c.blur_glossy = 0.0
     c.use_light_tree = True
-    return render_to_exr(scene)
 
 
 def rgb(passes):

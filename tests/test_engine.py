@@ -232,3 +232,15 @@ def test_light_without_shadow_passes_through_geometry(empty_scene):
     plane = np.isclose(p["Depth"][..., 0], ref["Depth"][..., 0])
     np.testing.assert_allclose(S.rgb(p)[plane], S.rgb(ref)[plane], rtol=1e-6)
     assert p["LC Shadow Rays"].max() == 0
+
+
+def test_tiles_shrink_so_that_samples_in_flight_stay_bounded(addon):
+    """1024 samples per pixel at the default tile must not need gigabytes: a tile holds at most
+    MAX_SAMPLES_PER_TILE eye samples (bench/memory.py measures the peak)."""
+    eng = addon.engine
+    assert eng.tile_side(64, 1) == 64 and eng.tile_side(64, 16) == 64
+    for spp in (64, 256, 1024, 4096, 1 << 20):
+        side = eng.tile_side(64, spp)
+        assert side >= 1 and (side * side * spp <= eng.MAX_SAMPLES_PER_TILE or side == 1), (spp, side)
+    tiles = list(eng._tiles((0, 0, 100, 70), eng.tile_side(64, 1024)))
+    assert sum(w * h for _, _, w, h in tiles) == 100 * 70
