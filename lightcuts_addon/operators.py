@@ -44,22 +44,22 @@ class LIGHTCUTS_OT_compare_cycles(bpy.types.Operator):
         return pathlib.Path(bpy.path.abspath(d)) / name
 
     def execute(self, context):
-        from . import compare
+        from .compare import run
         scene = context.scene
         wm = context.window_manager
-        opts = compare.Options(out_dir=str(self._out_dir(context)), reference_samples=self.reference_samples,
+        opts = run.Options(out_dir=str(self._out_dir(context)), reference_samples=self.reference_samples,
                                reference_seconds=self.reference_seconds, equal_time=self.equal_time,
                                sweep=self.sweep, percent=self.percent)
         wm.progress_begin(0, 1000)
 
         def progress(frac, msg):
             wm.progress_update(int(1000 * frac))
-            compare._print_progress(frac, msg)
+            run.print_progress(frac, msg)
             if hasattr(context, "workspace") and context.workspace is not None:
                 context.workspace.status_text_set(f"Lightcuts compare: {msg}")
 
         try:
-            rep = compare.compare(scene, opts, progress)
+            rep = run.compare(scene, opts, progress)
         except Exception as e:  # noqa: BLE001 (shown to the user, the scene is restored)
             self.report({'ERROR'}, f"Lightcuts compare failed: {e}")
             return {'CANCELLED'}

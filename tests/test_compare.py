@@ -1,4 +1,4 @@
-"""Lightcuts against Cycles (lightcuts_addon/compare.py, the command and the operator).
+"""Lightcuts against Cycles (the lightcuts_addon/compare package, the command and the operator).
 
 Metrics are checked against numpy written independently here; the command runs on a sample
 scene at low resolution and must write every artefact; a light 10% too bright in the
@@ -8,11 +8,11 @@ import os
 import pathlib
 import subprocess
 import sys
+import types
 
 import bpy
 import numpy as np
 import pytest
-
 import scenes
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -20,8 +20,10 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def cmp(addon):
+    """The installed add-on's compare package: its metrics, images and cycles modules."""
     import importlib
-    return importlib.import_module(addon.__name__ + ".compare")
+    mods = [importlib.import_module(f"{addon.__name__}.compare.{m}") for m in ("metrics", "images", "cycles")]
+    return types.SimpleNamespace(metrics=mods[0], images=mods[1], cycles=mods[2])
 
 
 def _images(seed=3, shape=(24, 32, 3)):
@@ -35,61 +37,61 @@ def test_metrics_agree_with_numpy(cmp):
     img, ref = _images()
     d = (img - ref).ravel()
     n = d.size
-    assert cmp.rmse(img, ref) == pytest.approx(np.linalg.norm(d) / np.sqrt(n), rel=1e-12)
+    assert cmp.metrics.rmse(img, ref) == pytest.approx(np.linalg.norm(d) / np.sqrt(n), rel=1e-12)
     mean_ref = ref.sum() / n
-    assert cmp.relative_rmse(img, ref) == pytest.approx(np.linalg.norm(d) / np.sqrt(n) / mean_ref, rel=1e-12)
-    assert cmp.relative_mean_error(img, ref) == pytest.approx(img.sum() / ref.sum() - 1.0, rel=1e-12)
-    assert cmp.relative_mean_abs_error(img, ref) == pytest.approx(np.abs(d).sum() / ref.sum(), rel=1e-12)
+    assert cmp.metrics.relative_rmse(img, ref) == pytest.approx(np.linalg.norm(d) / np.sqrt(n) / mean_ref, rel=1e-12)
+    assert cmp.metrics.relative_mean_error(img, ref) == pytest.approx(img.sum() / ref.sum() - 1.0, rel=1e-12)
+    assert cmp.metrics.relative_mean_abs_error(img, ref) == pytest.approx(np.abs(d).sum() / ref.sum(), rel=1e-12)
     # p99 of the per-pixel relative error of the channel mean, written as a sort.
     a, b = img.mean(axis=2).ravel(), ref.mean(axis=2).ravel()
     rel = np.sort(np.abs(a - b) / np.maximum(b, 0.01 * b.mean()))
     k = 0.99 * (len(rel) - 1)
     lo = int(np.floor(k))
     expect = rel[lo] + (k - lo) * (rel[min(lo + 1, len(rel) - 1)] - rel[lo])
-    assert cmp.p99_relative_error(img, ref) == pytest.approx(expect, rel=1e-12)
+    assert cmp.metrics.p99_relative_error(img, ref) == pytest.approx(expect, rel=1e-12)
     # Known exact cases.
-    assert cmp.rmse(ref, ref) == 0.0
-    assert cmp.relative_mean_error(ref * 1.1, ref) == pytest.approx(0.1, rel=1e-12)
-    assert cmp.rmse(np.full((4, 4, 3), 3.0), np.full((4, 4, 3), 1.0)) == pytest.approx(2.0)
-    m = cmp.image_metrics(ref * 1.1, ref, with_flip=False)
-    assert not m["mean_matches"] and cmp.image_metrics(ref * 1.005, ref, False)["mean_matches"]
+    assert cmp.metrics.rmse(ref, ref) == 0.0
+    assert cmp.metrics.relative_mean_error(ref * 1.1, ref) == pytest.approx(0.1, rel=1e-12)
+    assert cmp.metrics.rmse(np.full((4, 4, 3), 3.0), np.full((4, 4, 3), 1.0)) == pytest.approx(2.0)
+    m = cmp.metrics.image_metrics(ref * 1.1, ref, with_flip=False)
+    assert not m["mean_matches"] and cmp.metrics.image_metrics(ref * 1.005, ref, False)["mean_matches"]
 
 
 def test_flip_wraps_flip_evaluator(cmp):
     flip_evaluator = pytest.importorskip("flip_evaluator")
     img, ref = _images()
-    mean, fmap = cmp.flip_hdr(img, ref)
+    mean, fmap = cmp.metrics.flip_hdr(img, ref)
     _, direct, _ = flip_evaluator.evaluate(ref.astype(np.float32), img.astype(np.float32), "HDR")
     assert mean == pytest.approx(direct, rel=1e-6)
     assert fmap.shape == ref.shape and 0.0 <= fmap.min() and fmap.max() <= 1.0
-    assert cmp.flip_hdr(ref, ref)[0] == pytest.approx(0.0, abs=1e-7)
-    small = cmp.flip_hdr(ref * 1.02, ref)[0]
-    large = cmp.flip_hdr(ref * 1.3, ref)[0]
+    assert cmp.metrics.flip_hdr(ref, ref)[0] == pytest.approx(0.0, abs=1e-7)
+    small = cmp.metrics.flip_hdr(ref * 1.02, ref)[0]
+    large = cmp.metrics.flip_hdr(ref * 1.3, ref)[0]
     assert 0.0 < small < large
-    assert cmp.flip_hdr(np.zeros((4, 4, 3)), np.zeros((4, 4, 3)))[0] == 0.0
+    assert cmp.metrics.flip_hdr(np.zeros((4, 4, 3)), np.zeros((4, 4, 3)))[0] == 0.0
 
 
 def test_images(cmp, tmp_path):
     mpimg = pytest.importorskip("matplotlib.image")  # an independent PNG decoder
-    assert cmp.srgb_encode(np.array([0.0, 0.0031308, 0.5, 1.0, 2.0])) == pytest.approx(
+    assert cmp.images.srgb_encode(np.array([0.0, 0.0031308, 0.5, 1.0, 2.0])) == pytest.approx(
         [0.0, 0.0404500, 0.7353570, 1.0, 1.0], abs=1e-6)
     rng = np.random.default_rng(1)
     rgb = rng.integers(0, 256, (7, 5, 3), dtype=np.uint8)
-    cmp.write_png(tmp_path / "a.png", rgb)
+    cmp.images.write_png(tmp_path / "a.png", rgb)
     back = mpimg.imread(str(tmp_path / "a.png"))
     assert back.shape == (7, 5, 3) and np.array_equal(np.round(back * 255).astype(np.uint8), rgb)
-    cmp.write_png(tmp_path / "g.png", np.linspace(0, 1, 12).reshape(3, 4))
+    cmp.images.write_png(tmp_path / "g.png", np.linspace(0, 1, 12).reshape(3, 4))
     assert mpimg.imread(str(tmp_path / "g.png")).shape == (3, 4)
-    fc = cmp.false_colour(np.array([[0.0, 5.0, 10.0, 20.0]]), vmax=10.0)
+    fc = cmp.images.false_colour(np.array([[0.0, 5.0, 10.0, 20.0]]), vmax=10.0)
     assert np.allclose(fc[0, 0], 0) and np.allclose(fc[0, 2], fc[0, 3]) and fc[0, 2].min() > 0.6
     ref = np.full((2, 2, 3), 0.5)
-    d1 = cmp.difference_image(ref + 0.01, ref)
-    d16 = cmp.difference_image(ref + 0.01, ref, 16.0)
-    assert np.allclose(d1, cmp.srgb_encode(0.01)) and np.allclose(d16, cmp.srgb_encode(0.16))
+    d1 = cmp.images.difference_image(ref + 0.01, ref)
+    d16 = cmp.images.difference_image(ref + 0.01, ref, 16.0)
+    assert np.allclose(d1, cmp.images.srgb_encode(0.01)) and np.allclose(d16, cmp.images.srgb_encode(0.16))
 
 
 def test_cycles_timing_fit(cmp):
-    t = cmp.CyclesTiming()
+    t = cmp.cycles.CyclesTiming()
     for s in (1, 4, 64):
         t.add(s, 0.3 + 0.01 * s)
     a, b = t.fit()
@@ -141,12 +143,12 @@ def _light_scene():
 
 def test_perturbed_light_is_detected(cmp, tmp_path):
     sc, light = _light_scene()
-    ref, _ = cmp.render_cycles(sc, 64, 0, tmp_path / "ref.exr")
-    ok, _, _ = cmp.render_lightcuts(sc, tmp_path / "lc.exr", integrator='REFERENCE')
+    ref, _ = cmp.cycles.render_cycles(sc, 64, 0, tmp_path / "ref.exr")
+    ok, _, _ = cmp.cycles.render_lightcuts(sc, tmp_path / "lc.exr", integrator='REFERENCE')
     light.data.energy *= 1.1
-    bad, _, _ = cmp.render_lightcuts(sc, tmp_path / "lc_bad.exr", integrator='REFERENCE')
-    m_ok = cmp.image_metrics(ok["Combined"][..., :3], ref)
-    m_bad = cmp.image_metrics(bad["Combined"][..., :3], ref)
+    bad, _, _ = cmp.cycles.render_lightcuts(sc, tmp_path / "lc_bad.exr", integrator='REFERENCE')
+    m_ok = cmp.metrics.image_metrics(ok["Combined"][..., :3], ref)
+    m_bad = cmp.metrics.image_metrics(bad["Combined"][..., :3], ref)
     assert m_ok["mean_matches"], m_ok
     assert not m_bad["mean_matches"], m_bad
     assert 0.03 < m_bad["relative_mean_error"] < 0.1  # one of two lights 10% brighter
@@ -180,19 +182,38 @@ def test_operator_names_unsupported_material(cmp, tmp_path):
 def test_world_kept_only_when_lightcuts_simulates_it(cmp):
     sc = scenes.new_scene()
     world = sc.world
-    assert cmp.world_for_cycles(sc, {"world": {"kind": "CONSTANT"}}) == (world, None)
-    assert cmp.world_for_cycles(sc, {"world": {"kind": "MAP"}}) == (world, None)
-    assert cmp.world_for_cycles(sc, {"world": {"kind": "BLACK"}}) == (None, None)
-    w, issue = cmp.world_for_cycles(sc, {"world": {"kind": "SKIPPED", "description": "disabled"}})
+    assert cmp.cycles.world_for_cycles(sc, {"world": {"kind": "CONSTANT"}}) == (world, None)
+    assert cmp.cycles.world_for_cycles(sc, {"world": {"kind": "MAP"}}) == (world, None)
+    assert cmp.cycles.world_for_cycles(sc, {"world": {"kind": "BLACK"}}) == (None, None)
+    w, issue = cmp.cycles.world_for_cycles(sc, {"world": {"kind": "SKIPPED", "description": "disabled"}})
     assert w is None and world.name in issue
 
 
 def test_cycles_gets_the_bounces_lightcuts_simulated(cmp, empty_scene):
     sc = empty_scene
-    cmp.configure_cycles(sc, 4, 0, None, bounces=0)
+    cmp.cycles.configure_cycles(sc, 4, 0, None, bounces=0)
     assert sc.cycles.max_bounces == 0 and sc.cycles.diffuse_bounces == 0 and sc.cycles.glossy_bounces == 0
-    cmp.configure_cycles(sc, 4, 0, None, bounces=3)
+    cmp.cycles.configure_cycles(sc, 4, 0, None, bounces=3)
     assert sc.cycles.max_bounces == 3 and sc.cycles.diffuse_bounces == 3
     # The glossy receivers of VPL light: one glossy bounce at the camera ray's first hit.
     assert sc.cycles.glossy_bounces == 1 and sc.cycles.transmission_bounces == 0
     assert sc.cycles.sample_clamp_indirect == 0.0  # Cycles' default clamp would bias the reference
+
+
+def test_reference_noise_is_measured_and_taken_out(cmp):
+    """Two Monte Carlo references of known noise: the estimate recovers the variance of the
+    N-sample one from its difference to an M-sample one, and the corrected error of an image
+    against the noisy reference is its error against the truth."""
+    rng = np.random.default_rng(7)
+    truth = rng.uniform(0.5, 1.5, (64, 64, 3))
+    sigma1 = 0.4  # noise of one sample
+    n_ref, m_other = 1024, 64
+    ref = truth + rng.normal(0.0, sigma1 / np.sqrt(n_ref), truth.shape)
+    other = truth + rng.normal(0.0, sigma1 / np.sqrt(m_other), truth.shape)
+    var = cmp.metrics.reference_noise_variance(ref, other, n_ref, m_other)
+    assert var == pytest.approx(sigma1 ** 2 / n_ref, rel=0.05)
+    img = truth * 1.03  # 3% too bright, noise-free
+    want = np.sqrt(np.mean((img - truth) ** 2)) / truth.mean()
+    got = cmp.metrics.relative_rmse_corrected(img, ref, var)
+    assert got == pytest.approx(want, rel=0.02)
+    assert cmp.metrics.relative_rmse(img, ref) > got  # uncorrected, the reference's noise adds in

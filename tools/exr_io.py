@@ -1,21 +1,11 @@
-"""Read Blender's multilayer EXR files back into numpy (tests and benchmarks)."""
-import numpy as np
-import OpenEXR
+"""Read Blender's multilayer EXR files back into numpy (tests and benchmarks): the add-on's
+own reader, `lightcuts_addon/exr.py`, loaded by path (it needs neither bpy nor the add-on)."""
+import importlib.util
+import pathlib
 
+_spec = importlib.util.spec_from_file_location(
+    "lightcuts_exr", pathlib.Path(__file__).resolve().parent.parent / "lightcuts_addon" / "exr.py")
+_exr = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_exr)
 
-def read_exr(path):
-    """{pass name: array (h, w, channels)} from a (multi-part) multilayer EXR."""
-    out = {}
-    with OpenEXR.File(str(path), separate_channels=True) as f:
-        for part in f.parts:
-            chans = part.channels
-            groups = {}
-            for full, ch in chans.items():
-                # "ViewLayer.Combined.R" -> pass "Combined", channel "R"; single-layer files: "R"
-                bits = full.split(".")
-                pname = ".".join(bits[1:-1]) if len(bits) >= 3 else (bits[0] if len(bits) == 2 else "Combined")
-                groups.setdefault(pname, {})[bits[-1]] = ch.pixels
-            for pname, chs in groups.items():
-                order = [c for c in "RGBAXYZ" if c in chs] + sorted(set(chs) - set("RGBAXYZ"))
-                out[pname] = np.stack([np.asarray(chs[c], np.float64) for c in order], axis=-1)
-    return out
+read_exr = _exr.read_exr

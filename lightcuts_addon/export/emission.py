@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .lights import ORIENTED, NO_SPOT_COS, NO_SPOT_SMOOTH, LightExport
+from .lights import NO_SPOT_COS, NO_SPOT_SMOOTH, ORIENTED, LightExport
 
 
 def oriented_geometric_normals(mesh, tri_index):

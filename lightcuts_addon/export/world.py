@@ -232,7 +232,8 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
     import time
 
     import bpy
-    from .exr import read_rgb
+
+    from ..exr import read_rgb
 
     key = hashlib.sha256(json.dumps([_node_fingerprint(world.node_tree), frame, width, height, samples, patch_res,
                                      patch_fov, bpy.app.version_string], sort_keys=True, default=str).encode()
