@@ -25,7 +25,11 @@ fn main() {
     let lights: Vec<PointLight> = (0..nl)
         .map(|i| PointLight {
             kind: if i % 4 == 0 { LightKind::Oriented } else { LightKind::Omni },
-            position: Vec3::new(uniform(&mut st) * 20.0 - 10.0, uniform(&mut st) * 20.0 - 10.0, 0.3 + 4.0 * uniform(&mut st)),
+            position: Vec3::new(
+                uniform(&mut st) * 20.0 - 10.0,
+                uniform(&mut st) * 20.0 - 10.0,
+                0.3 + 4.0 * uniform(&mut st),
+            ),
             normal: Vec3::new(0.0, 0.0, -1.0),
             intensity: [uniform(&mut st), uniform(&mut st), uniform(&mut st)],
             spot: Spot::NONE,

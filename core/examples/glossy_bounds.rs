@@ -134,8 +134,10 @@ fn main() {
     println!("\nshadow rays per point, 20000 lights, 4000 points, error ratio 2%, unoccluded");
     println!("{:<22} {:>10} {:>10}", "material", "rays/pt", "cut size");
     for (name, m) in materials() {
-        let bsdfs: Vec<Bsdf> = pts.iter().map(|sp| Bsdf::new(&m, (eye - sp.position).normalized(), sp.normal)).collect();
-        let mut lc = LightcutIntegrator::new(lights.clone(), tree.clone(), pts.clone(), params, 0.02, 1000).with_materials(bsdfs);
+        let bsdfs: Vec<Bsdf> =
+            pts.iter().map(|sp| Bsdf::new(&m, (eye - sp.position).normalized(), sp.normal)).collect();
+        let mut lc = LightcutIntegrator::new(lights.clone(), tree.clone(), pts.clone(), params, 0.02, 1000)
+            .with_materials(bsdfs);
         run_with(&mut lc, 1 << 16, |b| vec![true; b.len()]);
         let e = lc.estimate();
         let rays = e.shadow_rays.iter().map(|&v| v as f64).sum::<f64>() / pts.len() as f64;

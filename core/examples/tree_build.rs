@@ -89,7 +89,8 @@ fn lights(n: usize, seed: u64) -> LightSet {
         } else {
             pos
         };
-        let spot = if kind == LightKind::Omni && i % 3 == 0 { Spot { cos_half: 0.7, smooth_inv: 5.0 } } else { Spot::NONE };
+        let spot =
+            if kind == LightKind::Omni && i % 3 == 0 { Spot { cos_half: 0.7, smooth_inv: 5.0 } } else { Spot::NONE };
         let s = 0.1 + r.next();
         let intensity = if kind == LightKind::Directional { [s * 0.01; 3] } else { [s, s * 0.8, s * 0.6] };
         v.push(PointLight { kind, position, normal, intensity, spot, cast_shadow: true });
@@ -111,7 +112,9 @@ fn points(n: usize, seed: u64) -> Vec<ShadingPoint> {
 
 fn main() {
     let out = std::env::args().nth(1);
-    let mut csv = String::from("lights,build_s,bytes_per_light,peak_bytes_per_light,points,mean_cut,mean_rays,mean_evals,cut_s\n");
+    let mut csv = String::from(
+        "lights,build_s,bytes_per_light,peak_bytes_per_light,points,mean_cut,mean_rays,mean_evals,cut_s\n",
+    );
     for &n in &[10_000usize, 100_000, 1_000_000] {
         let ls = Arc::new(lights(n, 7 + n as u64));
         let before = LIVE.load(Relaxed);

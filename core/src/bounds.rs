@@ -129,7 +129,12 @@ impl Aabb {
     }
     #[inline]
     pub fn contains(&self, p: Vec3) -> bool {
-        p.x >= self.min.x && p.x <= self.max.x && p.y >= self.min.y && p.y <= self.max.y && p.z >= self.min.z && p.z <= self.max.z
+        p.x >= self.min.x
+            && p.x <= self.max.x
+            && p.y >= self.min.y
+            && p.y <= self.max.y
+            && p.z >= self.min.z
+            && p.z <= self.max.z
     }
     /// Distance from `p` to the closest point of the box (0 inside), in f64.
     pub fn distance(&self, p: Vec3) -> f64 {
@@ -430,8 +435,10 @@ fn cos_bound_box_behind_frame(t: D3, b: D3, n: D3, vmin: D3, vmax: D3) -> f64 {
     let mx = |(lo, hi): (f64, f64)| lo.abs().max(hi.abs());
     let (xm, ym) = (mx(x), mx(y));
     let cos = z_max / (xm * xm + ym * ym + z_max * z_max).sqrt();
-    // Towards 0 (looser) for rounding; never below -1.
-    (cos * (1.0 - REL_SLACK)).max(-1.0).min(0.0)
+    // Towards 0 (looser) for rounding; never below -1. Not `clamp`: a NaN becomes -1 here.
+    #[allow(clippy::manual_clamp)]
+    let c = (cos * (1.0 - REL_SLACK)).max(-1.0).min(0.0);
+    c
 }
 
 /// Whether some direction of the cone can fall within the box of vectors: the spot
@@ -733,7 +740,10 @@ mod tests {
             };
             let cone = Cone { axis: axis.to_f32(), cos_half };
             let (fast, acos) = (cone_cos_bound(&cone, lo, hi), cone_cos_bound_acos(&cone, lo, hi));
-            assert!(fast.is_finite() && (fast - acos).abs() <= 1e-9, "cone {cone:?} box {lo:?} {hi:?}: {fast} vs {acos}");
+            assert!(
+                fast.is_finite() && (fast - acos).abs() <= 1e-9,
+                "cone {cone:?} box {lo:?} {hi:?}: {fast} vs {acos}"
+            );
             mid += (acos > 0.0 && acos < 1.0) as usize;
             let (a, b) = (spot_bound(&cone, lo, hi), spot_bound_acos(&cone, lo, hi));
             // The two forms may round differently exactly at the cone's edge only.

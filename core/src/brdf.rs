@@ -1,5 +1,5 @@
-//! Materials beyond Lambert: Blender's Principled BSDF (diffuse + GGX dielectric specular
-//! + GGX metal), the Glossy BSDF (GGX), and the seed's Phong and Ward lobes, each with a
+//! Materials beyond Lambert: Blender's Principled BSDF (diffuse, GGX dielectric specular
+//! and GGX metal), the Glossy BSDF (GGX), and the seed's Phong and Ward lobes, each with a
 //! conservative bound of its material term `M = f * cos(theta_i)` over a cluster's box.
 //!
 //! # Model (what Cycles 4.x/5.x does, as far as determined and checked by renders)
@@ -94,7 +94,8 @@ impl Material {
     /// [MIN_ROUGHNESS, 1], specular_ior_level >= 0, ior > 0 (below 1 it is inverted),
     /// Phong exponent to [0, MAX_PHONG_EXPONENT], Ward alpha >= MIN_WARD_ALPHA.
     pub fn sanitized(self) -> Result<Material, String> {
-        let fin = |v: f32, name: &str| if v.is_finite() { Ok(v) } else { Err(format!("{name} must be finite, got {v}")) };
+        let fin =
+            |v: f32, name: &str| if v.is_finite() { Ok(v) } else { Err(format!("{name} must be finite, got {v}")) };
         match self {
             Material::Diffuse { albedo } => {
                 if !rgb_ok(&albedo) {
@@ -102,7 +103,15 @@ impl Material {
                 }
                 Ok(Material::Diffuse { albedo: clamp0(albedo) })
             }
-            Material::Principled { base_color, metallic, roughness, specular_ior_level, ior, specular_tint, multiscatter } => {
+            Material::Principled {
+                base_color,
+                metallic,
+                roughness,
+                specular_ior_level,
+                ior,
+                specular_tint,
+                multiscatter,
+            } => {
                 if !rgb_ok(&base_color) || !rgb_ok(&specular_tint) {
                     return Err("base_color and specular_tint must be finite".into());
                 }
@@ -124,13 +133,21 @@ impl Material {
                 if !rgb_ok(&color) {
                     return Err("color must be finite".into());
                 }
-                Ok(Material::Glossy { color: clamp0(color), roughness: fin(roughness, "roughness")?.clamp(MIN_ROUGHNESS, 1.0), multiscatter })
+                Ok(Material::Glossy {
+                    color: clamp0(color),
+                    roughness: fin(roughness, "roughness")?.clamp(MIN_ROUGHNESS, 1.0),
+                    multiscatter,
+                })
             }
             Material::Phong { kd, ks, exponent } => {
                 if !rgb_ok(&kd) || !rgb_ok(&ks) {
                     return Err("kd and ks must be finite".into());
                 }
-                Ok(Material::Phong { kd: clamp0(kd), ks: clamp0(ks), exponent: fin(exponent, "exponent")?.clamp(0.0, MAX_PHONG_EXPONENT) })
+                Ok(Material::Phong {
+                    kd: clamp0(kd),
+                    ks: clamp0(ks),
+                    exponent: fin(exponent, "exponent")?.clamp(0.0, MAX_PHONG_EXPONENT),
+                })
             }
             Material::Ward { kd, ks, alpha } => {
                 if !rgb_ok(&kd) || !rgb_ok(&ks) {
@@ -334,7 +351,11 @@ fn sample_vndf(wo: V, alpha: f64, u1: f64, u2: f64) -> V {
     let s = 0.5 * (1.0 + vh[2]);
     p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * p2;
     let pz = (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
-    let nh = [p1 * t1[0] + p2 * t2[0] + pz * vh[0], p1 * t1[1] + p2 * t2[1] + pz * vh[1], p1 * t1[2] + p2 * t2[2] + pz * vh[2]];
+    let nh = [
+        p1 * t1[0] + p2 * t2[0] + pz * vh[0],
+        p1 * t1[1] + p2 * t2[1] + pz * vh[1],
+        p1 * t1[2] + p2 * t2[2] + pz * vh[2],
+    ];
     norm([alpha * nh[0], alpha * nh[1], nh[2].max(0.0)])
 }
 
@@ -500,7 +521,7 @@ enum Lobe {
 }
 
 /// A material prepared for one view direction and normal: `eval` and `bound_rgb` are
-/// then cheap. 
+/// then cheap.
 #[derive(Clone, Copy, Debug)]
 pub struct Bsdf {
     n: V,
@@ -528,7 +549,15 @@ impl Bsdf {
                 b.diffuse_only = true;
                 b.albedo = albedo;
             }
-            Material::Principled { base_color, metallic, roughness, specular_ior_level, ior, specular_tint, multiscatter } => {
+            Material::Principled {
+                base_color,
+                metallic,
+                roughness,
+                specular_ior_level,
+                ior,
+                specular_tint,
+                multiscatter,
+            } => {
                 let (m, r) = (metallic as f64, roughness as f64);
                 let alpha = r * r;
                 let a2 = alpha * alpha;
@@ -580,7 +609,13 @@ impl Bsdf {
                 let a2 = (r * r) * (r * r);
                 let mu = cos_o.clamp(0.0, 1.0);
                 let s = if multiscatter { 1.0 / ggx_albedo(mu, r) } else { 1.0 };
-                b.lobe = Lobe::Ggx(Ggx { a2, lambda_o: ggx_lambda(a2, mu), diel: None, metal: None, plain: Some(f3(color).map(|v| v * s)) });
+                b.lobe = Lobe::Ggx(Ggx {
+                    a2,
+                    lambda_o: ggx_lambda(a2, mu),
+                    diel: None,
+                    metal: None,
+                    plain: Some(f3(color).map(|v| v * s)),
+                });
             }
             Material::Phong { kd, ks, exponent } => {
                 b.kd = f3(kd).map(|v| v * FRAC_1_PI);
@@ -801,7 +836,11 @@ impl Bsdf {
             1.0
         } else if a >= std::f64::consts::FRAC_PI_2 {
             // At or beyond a right angle (the lower bound of the angle is capped at pi/2).
-            if a >= std::f64::consts::FRAC_PI_2 + 0.5 * ANGLE_SLACK { 0.0 } else { a.cos() }
+            if a >= std::f64::consts::FRAC_PI_2 + 0.5 * ANGLE_SLACK {
+                0.0
+            } else {
+                a.cos()
+            }
         } else {
             a.cos()
         }
@@ -838,10 +877,6 @@ pub fn apply_diffuse_albedo(points: &mut [crate::shading::ShadingPoint], bsdfs: 
         }
     }
 }
-
-/// Contribution clamp for virtual point lights: not used. The engine clamps VPLs by
-/// distance instead (`ShadingParams::vpl_min_distance`, estimate and bounds); kept for a
-/// future per-value clamp of glossy receivers.
 
 #[cfg(test)]
 mod tests {
@@ -920,5 +955,4 @@ mod tests {
         let want = f0 * e + (1.0 - f0) * ggx_dielectric_albedo_remapped(0.7f64.cos(), 0.5, f0);
         assert!((a - want).abs() < 3e-3, "{a} vs {want}");
     }
-
 }

@@ -246,7 +246,12 @@ fn tree_infos(lights: &LightSet, tree: &LightTree) -> Vec<TreeInfo> {
         let rep = tree.nodes[r as usize].rep;
         let kind = lights.lights[rep as usize].kind;
         let group = tree.group(rep);
-        out.push(TreeInfo { end: r, kind, comp: Component::of(kind, group), indirect: group == crate::shading::GROUP_INDIRECT });
+        out.push(TreeInfo {
+            end: r,
+            kind,
+            comp: Component::of(kind, group),
+            indirect: group == crate::shading::GROUP_INDIRECT,
+        });
     }
     if let Some(&last) = tree.roots.last() {
         assert_eq!(last as usize + 1, tree.nodes.len(), "the last root must be the last node");
@@ -276,7 +281,11 @@ fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, intensity: &Rgb, mgv: Rgb) -
     // `sample_light_bsdf` (I * s): a leaf's estimate is bit-identical to the reference
     // integrator's term.
     match b {
-        None => [sp.albedo[0] * intensity[0] * mgv[0], sp.albedo[1] * intensity[1] * mgv[1], sp.albedo[2] * intensity[2] * mgv[2]],
+        None => [
+            sp.albedo[0] * intensity[0] * mgv[0],
+            sp.albedo[1] * intensity[1] * mgv[1],
+            sp.albedo[2] * intensity[2] * mgv[2],
+        ],
         Some(_) => [intensity[0] * mgv[0], intensity[1] * mgv[1], intensity[2] * mgv[2]],
     }
 }
@@ -412,7 +421,10 @@ impl PointState {
         }
         let heap = self.heap.v.as_ptr() as *const u8;
         // The whole heap while it is small (it usually is: see `cold`), else its top levels.
-        for k in 0..((self.heap.v.len() + 1).min(1 + HEAP_D + HEAP_D * HEAP_D) * std::mem::size_of::<Entry>()).div_ceil(64).min(24) {
+        for k in 0..((self.heap.v.len() + 1).min(1 + HEAP_D + HEAP_D * HEAP_D) * std::mem::size_of::<Entry>())
+            .div_ceil(64)
+            .min(24)
+        {
             prefetch(heap.wrapping_add(64 * k));
         }
         if !self.cold.is_empty() {
@@ -443,7 +455,17 @@ impl PointState {
     /// `insert` with the node's bound, intensity and component already known.
     #[inline]
     #[allow(clippy::too_many_arguments)]
-    fn insert_known(&mut self, ctx: &Ctx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, intensity: &Rgb, comp: Component, mgv: Rgb, bound: f32) {
+    fn insert_known(
+        &mut self,
+        ctx: &Ctx,
+        sp: &ShadingPoint,
+        b: Option<&Bsdf>,
+        node: u32,
+        intensity: &Rgb,
+        comp: Component,
+        mgv: Rgb,
+        bound: f32,
+    ) {
         let est = estimate_of(sp, b, intensity, mgv);
         self.total += scalar(est);
         self.cut_size += 1;
@@ -513,7 +535,15 @@ impl PointState {
             return false;
         }
         let bound = bound_of(ctx, sp, pf, b, n, t);
-        self.pending.push(Pending { node, bound, intensity: n.intensity, comp: t.comp, vis: false, s, ray: shadow_ray(sp, w, dist, prm) });
+        self.pending.push(Pending {
+            node,
+            bound,
+            intensity: n.intensity,
+            comp: t.comp,
+            vis: false,
+            s,
+            ray: shadow_ray(sp, w, dist, prm),
+        });
         true
     }
 
@@ -530,7 +560,16 @@ impl PointState {
             Stage::Answered => {
                 let pending = std::mem::take(&mut self.pending);
                 for p in &pending {
-                    self.insert_known(ctx, sp, b, p.node, &p.intensity, p.comp, if p.vis { p.s } else { [0.0; 3] }, p.bound);
+                    self.insert_known(
+                        ctx,
+                        sp,
+                        b,
+                        p.node,
+                        &p.intensity,
+                        p.comp,
+                        if p.vis { p.s } else { [0.0; 3] },
+                        p.bound,
+                    );
                 }
                 self.pending = pending;
                 self.pending.clear();
@@ -562,7 +601,8 @@ impl PointState {
             let mgv = self.mgv_of(b, &top);
             self.total -= scalar(estimate_of(sp, b, &n.intensity, mgv));
             self.cut_size -= 1;
-            let (shared, other) = if nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
+            let (shared, other) =
+                if nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
             prefetch(&ctx.lights.lights[nodes[other as usize].rep as usize] as *const _ as *const u8);
             // Both children's estimates are computed; the shared one needs no ray.
             self.evals += 1;
@@ -896,11 +936,16 @@ impl Integrator for LightcutIntegrator {
             }
             self.rr = (self.rr + k) % n;
             if total > 0 {
-                let mut batch = RayBatch { origins: vec![0.0; 3 * total], directions: vec![0.0; 3 * total], tfar: vec![0.0; total] };
+                let mut batch = RayBatch {
+                    origins: vec![0.0; 3 * total],
+                    directions: vec![0.0; 3 * total],
+                    tfar: vec![0.0; total],
+                };
                 {
                     type Work<'s, 'b> = (&'s PointState, &'b mut [f32], &'b mut [f32], &'b mut [f32]);
                     let mut work: Vec<Work> = Vec::with_capacity(self.in_flight.len());
-                    let (mut o, mut d, mut t) = (&mut batch.origins[..], &mut batch.directions[..], &mut batch.tfar[..]);
+                    let (mut o, mut d, mut t) =
+                        (&mut batch.origins[..], &mut batch.directions[..], &mut batch.tfar[..]);
                     for &slot in &self.in_flight {
                         let s = &self.active[slot as usize];
                         let np = s.n_pending();

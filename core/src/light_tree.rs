@@ -174,7 +174,10 @@ impl LightTree {
                 let g = &tree.groups;
                 let ids: Vec<u32> = (0..n as u32)
                     .into_par_iter()
-                    .filter(|&i| lights.lights[i as usize].kind == kind && g.get(i as usize).copied().unwrap_or(GROUP_DIRECT) == group)
+                    .filter(|&i| {
+                        lights.lights[i as usize].kind == kind
+                            && g.get(i as usize).copied().unwrap_or(GROUP_DIRECT) == group
+                    })
                     .collect();
                 if ids.is_empty() {
                     continue;
@@ -214,7 +217,9 @@ impl LightTree {
             .par_iter()
             .map(|&i| {
                 let p = lights[i as usize].position;
-                let code = expand21(q(p.x, scene.min.x)) | expand21(q(p.y, scene.min.y)) << 1 | expand21(q(p.z, scene.min.z)) << 2;
+                let code = expand21(q(p.x, scene.min.x))
+                    | expand21(q(p.y, scene.min.y)) << 1
+                    | expand21(q(p.z, scene.min.z)) << 2;
                 (code, i)
             })
             .collect();
@@ -236,7 +241,15 @@ impl LightTree {
 
     /// PLOC passes until one cluster is left. `half[k]` is the metric half-angle of
     /// node `base + k`.
-    fn ploc(&mut self, mut clusters: Vec<u32>, half: &mut Vec<f32>, base: usize, kind: LightKind, seed: u64, metric: &Metric) -> u32 {
+    fn ploc(
+        &mut self,
+        mut clusters: Vec<u32>,
+        half: &mut Vec<f32>,
+        base: usize,
+        kind: LightKind,
+        seed: u64,
+        metric: &Metric,
+    ) -> u32 {
         let mut nn: Vec<u32> = Vec::with_capacity(clusters.len());
         let mut next: Vec<u32> = Vec::with_capacity(clusters.len());
         let mut merges: Vec<(u32, u32)> = Vec::new();
@@ -303,7 +316,15 @@ impl LightTree {
     }
 
     /// Exact greedy: keep every cluster's nearest neighbour, merge the global best.
-    fn greedy(&mut self, mut active: Vec<u32>, half: &mut Vec<f32>, base: usize, kind: LightKind, seed: u64, metric: &Metric) -> u32 {
+    fn greedy(
+        &mut self,
+        mut active: Vec<u32>,
+        half: &mut Vec<f32>,
+        base: usize,
+        kind: LightKind,
+        seed: u64,
+        metric: &Metric,
+    ) -> u32 {
         let m = active.len();
         let mut alive = vec![true; m];
         let d = |nodes: &Vec<Node>, half: &Vec<f32>, a: u32, b: u32| {
@@ -365,7 +386,10 @@ impl LightTree {
 
     /// Heap bytes of the finished tree.
     pub fn memory_bytes(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>() + self.roots.capacity() * 4 + self.groups.capacity() + std::mem::size_of::<Self>()
+        self.nodes.capacity() * std::mem::size_of::<Node>()
+            + self.roots.capacity() * 4
+            + self.groups.capacity()
+            + std::mem::size_of::<Self>()
     }
 
     /// Tree plus lights, per light.

@@ -19,10 +19,7 @@ use crate::wavefront::Integrator as IntegratorTrait;
 fn check_rows(name: &str, a: &PyReadonlyArray2<f32>, n: usize, cols: usize) -> PyResult<()> {
     let s = a.shape();
     if s[0] != n || s[1] != cols {
-        return Err(PyValueError::new_err(format!(
-            "{name} must have shape ({n}, {cols}), got ({}, {})",
-            s[0], s[1]
-        )));
+        return Err(PyValueError::new_err(format!("{name} must have shape ({n}, {cols}), got ({}, {})", s[0], s[1])));
     }
     Ok(())
 }
@@ -77,7 +74,11 @@ impl Lights {
                 if let Some(i) = g.iter().position(|&v| v > crate::shading::GROUP_INDIRECT) {
                     return Err(PyValueError::new_err(format!("light {i}: group must be 0 (direct) or 1 (indirect)")));
                 }
-                if g.iter().all(|&v| v == crate::shading::GROUP_DIRECT) { Vec::new() } else { g }
+                if g.iter().all(|&v| v == crate::shading::GROUP_DIRECT) {
+                    Vec::new()
+                } else {
+                    g
+                }
             }
         };
         check_rows("position", &position, n, 3)?;
@@ -118,7 +119,9 @@ impl Lights {
                 _ => (pos[i], nrm[i].normalized()),
             };
             if (k == LightKind::Oriented || sc[i] > -1.5) && nn == Vec3::ZERO {
-                return Err(PyValueError::new_err(format!("light {i}: oriented or spot light needs a non-zero normal")));
+                return Err(PyValueError::new_err(format!(
+                    "light {i}: oriented or spot light needs a non-zero normal"
+                )));
             }
             if !sc[i].is_finite() || ss[i].is_nan() || ss[i] <= 0.0 {
                 return Err(PyValueError::new_err(format!("light {i}: invalid spot cone")));
@@ -225,7 +228,8 @@ pub(crate) fn materials(
         let m = if kinds[i] == crate::brdf::kind::DIFFUSE {
             Material::Diffuse { albedo: pts[i].albedo }
         } else {
-            Material::from_params(kinds[i], row).map_err(|e| PyValueError::new_err(format!("shading point {i}: {e}")))?
+            Material::from_params(kinds[i], row)
+                .map_err(|e| PyValueError::new_err(format!("shading point {i}: {e}")))?
         };
         if !wo[i].is_finite() || wo[i] == Vec3::ZERO {
             return Err(PyValueError::new_err(format!("shading point {i}: view must be finite and non-zero")));
@@ -254,7 +258,9 @@ pub fn eval_brdf<'py>(
     check_rows("wi", &wi, k, 3)?;
     check_rows("n", &n, k, 3)?;
     let kinds = material_kind.as_slice()?;
-    let ps = material_params.as_slice().map_err(|_| PyValueError::new_err("material_params must be C-contiguous float32"))?;
+    let ps = material_params
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("material_params must be C-contiguous float32"))?;
     let (wo, wi, nn) = (rows(&wo)?, rows(&wi)?, rows(&n)?);
     let mut out = Vec::with_capacity(3 * k);
     for i in 0..k {
@@ -514,7 +520,11 @@ impl LightTreePy {
     /// Trees of the indirect group (VPLs): 0 or 1 (VPLs are oriented lights).
     #[getter]
     fn indirect_tree_count(&self) -> usize {
-        self.tree.roots.iter().filter(|&&r| self.tree.group(self.tree.nodes[r as usize].rep) == crate::shading::GROUP_INDIRECT).count()
+        self.tree
+            .roots
+            .iter()
+            .filter(|&&r| self.tree.group(self.tree.nodes[r as usize].rep) == crate::shading::GROUP_INDIRECT)
+            .count()
     }
 }
 

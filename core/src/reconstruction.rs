@@ -120,7 +120,13 @@ pub struct ReconSettings {
 
 impl Default for ReconSettings {
     fn default() -> Self {
-        ReconSettings { error_ratio: 0.02, similarity: 0.25, glossy_coherence: 0.995, max_cut_size: 1000, verify_fraction: 0.1 }
+        ReconSettings {
+            error_ratio: 0.02,
+            similarity: 0.25,
+            glossy_coherence: 0.995,
+            max_cut_size: 1000,
+            verify_fraction: 0.1,
+        }
     }
 }
 
@@ -181,7 +187,11 @@ fn accumulate(acc: &mut [f64; 3], env: &mut [f64; 3], ind: &mut [f64; 3], part: 
 #[inline]
 fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, mgv: Rgb) -> Rgb {
     match b {
-        None => [sp.albedo[0] * n.intensity[0] * mgv[0], sp.albedo[1] * n.intensity[1] * mgv[1], sp.albedo[2] * n.intensity[2] * mgv[2]],
+        None => [
+            sp.albedo[0] * n.intensity[0] * mgv[0],
+            sp.albedo[1] * n.intensity[1] * mgv[1],
+            sp.albedo[2] * n.intensity[2] * mgv[2],
+        ],
         Some(_) => [n.intensity[0] * mgv[0], n.intensity[1] * mgv[1], n.intensity[2] * mgv[2]],
     }
 }
@@ -189,7 +199,13 @@ fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, mgv: Rgb) -> Rgb {
 /// Unshadowed `M G` (per channel, without albedo for diffuse points) of a node's
 /// representative, its direction and the shadow ray; `None` when it is zero.
 #[inline]
-fn rep_term(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, params: &ShadingParams) -> (Vec3, f32, f32, Rgb) {
+fn rep_term(
+    lights: &LightSet,
+    sp: &ShadingPoint,
+    b: Option<&Bsdf>,
+    n: &Node,
+    params: &ShadingParams,
+) -> (Vec3, f32, f32, Rgb) {
     let light = &lights.lights[n.rep as usize];
     let (w, dist, g) = geometry(light, sp.position, params);
     let s = match b {
@@ -352,7 +368,14 @@ fn glossy(bsdfs: Option<&[Bsdf]>, i: usize) -> Option<&Bsdf> {
 }
 
 impl CornerIntegrator {
-    pub fn new(lights: Arc<LightSet>, tree: Arc<LightTree>, points: Vec<ShadingPoint>, params: ShadingParams, error_ratio: f32, max_cut_size: u32) -> Self {
+    pub fn new(
+        lights: Arc<LightSet>,
+        tree: Arc<LightTree>,
+        points: Vec<ShadingPoint>,
+        params: ShadingParams,
+        error_ratio: f32,
+        max_cut_size: u32,
+    ) -> Self {
         let inner = LightcutIntegrator::new(lights.clone(), tree, points, params, error_ratio, max_cut_size.max(1))
             .with_rays_per_wave(RAYS_PER_WAVE)
             .with_kept_cuts();
@@ -378,7 +401,8 @@ impl CornerIntegrator {
         let cuts = self.inner.take_cuts();
         let tree = self.inner.tree().clone();
         let parent = parents(&tree);
-        let (lights, params, points, bsdfs) = (&*self.lights, &self.params, self.inner.points(), self.inner.materials());
+        let (lights, params, points, bsdfs) =
+            (&*self.lights, &self.params, self.inner.points(), self.inner.materials());
         let corners: Vec<CornerCut> = cuts
             .par_iter()
             .enumerate()
@@ -439,7 +463,15 @@ struct EyeWork {
 
 impl EyeWork {
     fn new(index: u32) -> Self {
-        EyeWork { index, base: [0.0; 3], base_env: [0.0; 3], base_ind: [0.0; 3], rays: Vec::new(), counts: [0; 4], evals: 0 }
+        EyeWork {
+            index,
+            base: [0.0; 3],
+            base_env: [0.0; 3],
+            base_ind: [0.0; 3],
+            rays: Vec::new(),
+            counts: [0; 4],
+            evals: 0,
+        }
     }
 }
 
@@ -697,7 +729,11 @@ impl Integrator for ReconstructionIntegrator {
 
     fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
         if unoccluded.len() != self.in_flight_rays {
-            return Err(format!("visibility has {} entries but the batch had {} rays", unoccluded.len(), self.in_flight_rays));
+            return Err(format!(
+                "visibility has {} entries but the batch had {} rays",
+                unoccluded.len(),
+                self.in_flight_rays
+            ));
         }
         let mut at = 0;
         let slots = std::mem::take(&mut self.in_flight);
@@ -736,7 +772,12 @@ pub(crate) mod py {
 
     type Batch<'py> = Option<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)>;
 
-    fn next_rays<'py, I: Integrator + Send>(py: Python<'py>, inner: &mut I, in_flight: &mut usize, max_rays: usize) -> PyResult<Batch<'py>> {
+    fn next_rays<'py, I: Integrator + Send>(
+        py: Python<'py>,
+        inner: &mut I,
+        in_flight: &mut usize,
+        max_rays: usize,
+    ) -> PyResult<Batch<'py>> {
         if *in_flight > 0 {
             return Err(PyRuntimeError::new_err("set_visibility must answer the previous batch first"));
         }
@@ -750,14 +791,20 @@ pub(crate) mod py {
         Ok(Some((o, d, t)))
     }
 
-    fn set_visibility<I: Integrator + Send>(py: Python<'_>, inner: &mut I, in_flight: &mut usize, v: PyReadonlyArray1<bool>) -> PyResult<()> {
+    fn set_visibility<I: Integrator + Send>(
+        py: Python<'_>,
+        inner: &mut I,
+        in_flight: &mut usize,
+        v: PyReadonlyArray1<bool>,
+    ) -> PyResult<()> {
         let v = v.as_slice()?.to_vec();
         py.detach(|| inner.set_visibility(&v)).map_err(PyValueError::new_err)?;
         *in_flight = 0;
         Ok(())
     }
 
-    type Result4<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>);
+    type Result4<'py> =
+        (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>);
 
     fn result<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Result4<'py>> {
         let n = e.radiance.len();
@@ -854,13 +901,15 @@ pub(crate) mod py {
         /// Shadowed over unshadowed cut estimate per corner (the local shadowing
         /// configuration the block subdivision compares), (n,) float32.
         fn visible_fraction<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-            let c = self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
+            let c =
+                self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
             Ok(PyArray1::from_vec(py, c.iter().map(|c| c.visible_fraction).collect()))
         }
 
         /// Impostors stored per corner, (n,) uint32.
         fn impostor_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u32>>> {
-            let c = self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
+            let c =
+                self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
             Ok(PyArray1::from_vec(py, c.iter().map(|c| c.impostors.len() as u32).collect()))
         }
     }
@@ -908,7 +957,12 @@ pub(crate) mod py {
             vpl_clamp_distance: f32,
             vpl_glossy_clamp: f32,
         ) -> PyResult<Self> {
-            for (name, v) in [("error_ratio", error_ratio), ("similarity", similarity), ("glossy_coherence", glossy_coherence), ("verify_fraction", verify_fraction)] {
+            for (name, v) in [
+                ("error_ratio", error_ratio),
+                ("similarity", similarity),
+                ("glossy_coherence", glossy_coherence),
+                ("verify_fraction", verify_fraction),
+            ] {
                 if !(v >= 0.0 && v.is_finite()) {
                     return Err(PyValueError::new_err(format!("{name} must be finite and >= 0, got {v}")));
                 }
@@ -938,7 +992,9 @@ pub(crate) mod py {
                         return Err(PyValueError::new_err(format!("eye ray {i}: corner index {c} out of range")));
                     }
                     if !(w.is_finite() && w >= 0.0) {
-                        return Err(PyValueError::new_err(format!("eye ray {i}: corner weights must be finite and >= 0")));
+                        return Err(PyValueError::new_err(format!(
+                            "eye ray {i}: corner weights must be finite and >= 0"
+                        )));
                     }
                     l[k] = (c as i32, if c >= 0 { w } else { 0.0 });
                 }

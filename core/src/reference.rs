@@ -5,8 +5,8 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::lights::LightSet;
 use crate::brdf::Bsdf;
+use crate::lights::LightSet;
 use crate::shading::{sample_light_bsdf, ShadingParams, ShadingPoint, GROUP_DIRECT, GROUP_INDIRECT};
 use crate::vec3::{rgb_add, Rgb};
 use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
@@ -39,7 +39,16 @@ impl ReferenceIntegrator {
         let nl = lights.len() as u32;
         estimate.lights_evaluated.iter_mut().for_each(|v| *v = nl);
         estimate.cut_size.iter_mut().for_each(|v| *v = nl);
-        ReferenceIntegrator { lights, points, bsdfs: None, params, groups: Arc::new(Vec::new()), cursor: 0, pending: Vec::new(), estimate }
+        ReferenceIntegrator {
+            lights,
+            points,
+            bsdfs: None,
+            params,
+            groups: Arc::new(Vec::new()),
+            cursor: 0,
+            pending: Vec::new(),
+            estimate,
+        }
     }
 
     /// A group per light (as `LightTree::build_grouped`). Panics if the length differs
@@ -293,7 +302,9 @@ mod tests {
         let prm = clamped_params();
         let mut integ = ReferenceIntegrator::new(lights.clone(), pts.clone(), prm).with_groups(groups.clone());
         run_with(&mut integ, 64, |b| vec![true; b.len()]);
-        let pick = |g: u8| -> Vec<PointLight> { lights.lights.iter().zip(groups.iter()).filter(|(_, &x)| x == g).map(|(l, _)| *l).collect() };
+        let pick = |g: u8| -> Vec<PointLight> {
+            lights.lights.iter().zip(groups.iter()).filter(|(_, &x)| x == g).map(|(l, _)| *l).collect()
+        };
         let (ind, dir) = (pick(GROUP_INDIRECT), pick(GROUP_DIRECT));
         let env: Vec<PointLight> = dir.iter().filter(|l| l.kind == LightKind::Directional).cloned().collect();
         let mut clamped_somewhere = false;
@@ -376,7 +387,12 @@ mod tests {
                 let mut st = vec![n];
                 while let Some(m) = st.pop() {
                     let x = &tree.nodes[m as usize];
-                    if x.is_leaf() { ls.push(x.rep) } else { st.push(x.left); st.push(x.right); }
+                    if x.is_leaf() {
+                        ls.push(x.rep)
+                    } else {
+                        st.push(x.left);
+                        st.push(x.right);
+                    }
                 }
                 for &li in &ls {
                     let l = &lights.lights[li as usize];

@@ -163,7 +163,12 @@ pub fn sample_light(light: &PointLight, sp: &ShadingPoint, params: &ShadingParam
 /// (the point's `albedo` is the diffuse reflectance); otherwise `M = bsdf.eval(wi)`,
 /// RGB, and the value is `I_c * (M_c * G)`, the operation order of the lightcut estimate.
 #[inline]
-pub fn sample_light_bsdf(light: &PointLight, sp: &ShadingPoint, bsdf: Option<&Bsdf>, params: &ShadingParams) -> Option<LightSample> {
+pub fn sample_light_bsdf(
+    light: &PointLight,
+    sp: &ShadingPoint,
+    bsdf: Option<&Bsdf>,
+    params: &ShadingParams,
+) -> Option<LightSample> {
     let b = match bsdf {
         Some(b) if !b.is_diffuse() => b,
         _ => return sample_light(light, sp, params),

@@ -136,8 +136,15 @@ fn members(r: &mut Rng, c: &Case) -> Vec<PointLight> {
 
 fn check(name: &str, bound: f64, truth: f32, c: &Case) {
     assert!(!bound.is_nan() && bound >= 0.0, "{name}: bound {bound}");
-    assert!(bound >= truth as f64, "{name}: bound {bound:e} < true {truth:e}\n p={:?} n={:?} box={:?} cone={:?} md={}",
-        c.sp.position, c.sp.normal, c.bbox, c.cone, c.params.min_distance);
+    assert!(
+        bound >= truth as f64,
+        "{name}: bound {bound:e} < true {truth:e}\n p={:?} n={:?} box={:?} cone={:?} md={}",
+        c.sp.position,
+        c.sp.normal,
+        c.bbox,
+        c.cone,
+        c.params.min_distance
+    );
 }
 
 #[test]
@@ -257,7 +264,8 @@ fn cone_union_contains_both_cones() {
                 // In f64: an f32 dot near -1 loses ~3e-4 rad of angle.
                 let f = |v: Vec3| [v.x as f64, v.y as f64, v.z as f64];
                 let (ua, dd) = (f(u.axis), f(d));
-                let l = (ua[0] * ua[0] + ua[1] * ua[1] + ua[2] * ua[2]).sqrt() * (dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]).sqrt();
+                let l = (ua[0] * ua[0] + ua[1] * ua[1] + ua[2] * ua[2]).sqrt()
+                    * (dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]).sqrt();
                 let dot = (ua[0] * dd[0] + ua[1] * dd[1] + ua[2] * dd[2]) / l;
                 let ang = dot.clamp(-1.0, 1.0).acos();
                 assert!(u.is_full() || ang <= u.half_angle() + 1e-6, "{ca:?} u {cb:?} = {u:?}, d {d:?}");
@@ -274,7 +282,7 @@ fn cos_box_bound_edge_cases_are_finite_and_conservative() {
     assert_eq!(cos_bound_box(z, -z, -z), 0.0);
     let h = Vec3::new(1.0, 0.0, 0.0);
     let c = cos_bound_box(z, h, h);
-    assert!(c >= 0.0 && c < 1e-4);
+    assert!((0.0..1e-4).contains(&c));
     assert!(cos_bound_box(z, Vec3::ZERO, Vec3::ZERO) >= 1.0);
     assert!(cos_bound_box(-z, -z, -z) >= 1.0);
     // Zero axis: no direction has a positive cosine with it.

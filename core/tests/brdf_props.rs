@@ -47,7 +47,13 @@ fn material(r: &mut Rng, lobe: Lobe) -> Material {
     match lobe {
         Lobe::Dielectric | Lobe::Metal => Material::Principled {
             base_color: color(r),
-            metallic: if lobe == Lobe::Metal { 1.0 } else if r.chance(0.5) { 0.0 } else { r.f() as f32 },
+            metallic: if lobe == Lobe::Metal {
+                1.0
+            } else if r.chance(0.5) {
+                0.0
+            } else {
+                r.f() as f32
+            },
             roughness: roughness(r),
             specular_ior_level: if r.chance(0.5) { 0.5 } else { r.range(0.0, 1.0) as f32 },
             ior: if r.chance(0.5) { 1.5 } else { r.range(1.0, 3.0) as f32 },
@@ -71,7 +77,8 @@ fn material(r: &mut Rng, lobe: Lobe) -> Material {
 
 /// A view direction in the hemisphere of `n`, grazing a fifth of the time.
 fn view(r: &mut Rng, n: Vec3) -> Vec3 {
-    let angle = if r.chance(0.2) { std::f64::consts::FRAC_PI_2 - 10f64.powf(r.range(-5.0, -1.0)) } else { r.range(0.0, 1.5) };
+    let angle =
+        if r.chance(0.2) { std::f64::consts::FRAC_PI_2 - 10f64.powf(r.range(-5.0, -1.0)) } else { r.range(0.0, 1.5) };
     // Exactly on the boundary of the cone: sample the rim.
     let mut v = r.in_cone(n, angle);
     for _ in 0..8 {
@@ -152,7 +159,11 @@ fn run_lobe(lobe: Lobe, seed: u64) -> Stats {
             let dist = scale * 10f64.powf(r.range(-2.0, 1.0));
             (p + dir * dist as f32, dist * 10f64.powf(r.range(-7.0, 0.3)))
         };
-        let h = Vec3::new((half * r.range(0.0, 1.0)) as f32, (half * r.range(0.0, 1.0)) as f32, (half * r.range(0.0, 1.0)) as f32);
+        let h = Vec3::new(
+            (half * r.range(0.0, 1.0)) as f32,
+            (half * r.range(0.0, 1.0)) as f32,
+            (half * r.range(0.0, 1.0)) as f32,
+        );
         let bbox = if r.chance(0.1) { Aabb::point(center) } else { Aabb { min: center - h, max: center + h } };
         let bound = b.bound_box(&bbox, if directional { None } else { Some(p) });
         // Samples: corners, random points, the point nearest the mirror ray.
@@ -277,7 +288,10 @@ fn lightcuts_on_glossy_points_match_the_reference() {
             mean += err / pts.len() as f64;
             rays += lc.estimate().shadow_rays[j] as u64;
         }
-        eprintln!("ratio {ratio}: mean relative error {mean:.2e}, worst {worst:.2e}, {:.1} shadow rays per point", rays as f64 / pts.len() as f64);
+        eprintln!(
+            "ratio {ratio}: mean relative error {mean:.2e}, worst {worst:.2e}, {:.1} shadow rays per point",
+            rays as f64 / pts.len() as f64
+        );
         assert!(mean <= if ratio == 0.0 { 1e-5 } else { 0.025 }, "mean error {mean}");
     }
 }
@@ -292,7 +306,8 @@ fn vpl_glossy_clamp_is_applied_to_estimates_and_bounds_alike() {
     use lightcuts_core::light_tree::LightTree;
     use lightcuts_core::shading::{geometry, GROUP_DIRECT, GROUP_INDIRECT};
     let lights = Arc::new(common::scene(400, 21));
-    let groups: Arc<Vec<u8>> = Arc::new((0..lights.lights.len()).map(|i| if i % 2 == 0 { GROUP_INDIRECT } else { GROUP_DIRECT }).collect());
+    let groups: Arc<Vec<u8>> =
+        Arc::new((0..lights.lights.len()).map(|i| if i % 2 == 0 { GROUP_INDIRECT } else { GROUP_DIRECT }).collect());
     let pts = common::points(200, 22);
     let mut r = Rng(23);
     let bsdfs: Vec<Bsdf> = pts
@@ -309,7 +324,9 @@ fn vpl_glossy_clamp_is_applied_to_estimates_and_bounds_alike() {
     let prm = ShadingParams { vpl_max_material: k, ..ShadingParams::default() };
     let ind = prm.for_group(GROUP_INDIRECT);
     assert_eq!(prm.for_group(GROUP_DIRECT).max_material, f32::INFINITY);
-    let mut refi = ReferenceIntegrator::new(lights.clone(), pts.clone(), prm).with_materials(bsdfs.clone()).with_groups(groups.clone());
+    let mut refi = ReferenceIntegrator::new(lights.clone(), pts.clone(), prm)
+        .with_materials(bsdfs.clone())
+        .with_groups(groups.clone());
     run_with(&mut refi, 1 << 16, |b| vec![true; b.len()]);
     let mut clamped = 0;
     for (j, sp) in pts.iter().enumerate() {
@@ -330,12 +347,17 @@ fn vpl_glossy_clamp_is_applied_to_estimates_and_bounds_alike() {
         }
         for c in 0..3 {
             let got = refi.estimate().indirect[j][c] as f64;
-            assert!((got - want[c]).abs() <= 1e-4 * want[c].abs().max(1e-6), "point {j}: indirect {got} vs {}", want[c]);
+            assert!(
+                (got - want[c]).abs() <= 1e-4 * want[c].abs().max(1e-6),
+                "point {j}: indirect {got} vs {}",
+                want[c]
+            );
         }
     }
     assert!(clamped > 100, "the test must exercise the clamp ({clamped} clamped terms)");
     let tree = Arc::new(LightTree::build_grouped(&lights, &groups, 5));
-    let mut lc = LightcutIntegrator::new(lights.clone(), tree.clone(), pts.clone(), prm, 0.0, u32::MAX).with_materials(bsdfs.clone());
+    let mut lc = LightcutIntegrator::new(lights.clone(), tree.clone(), pts.clone(), prm, 0.0, u32::MAX)
+        .with_materials(bsdfs.clone());
     run_with(&mut lc, 1 << 16, |b| vec![true; b.len()]);
     for j in 0..pts.len() {
         for c in 0..3 {

@@ -37,7 +37,8 @@ fn occluder(b: &RayBatch) -> Vec<bool> {
 }
 
 fn lightcut(ls: &Arc<LightSet>, pts: &[ShadingPoint], ratio: f32, max_cut: u32, batch: usize) -> Estimate {
-    let mut integ = LightcutIntegrator::with_tree_built(ls.clone(), pts.to_vec(), ShadingParams::default(), ratio, max_cut, 7);
+    let mut integ =
+        LightcutIntegrator::with_tree_built(ls.clone(), pts.to_vec(), ShadingParams::default(), ratio, max_cut, 7);
     run_with(&mut integ, batch, occluder);
     assert_eq!(integ.progress(), 1.0);
     integ.estimate().clone()
@@ -64,14 +65,20 @@ fn ratio_zero_unlimited_cut_reproduces_the_reference() {
         }
         occluded_somewhere |= rgb_sum(b) < 0.99 * scale;
         // Every ray of the cut goes to a distinct light the reference also traces.
-        assert!(lc.shadow_rays[j] <= rf.shadow_rays[j], "point {j}: {} rays vs {}", lc.shadow_rays[j], rf.shadow_rays[j]);
+        assert!(
+            lc.shadow_rays[j] <= rf.shadow_rays[j],
+            "point {j}: {} rays vs {}",
+            lc.shadow_rays[j],
+            rf.shadow_rays[j]
+        );
     }
     assert!(occluded_somewhere, "the occluder must matter for this test to mean anything");
 }
 
 /// Mean and max relative error vs the exact unoccluded sum, and mean cut size.
 fn accuracy(ls: &Arc<LightSet>, pts: &[ShadingPoint], ratio: f32, seed: u64) -> (f64, f64, f64) {
-    let mut integ = LightcutIntegrator::with_tree_built(ls.clone(), pts.to_vec(), ShadingParams::default(), ratio, 1000, seed);
+    let mut integ =
+        LightcutIntegrator::with_tree_built(ls.clone(), pts.to_vec(), ShadingParams::default(), ratio, 1000, seed);
     run_with(&mut integ, 1 << 16, |b| vec![true; b.len()]);
     let e = integ.estimate();
     let (mut sum, mut max, mut n, mut cut) = (0.0f64, 0.0f64, 0, 0.0f64);
@@ -130,8 +137,9 @@ fn results_are_identical_for_any_batch_size_points_in_flight_and_thread_count() 
     let pts = points(150, 32);
     let tree = Arc::new(LightTree::build(&ls, 5));
     let run = |batch: usize, active: usize| {
-        let mut integ = LightcutIntegrator::new(ls.clone(), tree.clone(), pts.clone(), ShadingParams::default(), 0.02, 1000)
-            .with_max_active(active);
+        let mut integ =
+            LightcutIntegrator::new(ls.clone(), tree.clone(), pts.clone(), ShadingParams::default(), 0.02, 1000)
+                .with_max_active(active);
         run_with(&mut integ, batch, occluder);
         integ.estimate().clone()
     };
@@ -178,7 +186,8 @@ fn batches_respect_max_rays_and_waves() {
 
 /// Mean cut size at 2% (unoccluded) over a point set, for a given tree.
 fn mean_cut(ls: &Arc<LightSet>, tree: LightTree, pts: &[ShadingPoint]) -> f64 {
-    let mut integ = LightcutIntegrator::new(ls.clone(), Arc::new(tree), pts.to_vec(), ShadingParams::default(), 0.02, 1000);
+    let mut integ =
+        LightcutIntegrator::new(ls.clone(), Arc::new(tree), pts.to_vec(), ShadingParams::default(), 0.02, 1000);
     run_with(&mut integ, 1 << 20, |b| vec![true; b.len()]);
     let e = integ.estimate();
     e.cut_size.iter().map(|&c| c as f64).sum::<f64>() / e.cut_size.len() as f64
@@ -190,7 +199,10 @@ fn ploc_tree_quality_close_to_exact_greedy() {
     let pts = points(400, 52);
     let ploc = mean_cut(&ls, LightTree::build(&ls, 9), &pts);
     let greedy = mean_cut(&ls, LightTree::build_exact_greedy(&ls, 9), &pts);
-    eprintln!("tree quality, 1500 lights, 400 points at 2%: mean cut PLOC {ploc:.1}, exact greedy {greedy:.1}, ratio {:.3}", ploc / greedy);
+    eprintln!(
+        "tree quality, 1500 lights, 400 points at 2%: mean cut PLOC {ploc:.1}, exact greedy {greedy:.1}, ratio {:.3}",
+        ploc / greedy
+    );
     assert!(ploc <= greedy * 1.15, "PLOC {ploc} vs greedy {greedy}");
 }
 
@@ -345,7 +357,8 @@ fn empty_light_set_and_black_points_finish() {
     assert!(integ.estimate().radiance.iter().all(|c| *c == [0.0; 3]));
     assert_eq!(integ.progress(), 1.0);
     let black: Vec<ShadingPoint> = pts.iter().map(|p| ShadingPoint { albedo: [0.0; 3], ..*p }).collect();
-    let mut integ = LightcutIntegrator::with_tree_built(Arc::new(scene(100, 2)), black, ShadingParams::default(), 0.02, 1000, 0);
+    let mut integ =
+        LightcutIntegrator::with_tree_built(Arc::new(scene(100, 2)), black, ShadingParams::default(), 0.02, 1000, 0);
     assert!(integ.next_rays(100).is_none(), "black points need no rays");
 }
 
@@ -361,7 +374,14 @@ fn max_cut_size_caps_the_cut() {
 /// the whole cut, the integrator's wave order (up to `rays_per_wave` refinements between
 /// visibility answers) and its operation order for the running total.
 /// Returns (radiance, shadow rays, lights evaluated, cut size).
-fn plain_lightcut(ls: &LightSet, tree: &LightTree, sp: &ShadingPoint, ratio: f64, max_cut: u32, rays_per_wave: usize) -> ([f64; 3], u32, u32, u32) {
+fn plain_lightcut(
+    ls: &LightSet,
+    tree: &LightTree,
+    sp: &ShadingPoint,
+    ratio: f64,
+    max_cut: u32,
+    rays_per_wave: usize,
+) -> ([f64; 3], u32, u32, u32) {
     use lightcuts_core::shading::{geometry, shadow_ray, INV_PI};
     use std::collections::BinaryHeap;
     let prm = ShadingParams::default();
@@ -382,7 +402,9 @@ fn plain_lightcut(ls: &LightSet, tree: &LightTree, sp: &ShadingPoint, ratio: f64
         let e = est(node, s);
         st.total += e[0] as f64 + e[1] as f64 + e[2] as f64;
         st.cut += 1;
-        let w = sp.albedo[0] as f64 * n.intensity[0] as f64 + sp.albedo[1] as f64 * n.intensity[1] as f64 + sp.albedo[2] as f64 * n.intensity[2] as f64;
+        let w = sp.albedo[0] as f64 * n.intensity[0] as f64
+            + sp.albedo[1] as f64 * n.intensity[1] as f64
+            + sp.albedo[2] as f64 * n.intensity[2] as f64;
         let bound = if n.is_leaf() || w <= 0.0 {
             0.0
         } else {
@@ -431,7 +453,8 @@ fn plain_lightcut(ls: &LightSet, tree: &LightTree, sp: &ShadingPoint, ratio: f64
             st.total -= e[0] as f64 + e[1] as f64 + e[2] as f64;
             st.cut -= 1;
             let n = &tree.nodes[node as usize];
-            let (shared, other) = if tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
+            let (shared, other) =
+                if tree.nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
             st.evals += 1;
             insert(&mut st, shared, s);
             evaluate(&mut st, other);
@@ -469,15 +492,25 @@ fn cuts_match_a_plain_single_heap_implementation() {
     let pts = points(400, 72);
     let tree = Arc::new(LightTree::build(&ls, 9));
     for (ratio, max_cut) in [(0.02f32, 1000u32), (0.002, 1000), (0.05, 60)] {
-        let mut integ = LightcutIntegrator::new(ls.clone(), tree.clone(), pts.clone(), ShadingParams::default(), ratio, max_cut);
+        let mut integ =
+            LightcutIntegrator::new(ls.clone(), tree.clone(), pts.clone(), ShadingParams::default(), ratio, max_cut);
         run_with(&mut integ, 777, occluder);
         let e = integ.estimate();
         for (j, sp) in pts.iter().enumerate() {
-            let (rad, rays, evals, cut) = plain_lightcut(&ls, &tree, sp, ratio as f64, max_cut, lightcuts_core::cut::DEFAULT_RAYS_PER_WAVE);
-            assert_eq!((e.shadow_rays[j], e.lights_evaluated[j], e.cut_size[j]), (rays, evals, cut), "point {j} ratio {ratio}");
+            let (rad, rays, evals, cut) =
+                plain_lightcut(&ls, &tree, sp, ratio as f64, max_cut, lightcuts_core::cut::DEFAULT_RAYS_PER_WAVE);
+            assert_eq!(
+                (e.shadow_rays[j], e.lights_evaluated[j], e.cut_size[j]),
+                (rays, evals, cut),
+                "point {j} ratio {ratio}"
+            );
             for c in 0..3 {
                 let want = rad[c] as f32;
-                assert!((e.radiance[j][c] - want).abs() <= 1e-6 * want.abs().max(1e-30), "point {j}: {} vs {want}", e.radiance[j][c]);
+                assert!(
+                    (e.radiance[j][c] - want).abs() <= 1e-6 * want.abs().max(1e-30),
+                    "point {j}: {} vs {want}",
+                    e.radiance[j][c]
+                );
             }
         }
     }

@@ -76,11 +76,28 @@ fn corner_lightcuts_equal_the_lightcut_integrator() {
         assert_eq!(c.estimate().shadow_rays[j], lc.estimate().shadow_rays[j]);
     }
     let cc = c.corners().unwrap();
-    assert!(cc.iter().all(|c| !c.impostors.is_empty() && c.visible_fraction >= 0.0 && c.visible_fraction <= 1.0 + 1e-6));
+    assert!(cc
+        .iter()
+        .all(|c| !c.impostors.is_empty() && c.visible_fraction >= 0.0 && c.visible_fraction <= 1.0 + 1e-6));
 }
 
-fn recon(ls: &Arc<LightSet>, tree: &Arc<LightTree>, cc: Vec<lightcuts_core::reconstruction::CornerCut>, eyes: &[ShadingPoint], links: Vec<CornerLinks>, batch: usize) -> ReconstructionIntegrator {
-    let mut r = ReconstructionIntegrator::new(ls.clone(), tree.clone(), Arc::new(cc), eyes.to_vec(), links, ShadingParams::default(), ReconSettings::default());
+fn recon(
+    ls: &Arc<LightSet>,
+    tree: &Arc<LightTree>,
+    cc: Vec<lightcuts_core::reconstruction::CornerCut>,
+    eyes: &[ShadingPoint],
+    links: Vec<CornerLinks>,
+    batch: usize,
+) -> ReconstructionIntegrator {
+    let mut r = ReconstructionIntegrator::new(
+        ls.clone(),
+        tree.clone(),
+        Arc::new(cc),
+        eyes.to_vec(),
+        links,
+        ShadingParams::default(),
+        ReconSettings::default(),
+    );
     run_with(&mut r, batch, occluder);
     assert_eq!(r.progress(), 1.0);
     r

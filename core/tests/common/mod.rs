@@ -98,7 +98,8 @@ pub fn scene(n: usize, seed: u64) -> LightSet {
         };
         let s = if r.chance(0.03) { 0.0 } else { r.range(0.05, 2.0) as f32 };
         let scale = if kind == LightKind::Directional { 0.05 } else { 1.0 };
-        let intensity = [s * scale, (s * r.range(0.3, 1.0) as f32) * scale, if i % 11 == 0 { 0.0 } else { s * 0.5 * scale }];
+        let intensity =
+            [s * scale, (s * r.range(0.3, 1.0) as f32) * scale, if i % 11 == 0 { 0.0 } else { s * 0.5 * scale }];
         v.push(PointLight { kind, position, normal, intensity, spot, cast_shadow: !r.chance(0.1) });
     }
     LightSet { lights: v }
