@@ -8,7 +8,7 @@ PIP        := $(VENV)/bin/pip
 WHEELS     := build/wheels
 VERSION    := $(shell sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml)
 ZIP        := dist/lightcuts-$(VERSION).zip
-CORE_SRC   := $(wildcard core/src/*.rs) core/Cargo.toml core/Cargo.lock core/pyproject.toml
+CORE_SRC   := $(shell find core/src -name '*.rs') core/Cargo.toml core/Cargo.lock core/pyproject.toml
 ADDON_SRC  := $(shell find lightcuts_addon -name '*.py') blender_manifest.toml tools/build_extension.py
 SCENES     := cornell_box spot_and_sun many_lights hdri_objects sun_sky
 BLENDS     := $(SCENES:%=sample_blends/%.blend)
@@ -70,7 +70,13 @@ compare: $(ZIP) $(SCENE)
 compare-all: $(ZIP) $(BLENDS)
 	$(PY) -m lightcuts_addon.compare $(BLENDS) --sweep --percent 50 --reference-samples 512 --out out/compare --summary bench/results --readme README.md
 
+# Format, lints (with and without the Python bindings; clippy only where rustup installed it), tests.
 test-rust:
+	cd core && cargo fmt --check
+	cd core && if cargo clippy --version >/dev/null 2>&1; then \
+	  cargo clippy --release --all-targets -- -D warnings && \
+	  PYO3_PYTHON=$(abspath $(PY)) cargo clippy --release --lib --features python -- -D warnings; \
+	else echo "cargo clippy not installed: lints skipped"; fi
 	cd core && cargo test --release
 
 test-python: $(ZIP) $(BLENDS)

@@ -156,7 +156,7 @@ class Renderer:
         # The light trees (one per kind and group) are built once per render and shared by every tile.
         self.tree = None
         if settings.integrator in ("LIGHTCUTS", "RECONSTRUCTION") and self.light_count:
-            self.tree = core.LightTree(self.lights, seed=settings.seed)
+            self.tree = core.LightTree(self.lights, seed=settings.seed, threads=settings.threads)
             self.stats.tree_seconds = self.tree.build_seconds
             self.stats.tree_nodes = self.tree.node_count
             self.stats.tree_bytes_per_light = self.tree.bytes_per_light
@@ -241,15 +241,17 @@ class Renderer:
     def _integrator(self, pos, ns, ng, albedo, material=None):
         core = _core()
         s = self.settings
-        common = dict(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far,
-                      vpl_clamp_distance=float(s.vpl_clamp_distance),
-                      vpl_glossy_clamp=indirect.vpl_glossy_clamp(s.vpl_glossy_clamp))
+        params = core.ShadingParams(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far,
+                                    vpl_clamp_distance=float(s.vpl_clamp_distance),
+                                    vpl_glossy_clamp=indirect.vpl_glossy_clamp(s.vpl_glossy_clamp))
+        extra = {}
         if material is not None:
-            common.update(view=material[0], material_kind=material[1], material_params=material[2])
+            extra.update(view=material[0], material_kind=material[1], material_params=material[2])
+        points = core.ShadingInput(pos, ns, ng, albedo, **extra)
         if s.integrator == "LIGHTCUTS":
-            return core.Integrator.lightcuts(self.tree, pos, ns, ng, albedo, error_ratio=s.error_ratio,
-                                             max_cut_size=s.max_cut_size, **common)
-        return core.Integrator.reference(self.lights, pos, ns, ng, albedo, **common)
+            return core.Integrator.lightcuts(self.tree, points, params, error_ratio=s.error_ratio,
+                                             max_cut_size=s.max_cut_size, threads=s.threads)
+        return core.Integrator.reference(self.lights, points, params, threads=s.threads)
 
     # -- the wavefront loop ---------------------------------------------------------------
     #: Shading points per group below which a region runs as one group (no pipelining).

@@ -190,9 +190,9 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
     eye = _Points(n, hit, t, pts, material, sig)
     model = _fit_camera(cam, sx, sy)
     cos_thr = float(np.cos(np.radians(rs.normal_angle)))
-    common = dict(min_distance=renderer.min_distance, ray_epsilon=renderer.ray_epsilon, far=renderer.far,
-                  vpl_clamp_distance=float(s.vpl_clamp_distance),
-                  vpl_glossy_clamp=vpl_glossy_clamp(s.vpl_glossy_clamp))
+    params = core.ShadingParams(min_distance=renderer.min_distance, ray_epsilon=renderer.ray_epsilon, far=renderer.far,
+                                vpl_clamp_distance=float(s.vpl_clamp_distance),
+                                vpl_glossy_clamp=vpl_glossy_clamp(s.vpl_glossy_clamp))
 
     # Corner registry on the (w+1) x (h+1) grid of pixel corners.
     gw = w + 1
@@ -270,8 +270,8 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
         if len(need):
             (pp, mm) = cdata.arrays(need)
             extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
-            cc = core.CornerCuts(renderer.tree, *pp, error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
-                                 **common, **extra)
+            cc = core.CornerCuts(renderer.tree, core.ShadingInput(*pp, **extra), params, error_ratio=s.error_ratio,
+                                 max_cut_size=s.max_cut_size, threads=s.threads)
             drive(renderer, [cc], should_stop, lambda f: None, cancelled)
             base = sum(len(c.visible_fraction()) for c in corner_sets)
             corner_sets.append(cc)
@@ -328,18 +328,19 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
     if linked.any():
         (pp, mm) = eye.arrays(linked)
         extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
-        rc = core.ReconstructionCuts(renderer.tree, corner_sets, *pp, np.ascontiguousarray(gidx[linked]),
-                                     np.ascontiguousarray(wts[linked]), error_ratio=s.error_ratio,
-                                     similarity=rs.similarity, glossy_coherence=rs.glossy_coherence,
-                                     verify_fraction=rs.verify_fraction,
-                                     max_cut_size=s.max_cut_size, **common, **extra)
+        rc = core.ReconstructionCuts(renderer.tree, corner_sets, core.ShadingInput(*pp, **extra),
+                                     np.ascontiguousarray(gidx[linked]), np.ascontiguousarray(wts[linked]), params,
+                                     error_ratio=s.error_ratio, similarity=rs.similarity,
+                                     glossy_coherence=rs.glossy_coherence, verify_fraction=rs.verify_fraction,
+                                     max_cut_size=s.max_cut_size, threads=s.threads)
         integs.append(rc)
         parts.append(linked)
     if own.any():
         (pp, mm) = eye.arrays(own)
         extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
-        integs.append(core.Integrator.lightcuts(renderer.tree, *pp, error_ratio=s.error_ratio,
-                                                max_cut_size=s.max_cut_size, **common, **extra))
+        integs.append(core.Integrator.lightcuts(renderer.tree, core.ShadingInput(*pp, **extra), params,
+                                                error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
+                                                threads=s.threads))
         parts.append(own)
     if integs:
         drive(renderer, integs, should_stop, on_progress, cancelled)

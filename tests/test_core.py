@@ -29,6 +29,10 @@ def make_lights(core, n, rng, kinds=(0, 1, 2)):
     return core.Lights(*arrays), arrays
 
 
+def params(core, **kw):
+    return core.ShadingParams(min_distance=1e-4, ray_epsilon=1e-5, far=1e7, **kw)
+
+
 def brute_force(arrays, P, N, albedo, occluded_fn):
     """Sum of M G V I per point in float64, written independently of the core."""
     kind, pos, normal, inten, _, _, shadow = arrays
@@ -71,7 +75,7 @@ def test_reference_equals_an_independent_brute_force_sum(core, addon):
         return (w[:, 2] > 0) & (t < dist) & (x > -0.5) & (x < 0.8) & (y > -0.5) & (y < 0.6)
 
     want = brute_force(arrays, P.astype(np.float64), N.astype(np.float64), albedo.astype(np.float64), occluded)
-    integ = core.Integrator.reference(lights, P, N, N, albedo)
+    integ = core.Integrator.reference(lights, core.ShadingInput(P, N, N, albedo), params(core))
     while (b := integ.next_rays(1000)) is not None:
         integ.set_visibility(~tracer.occluded(*b))
     rad, rays, evaluated, _ = integ.result()
@@ -103,12 +107,12 @@ def test_bad_shapes_and_protocol_misuse_raise(core):
     P = np.zeros((3, 3), np.float32)
     N = np.tile(np.float32([0, 0, 1]), (3, 1))
     with pytest.raises(ValueError, match="shape"):
-        core.Integrator.reference(lights, P, N[:2], N, N)
+        core.ShadingInput(P, N[:2], N, N)
     bad = P.copy()
     bad[1, 1] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
-        core.Integrator.reference(lights, bad, N, N, N)
-    integ = core.Integrator.reference(lights, P, N, N, N * 0.5)
+        core.ShadingInput(bad, N, N, N)
+    integ = core.Integrator.reference(lights, core.ShadingInput(P, N, N, N * 0.5), params(core))
     b = integ.next_rays(100)
     with pytest.raises(RuntimeError):
         integ.next_rays(100)  # the previous batch is unanswered
@@ -135,4 +139,89 @@ def test_tracer_queries_leave_their_inputs_unchanged(addon):
     occ = tracer.occluded(o, d, far)
     assert occ[1::2].all() and not occ[::2].any()
     for a, b in zip((o, d, far), keep):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_shading_input_and_params_are_validated_once(core):
+    P = np.zeros((3, 3), np.float32)
+    N = np.tile(np.float32([0, 0, 1]), (3, 1))
+    assert len(core.ShadingInput(P, N, N, N)) == 3
+    with pytest.raises(ValueError, match="together"):
+        core.ShadingInput(P, N, N, N, view=N)
+    with pytest.raises(ValueError, match="material_params must have shape"):
+        core.ShadingInput(P, N, N, N, view=N, material_kind=np.ones(3, np.uint8),
+                          material_params=np.zeros((3, 4), np.float32))
+    prm = np.full((3, 11), 0.5, np.float32)
+    prm[1, 3] = np.nan
+    with pytest.raises(ValueError, match="shading point 1: material_params contains NaN"):
+        core.ShadingInput(P, N, N, N, view=N, material_kind=np.full(3, 2, np.uint8), material_params=prm)
+    p = params(core, vpl_clamp_distance=0.5)
+    assert (p.min_distance, p.vpl_clamp_distance, p.vpl_glossy_clamp) == (pytest.approx(1e-4), 0.5, 0.0)
+    with pytest.raises(TypeError):
+        core.ShadingParams(1e-4, 1e-5, 1e7)  # keyword-only
+    with pytest.raises(TypeError):
+        core.ShadingParams(min_distance=1e-4, ray_epsilon=1e-5)  # far has no default
+    for bad, message in [(dict(min_distance=0.0), "min_distance"), (dict(ray_epsilon=-1.0), "ray_epsilon"),
+                         (dict(far=float("nan")), "far"), (dict(vpl_clamp_distance=float("inf")), "vpl_clamp")]:
+        kw = dict(min_distance=1e-4, ray_epsilon=1e-5, far=1e7) | bad
+        with pytest.raises(ValueError, match=message):
+            core.ShadingParams(**kw)
+
+
+def test_cut_settings_are_required_and_checked(core):
+    rng = np.random.default_rng(4)
+    lights, _ = make_lights(core, 20, rng)
+    tree = core.LightTree(lights, seed=1)
+    pts = core.ShadingInput(*(np.tile(np.float32([0, 0, 1]), (2, 1)),) * 4)
+    with pytest.raises(TypeError):
+        core.Integrator.lightcuts(tree, pts, params(core))  # the defaults live in Python
+    with pytest.raises(ValueError, match="error_ratio must be finite"):
+        core.Integrator.lightcuts(tree, pts, params(core), error_ratio=-0.1, max_cut_size=10)
+    with pytest.raises(ValueError, match="max_cut_size must be >= 1"):
+        core.CornerCuts(tree, pts, params(core), error_ratio=0.02, max_cut_size=0)
+    with pytest.raises(ValueError, match="threads must be >= 0"):
+        core.Integrator.reference(lights, pts, params(core), threads=-1)
+    assert core.thread_count(3) == 3 and core.thread_count(0) >= 1
+    cc = core.CornerCuts(tree, pts, params(core), error_ratio=0.02, max_cut_size=10)
+    assert isinstance(cc, core.Integrator)
+    with pytest.raises(RuntimeError, match="not finished"):
+        cc.visible_fraction()
+
+
+def _drive(integ, tracer):
+    while (b := integ.next_rays(700)) is not None:
+        integ.set_visibility(~tracer.occluded(*b))
+    return integ
+
+
+def test_one_and_two_threads_give_bit_identical_results(core, addon):
+    """Every binding runs its parallel work in a pool of `threads`: lightcuts, corner cuts
+    and reconstruction cuts (and the tree they cut) must not depend on it."""
+    rng = np.random.default_rng(9)
+    lights, _ = make_lights(core, 300, rng)
+    V = np.float32([[-0.5, -0.5, 0.3], [0.8, -0.5, 0.3], [0.8, 0.6, 0.3], [-0.5, 0.6, 0.3]])
+    tracer = addon.tracer.Tracer(V, np.int32([[0, 1, 2], [0, 2, 3]]))
+    g = np.stack(np.meshgrid(np.linspace(-1.5, 1.5, 12), np.linspace(-1.5, 1.5, 12)), -1).reshape(-1, 2)
+    P = np.column_stack([g, np.zeros(len(g))]).astype(np.float32)
+    N = np.tile(np.float32([0, 0, 1]), (len(P), 1))
+    pts = core.ShadingInput(P, N, N, rng.uniform(0.1, 0.9, (len(P), 3)).astype(np.float32))
+    m = len(P) - 13
+    eyes = core.ShadingInput(P[:m] + np.float32([0.1, 0.1, 0]), N[:m], N[:m], np.full((m, 3), 0.5, np.float32))
+    k = np.arange(m)
+    corners = np.stack([k, k + 1, k + 12, k + 13], 1).astype(np.int64)
+    weights = np.full(corners.shape, 0.25, np.float32)
+    out = []
+    for threads in (1, 2):
+        tree = core.LightTree(lights, seed=3, threads=threads)
+        lc = _drive(core.Integrator.lightcuts(tree, pts, params(core), error_ratio=0.02, max_cut_size=1000,
+                                              threads=threads), tracer)
+        cc = _drive(core.CornerCuts(tree, pts, params(core), error_ratio=0.02, max_cut_size=1000, threads=threads),
+                    tracer)
+        rc = _drive(core.ReconstructionCuts(tree, [cc], eyes, corners, weights, params(core), error_ratio=0.02,
+                                            similarity=0.25, glossy_coherence=0.995, verify_fraction=0.1,
+                                            max_cut_size=1000, threads=threads), tracer)
+        out.append([tree.node_count, *lc.result(), lc.environment(), *cc.result(), cc.visible_fraction(),
+                    *rc.result(), rc.decisions()])
+    assert out[0][1].sum() > 0 and out[0][-1][:, 0].sum() > 0, "the scene must be lit and interpolate"
+    for a, b in zip(*out):
         np.testing.assert_array_equal(a, b)

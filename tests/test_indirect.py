@@ -243,7 +243,9 @@ def test_vpl_glossy_clamp_setting_is_validated(addon):
                          np.float32([-2.0]), np.float32([1.0]), np.bool_([True]))
     p = np.zeros((1, 3), np.float32)
     n = np.float32([[0, 0, 1]])
-    core.Integrator.reference(lights, p, n, n, n, vpl_glossy_clamp=1 / np.pi)
+    kw = dict(min_distance=1e-4, ray_epsilon=1e-5, far=1e7)
+    core.Integrator.reference(lights, core.ShadingInput(p, n, n, n),
+                              core.ShadingParams(**kw, vpl_glossy_clamp=1 / np.pi))
     for bad in (0.1, -1.0, float("nan")):
         with pytest.raises(ValueError, match="vpl_glossy_clamp"):
-            core.Integrator.reference(lights, p, n, n, n, vpl_glossy_clamp=bad)
+            core.ShadingParams(**kw, vpl_glossy_clamp=bad)

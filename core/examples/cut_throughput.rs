@@ -8,9 +8,9 @@ use std::time::Instant;
 use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::light_tree::{splitmix64, LightTree};
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
-use lightcuts_core::reference::run_with;
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::Vec3;
+use lightcuts_core::wavefront::run_with;
 use lightcuts_core::wavefront::Integrator;
 
 fn uniform(state: &mut u64) -> f32 {

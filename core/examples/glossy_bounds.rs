@@ -8,14 +8,14 @@
 
 use std::sync::Arc;
 
-use lightcuts_core::bounds::Aabb;
 use lightcuts_core::brdf::{Bsdf, Material};
 use lightcuts_core::cut::LightcutIntegrator;
+use lightcuts_core::geometry::Aabb;
 use lightcuts_core::light_tree::splitmix64;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
-use lightcuts_core::reference::run_with;
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::Vec3;
+use lightcuts_core::wavefront::run_with;
 use lightcuts_core::wavefront::Integrator;
 
 struct Rng(u64);

@@ -11,9 +11,9 @@ use std::time::Instant;
 use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::light_tree::LightTree;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
-use lightcuts_core::reference::run_with;
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::Vec3;
+use lightcuts_core::wavefront::run_with;
 use lightcuts_core::wavefront::Integrator;
 
 /// Counts live heap bytes and their high-water mark.

@@ -1,462 +1,23 @@
-//! Cluster geometry (axis-aligned box, direction cone) and the conservative upper
-//! bounds of the seed's `M_ub G_ub V_ub`, V_ub = 1 (Walter et al. 2005, section 4.1).
+//! The cluster error bounds of the lightcut, `M_ub G_ub` with V_ub = 1 (Walter et al. 2005,
+//! section 4.1): the upper bound, over every light a cluster may hold, of the material term
+//! times the geometric term at one shading point, without the cluster's intensity.
 //!
-//! Every bound is computed in f64 and then widened by a small slack, because the
-//! quantity it bounds is evaluated in f32 by `shading::geometry`/`sample_light`: a
-//! bound that is "exact" in real arithmetic can still sit one f32 ulp below the
-//! rounded value, and a bound below the true maximum silently breaks the error
-//! guarantee. The slacks are tiny (1e-5 relative, 1e-5 rad) compared with 2%.
+//! Each bound clamps exactly as the estimate it bounds (`shading::geometry`, the material
+//! clamp of `shading::clamp_material`), so it is never below what is estimated.
+//!
+//! Layer 6 (see `lib.rs`): the box and cone bounds come from `geometry.rs`, the glossy
+//! material bounds from `brdf.rs`, the parameters and points from `shading.rs`; the
+//! integrators (`cut.rs`, `reconstruction.rs`) multiply these by the cluster intensity.
 
+use std::f64::consts::FRAC_1_PI;
+
+use crate::brdf::Bsdf;
+use crate::geometry::{
+    cone_cos_bound, cos_bound_box_frame, cos_bound_box_unit, frame, spot_bound, Aabb, Cone, BOX_SLACK, REL_SLACK,
+};
 use crate::lights::LightKind;
 use crate::shading::{ShadingParams, ShadingPoint};
-use crate::vec3::Vec3;
-
-use std::f64::consts::{FRAC_1_PI, PI};
-
-/// Relative widening of every returned bound (covers f32 evaluation of the bounded term).
-const REL_SLACK: f64 = 1e-5;
-/// Angular widening in radians (f32 axes and normals are not exactly unit, acos near 1).
-const ANGLE_SLACK: f64 = 1e-5;
-/// Relative widening of re-boxed intervals (f32 rounding of `x - p`, about 6e-8 relative).
-const BOX_SLACK: f64 = 1e-6;
-/// `cos(ANGLE_SLACK)` and `sin(ANGLE_SLACK)` (to double precision) for the angle-sum form of the cone bounds.
-const COS_ANGLE_SLACK: f64 = 0.999_999_999_95;
-const SIN_ANGLE_SLACK: f64 = 9.999_999_999_833_333e-6;
-
-#[derive(Clone, Copy, Debug, Default)]
-struct D3 {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-impl D3 {
-    #[inline]
-    fn from(v: Vec3) -> D3 {
-        D3 { x: v.x as f64, y: v.y as f64, z: v.z as f64 }
-    }
-    #[inline]
-    fn new(x: f64, y: f64, z: f64) -> D3 {
-        D3 { x, y, z }
-    }
-    #[inline]
-    fn dot(self, o: D3) -> f64 {
-        self.x * o.x + self.y * o.y + self.z * o.z
-    }
-    #[inline]
-    fn abs(self) -> D3 {
-        D3::new(self.x.abs(), self.y.abs(), self.z.abs())
-    }
-    #[inline]
-    fn add(self, o: D3) -> D3 {
-        D3::new(self.x + o.x, self.y + o.y, self.z + o.z)
-    }
-    #[inline]
-    fn sub(self, o: D3) -> D3 {
-        D3::new(self.x - o.x, self.y - o.y, self.z - o.z)
-    }
-    #[inline]
-    fn scale(self, s: f64) -> D3 {
-        D3::new(self.x * s, self.y * s, self.z * s)
-    }
-    #[inline]
-    fn length(self) -> f64 {
-        self.dot(self).sqrt()
-    }
-    #[inline]
-    fn normalized(self) -> D3 {
-        let l = self.length();
-        if l > 0.0 {
-            self.scale(1.0 / l)
-        } else {
-            D3::default()
-        }
-    }
-    #[inline]
-    fn to_f32(self) -> Vec3 {
-        Vec3::new(self.x as f32, self.y as f32, self.z as f32)
-    }
-}
-
-/// acos that tolerates dots a rounding step outside [-1, 1] (never NaN).
-#[inline]
-fn safe_acos(c: f64) -> f64 {
-    c.clamp(-1.0, 1.0).acos()
-}
-
-/// Orthonormal frame whose third axis is `n` (unit). Duff et al. 2017: no branch on a
-/// "least aligned axis", and exact for n = +Z and n = -Z (copysign keeps 1/(s+z) finite).
-#[inline]
-fn frame(n: D3) -> (D3, D3) {
-    let s = 1.0f64.copysign(n.z);
-    let a = -1.0 / (s + n.z);
-    let b = n.x * n.y * a;
-    (D3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x), D3::new(b, s + n.y * n.y * a, -n.y))
-}
-
-/// Axis-aligned bounding box. A single light is a zero-size box (min == max).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Aabb {
-    pub min: Vec3,
-    pub max: Vec3,
-}
-
-impl Aabb {
-    pub const EMPTY: Aabb = Aabb {
-        min: Vec3::new(f32::INFINITY, f32::INFINITY, f32::INFINITY),
-        max: Vec3::new(f32::NEG_INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY),
-    };
-
-    #[inline]
-    pub fn point(p: Vec3) -> Aabb {
-        Aabb { min: p, max: p }
-    }
-    #[inline]
-    pub fn union(self, o: Aabb) -> Aabb {
-        Aabb { min: self.min.min(o.min), max: self.max.max(o.max) }
-    }
-    #[inline]
-    pub fn grow(self, p: Vec3) -> Aabb {
-        Aabb { min: self.min.min(p), max: self.max.max(p) }
-    }
-    /// Squared diagonal (the `a_C^2` of the cluster metric); 0 for an empty box.
-    #[inline]
-    pub fn diagonal_squared(&self) -> f32 {
-        if self.min.x > self.max.x {
-            return 0.0;
-        }
-        (self.max - self.min).length_squared()
-    }
-    #[inline]
-    pub fn contains(&self, p: Vec3) -> bool {
-        p.x >= self.min.x
-            && p.x <= self.max.x
-            && p.y >= self.min.y
-            && p.y <= self.max.y
-            && p.z >= self.min.z
-            && p.z <= self.max.z
-    }
-    /// Distance from `p` to the closest point of the box (0 inside), in f64.
-    pub fn distance(&self, p: Vec3) -> f64 {
-        let (lo, hi, q) = (D3::from(self.min), D3::from(self.max), D3::from(p));
-        let dx = (lo.x - q.x).max(0.0).max(q.x - hi.x);
-        let dy = (lo.y - q.y).max(0.0).max(q.y - hi.y);
-        let dz = (lo.z - q.z).max(0.0).max(q.z - hi.z);
-        (dx * dx + dy * dy + dz * dz).sqrt()
-    }
-}
-
-/// Cone of directions: every direction within `acos(cos_half)` of `axis`.
-/// `cos_half <= -1` is the whole sphere.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Cone {
-    pub axis: Vec3,
-    pub cos_half: f32,
-}
-
-/// f32 cosine that is never above the f64 one: the stored cone is never narrower.
-#[inline]
-fn cos_round_down(c: f64) -> f32 {
-    let v = c as f32;
-    if (v as f64) > c {
-        v.next_down()
-    } else {
-        v
-    }
-}
-
-impl Cone {
-    /// The whole sphere of directions (omni lights without a spot cone).
-    pub const FULL: Cone = Cone { axis: Vec3::new(0.0, 0.0, 1.0), cos_half: -1.0 };
-
-    /// A single direction.
-    #[inline]
-    pub fn direction(axis: Vec3) -> Cone {
-        Cone { axis, cos_half: 1.0 }
-    }
-    /// A cone of half-angle `acos(cos_half)` (a spot light); `cos_half <= -1` is everything.
-    #[inline]
-    pub fn new(axis: Vec3, cos_half: f32) -> Cone {
-        if cos_half <= -1.0 || axis == Vec3::ZERO {
-            Cone::FULL
-        } else {
-            Cone { axis, cos_half: cos_half.min(1.0) }
-        }
-    }
-    /// The cone of a spot light, widened by 1e-6 in cosine: `Spot::attenuation` tests
-    /// `axis.w - cos_half > 0` in f32, which near a narrow cone's edge can pass for
-    /// directions up to ~sqrt(2 ulp) rad outside it.
-    #[inline]
-    pub fn spot(axis: Vec3, cos_half: f32) -> Cone {
-        Cone::new(axis, if cos_half <= -1.0 { cos_half } else { cos_half.min(1.0) - 1e-6 })
-    }
-    #[inline]
-    pub fn is_full(&self) -> bool {
-        self.cos_half <= -1.0
-    }
-    /// Half-angle in radians, in [0, pi].
-    #[inline]
-    pub fn half_angle(&self) -> f64 {
-        safe_acos(self.cos_half as f64)
-    }
-
-    /// Smallest cone (up to the slack) around both: the new half-angle is
-    /// `(h_a + h_b + theta) / 2` when neither contains the other. The axis is found by
-    /// rotating a's axis towards b's, then the half-angle is *recomputed* from the
-    /// rounded f32 axis, so the result contains both cones whatever the rounding did.
-    pub fn union(self, o: Cone) -> Cone {
-        if self.is_full() || o.is_full() {
-            return Cone::FULL;
-        }
-        let (ha, hb) = (self.half_angle(), o.half_angle());
-        let (a, b) = (D3::from(self.axis).normalized(), D3::from(o.axis).normalized());
-        let d = a.dot(b);
-        let theta = safe_acos(d);
-        if theta + hb <= ha {
-            return self.widened(ANGLE_SLACK * 0.1 * (theta > 0.0) as u8 as f64);
-        }
-        if theta + ha <= hb {
-            return o.widened(ANGLE_SLACK * 0.1 * (theta > 0.0) as u8 as f64);
-        }
-        let h = 0.5 * (ha + hb + theta);
-        if h >= PI - 1e-6 {
-            return Cone::FULL;
-        }
-        // Direction in the plane of a and b, perpendicular to a. For opposite (or equal)
-        // axes the plane is undefined: any perpendicular works, take the frame's.
-        let perp = b.sub(a.scale(d));
-        let pl = perp.length();
-        let perp = if pl > 1e-9 { perp.scale(1.0 / pl) } else { frame(a).0 };
-        let rot = h - ha;
-        let axis = a.scale(rot.cos()).add(perp.scale(rot.sin())).to_f32().normalized();
-        let ax = D3::from(axis).normalized();
-        let need = (safe_acos(ax.dot(a)) + ha).max(safe_acos(ax.dot(b)) + hb) + ANGLE_SLACK * 0.1;
-        if need >= PI {
-            return Cone::FULL;
-        }
-        Cone { axis, cos_half: cos_round_down(need.cos()) }
-    }
-
-    fn widened(self, by: f64) -> Cone {
-        if by == 0.0 {
-            return self;
-        }
-        let h = self.half_angle() + by;
-        if h >= PI {
-            Cone::FULL
-        } else {
-            Cone { axis: self.axis, cos_half: cos_round_down(h.cos()) }
-        }
-    }
-}
-
-/// Upper bound of `cos(axis, v)` over every vector `v` in the box `[vmin, vmax]`
-/// (seed: re-box in a frame whose z is `axis`; `cos <= z_max / sqrt(x_min^2 + y_min^2 + z_max^2)`,
-/// 0 when z_max <= 0). A box holding the zero vector gives 1: a light on the shading
-/// point has an arbitrary direction (shading.rs falls back to `-normal`).
-/// The result is in [0, 1 + 1e-5]; `axis` need not be exactly unit.
-pub fn cos_bound_box(axis: Vec3, vmin: Vec3, vmax: Vec3) -> f64 {
-    cos_bound_box_d(D3::from(axis).normalized(), D3::from(vmin), D3::from(vmax))
-}
-
-/// Lower bound of the angle between `axis` and any non-zero `v` in the box, in radians
-/// (0 when the box holds the zero vector; pi, meaning only "cos <= 0 everywhere", when the
-/// box is entirely at or beyond a right angle). Unlike `cos_bound_box` there is no slack in the cosine (which near 1 is
-/// an angular slack of ~sqrt(2 slack)); the re-boxed intervals are widened by `rel`
-/// relative to the box coordinates, i.e. about `rel` radians. For sharp glossy lobes.
-pub(crate) fn min_angle_box_f64(axis: [f64; 3], vmin: [f64; 3], vmax: [f64; 3], rel: f64) -> f64 {
-    let d = |a: [f64; 3]| D3::new(a[0], a[1], a[2]);
-    let n = d(axis).normalized();
-    if n.dot(n) == 0.0 {
-        return 0.0;
-    }
-    let (vmin, vmax) = (d(vmin), d(vmax));
-    let (t, b) = frame(n);
-    let c = vmin.add(vmax).scale(0.5);
-    let h = vmax.sub(vmin).scale(0.5);
-    let (ca, ha) = (c.abs(), h.abs());
-    let iv = |u: D3| {
-        let ua = u.abs();
-        let mid = u.dot(c);
-        let rad = ua.dot(ha);
-        let e = rel * (ua.dot(ca) + rad) + 1e-300;
-        (mid - rad - e, mid + rad + e)
-    };
-    let (x, y, z) = (iv(t), iv(b), iv(n));
-    let holds0 = |(lo, hi): (f64, f64)| lo <= 0.0 && hi >= 0.0;
-    if holds0(x) && holds0(y) && holds0(z) {
-        return 0.0;
-    }
-    let z_max = z.1;
-    if z_max <= 0.0 {
-        return PI;
-    }
-    let mn = |(lo, hi): (f64, f64)| if lo <= 0.0 && hi >= 0.0 { 0.0 } else { lo.abs().min(hi.abs()) };
-    let (xm, ym) = (mn(x), mn(y));
-    (xm * xm + ym * ym).sqrt().atan2(z_max)
-}
-
-fn cos_bound_box_d(n: D3, vmin: D3, vmax: D3) -> f64 {
-    if n.dot(n) == 0.0 {
-        return 0.0;
-    }
-    let (t, b) = frame(n);
-    cos_bound_box_frame(t, b, n, vmin, vmax)
-}
-
-/// `cos_bound_box_d` with the frame `(t, b, n)` of the unit axis `n` given (the frame of
-/// a shading normal is computed once per point, not once per cluster). The z interval is
-/// computed first: a box entirely behind the plane (z_max < 0, about half of the clusters
-/// a point sees) returns 0 before x and y are computed; the result is the same.
-#[inline]
-fn cos_bound_box_frame(t: D3, b: D3, n: D3, vmin: D3, vmax: D3) -> f64 {
-    let c = vmin.add(vmax).scale(0.5);
-    let h = vmax.sub(vmin).scale(0.5);
-    let (ca, ha) = (c.abs(), h.abs());
-    // Interval of u.v over the box: u.c +- |u|.h, widened for rounding.
-    let iv = |u: D3| {
-        let ua = u.abs();
-        let mid = u.dot(c);
-        let rad = ua.dot(ha);
-        let e = BOX_SLACK * (ua.dot(ca) + rad) + 1e-300;
-        (mid - rad - e, mid + rad + e)
-    };
-    let z = iv(n);
-    let z_max = z.1;
-    if z_max < 0.0 {
-        // z does not hold 0, so this is not the "box holds the zero vector" case.
-        return 0.0;
-    }
-    let (x, y) = (iv(t), iv(b));
-    let holds0 = |(lo, hi): (f64, f64)| lo <= 0.0 && hi >= 0.0;
-    if holds0(x) && holds0(y) && holds0(z) {
-        return 1.0 + REL_SLACK;
-    }
-    if z_max <= 0.0 {
-        return 0.0;
-    }
-    let mn = |(lo, hi): (f64, f64)| if lo <= 0.0 && hi >= 0.0 { 0.0 } else { lo.abs().min(hi.abs()) };
-    let (xm, ym) = (mn(x), mn(y));
-    let cos = z_max / (xm * xm + ym * ym + z_max * z_max).sqrt();
-    cos.min(1.0) * (1.0 + REL_SLACK)
-}
-
-/// `cos` and `sin` of `half_angle + ANGLE_SLACK` of a (non-full) cone, without acos/cos:
-/// `sin(h) = sqrt(1 - cos_half^2)` (h in [0, pi], so sin h >= 0; `cos_half` is an f32, its
-/// square is exact in f64) and the angle-sum formulas. `None` when `h + ANGLE_SLACK >= pi`
-/// (the widened cone holds every direction).
-#[inline]
-fn widened_half_angle_cos_sin(cone: &Cone) -> Option<(f64, f64)> {
-    let ch = (cone.cos_half as f64).clamp(-1.0, 1.0);
-    if ch <= -COS_ANGLE_SLACK {
-        return None;
-    }
-    let sh = (1.0 - ch * ch).max(0.0).sqrt();
-    Some((ch * COS_ANGLE_SLACK - sh * SIN_ANGLE_SLACK, sh * COS_ANGLE_SLACK + ch * SIN_ANGLE_SLACK))
-}
-
-/// Upper bound of `max(0, cos(axis, v))` for `v` in the box *when the directions of
-/// the cluster may deviate from `axis` by up to the cone's half-angle*: the emitter
-/// cosine of an oriented cluster (`v` = light-to-point vectors).
-fn cone_cos_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
-    if cone.is_full() {
-        return 1.0 + REL_SLACK;
-    }
-    let axis = D3::from(cone.axis).normalized();
-    if axis.dot(axis) == 0.0 {
-        // cos_bound_box_d's zero-axis case (0), then the behind-plane refinement below.
-        return cone_cos_bound_from(cone, cos_bound_box_behind(axis, vmin, vmax));
-    }
-    // One frame of the axis for both box bounds.
-    let (t, b) = frame(axis);
-    let mut c = cos_bound_box_frame(t, b, axis, vmin, vmax);
-    if c >= 1.0 {
-        return 1.0 + REL_SLACK;
-    }
-    if c == 0.0 {
-        // Every v is at 90 degrees or more from the axis: how much more matters once the
-        // cone's half-angle is subtracted. Without this, a cluster entirely behind its
-        // emitters' planes (coplanar VPLs, a wall's VPLs seen from that wall) would bound
-        // at sin(half_angle) > 0 (f32 cones of equal normals keep ~3.5e-4 rad), and the
-        // cut would waste its max cut size refining clusters that contribute nothing.
-        c = cos_bound_box_behind_frame(t, b, axis, vmin, vmax);
-    }
-    cone_cos_bound_from(cone, c)
-}
-
-/// The emitter-cosine bound of `cone_cos_bound` from `c`, an upper bound of the cosine
-/// between the axis and the box of vectors.
-#[inline]
-fn cone_cos_bound_from(cone: &Cone, c: f64) -> f64 {
-    // theta_min >= acos(c) (c is an upper bound of the cosine); the closest emitter normal
-    // is the half-angle h nearer, widened by ANGLE_SLACK: the bound is cos(t) with
-    // t = acos(c) - (h + slack), 1 when t <= 0, 0 when t >= pi/2. Without acos/cos:
-    // t <= 0 iff c >= cos(h + slack), and then (0 < t < pi)
-    // cos(t) = c cos(h + slack) + sqrt(1 - c^2) sin(h + slack).
-    let Some((cw, sw)) = widened_half_angle_cos_sin(cone) else { return 1.0 + REL_SLACK };
-    if c >= cw {
-        return 1.0 + REL_SLACK;
-    }
-    let v = c * cw + (1.0 - c * c).max(0.0).sqrt() * sw;
-    if v <= 0.0 {
-        0.0
-    } else {
-        v.min(1.0) * (1.0 + REL_SLACK)
-    }
-}
-
-/// Upper bound (<= 0) of `cos(axis, v)` over a box of vectors that lies entirely in the
-/// half-space `axis.v <= 0`: `z_max / sqrt(x_abs_max^2 + y_abs_max^2 + z_max^2)` in the
-/// axis frame (z/|v| with z <= z_max < 0 is largest for the longest |v|). Returns 0 when
-/// the box reaches the plane (z_max >= 0 after widening), so it is never tighter than exact.
-fn cos_bound_box_behind(n: D3, vmin: D3, vmax: D3) -> f64 {
-    let (t, b) = frame(n);
-    cos_bound_box_behind_frame(t, b, n, vmin, vmax)
-}
-
-/// `cos_bound_box_behind` with the frame of `n` given.
-#[inline]
-fn cos_bound_box_behind_frame(t: D3, b: D3, n: D3, vmin: D3, vmax: D3) -> f64 {
-    let c = vmin.add(vmax).scale(0.5);
-    let h = vmax.sub(vmin).scale(0.5);
-    let (ca, ha) = (c.abs(), h.abs());
-    let iv = |u: D3| {
-        let ua = u.abs();
-        let mid = u.dot(c);
-        let rad = ua.dot(ha);
-        let e = BOX_SLACK * (ua.dot(ca) + rad) + 1e-300;
-        (mid - rad - e, mid + rad + e)
-    };
-    let (x, y, z) = (iv(t), iv(b), iv(n));
-    let z_max = z.1;
-    if z_max >= 0.0 {
-        return 0.0;
-    }
-    let mx = |(lo, hi): (f64, f64)| lo.abs().max(hi.abs());
-    let (xm, ym) = (mx(x), mx(y));
-    let cos = z_max / (xm * xm + ym * ym + z_max * z_max).sqrt();
-    // Towards 0 (looser) for rounding; never below -1. Not `clamp`: a NaN becomes -1 here.
-    #[allow(clippy::manual_clamp)]
-    let c = (cos * (1.0 - REL_SLACK)).max(-1.0).min(0.0);
-    c
-}
-
-/// Whether some direction of the cone can fall within the box of vectors: the spot
-/// term of an omni cluster whose cone is the union of its spot cones. The spot
-/// attenuation is a smoothstep <= 1, so the bound is 1 inside and 0 outside.
-fn spot_bound(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
-    if cone.is_full() {
-        return 1.0 + REL_SLACK;
-    }
-    // Some direction is inside iff acos(c) - slack < h, i.e. c > cos(h + slack) (no acos).
-    let Some((cw, _)) = widened_half_angle_cos_sin(cone) else { return 1.0 + REL_SLACK };
-    let c = cos_bound_box_d(D3::from(cone.axis).normalized(), vmin, vmax);
-    if c >= 1.0 || c >= cw {
-        1.0 + REL_SLACK
-    } else {
-        0.0
-    }
-}
+use crate::vec3::{DVec3, Vec3};
 
 /// `1 / max(d_min, min_distance)^2`, d_min the distance from `p` to the box, clamped
 /// exactly as `shading::geometry` clamps the estimate (so the bound is >= every term).
@@ -466,16 +27,9 @@ pub fn inverse_square_bound(bbox: &Aabb, p: Vec3, params: &ShadingParams) -> f64
     (1.0 / (dc * dc)) * (1.0 + REL_SLACK)
 }
 
-/// Box of the vectors from the cluster's lights to `p`.
-#[inline]
-fn to_point_box(bbox: &Aabb, p: Vec3) -> (D3, D3) {
-    let q = D3::from(p);
-    (q.sub(D3::from(bbox.max)), q.sub(D3::from(bbox.min)))
-}
-
 /// Omni G bound: inverse square times the spot term (`cone` = union of the spot cones).
 pub fn geometric_bound_omni(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
-    let (lo, hi) = to_point_box(bbox, p);
+    let (lo, hi) = bbox.vectors_to(p);
     let s = spot_bound(cone, lo, hi);
     if s == 0.0 {
         return 0.0;
@@ -485,7 +39,7 @@ pub fn geometric_bound_omni(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingP
 
 /// Oriented G bound: max emitter cosine over the normal cone and the box, over d_min^2.
 pub fn geometric_bound_oriented(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
-    let (lo, hi) = to_point_box(bbox, p);
+    let (lo, hi) = bbox.vectors_to(p);
     let e = cone_cos_bound(cone, lo, hi);
     if e == 0.0 {
         return 0.0;
@@ -499,18 +53,32 @@ pub fn geometric_bound_directional() -> f64 {
     1.0
 }
 
+/// The G bound of a cluster of `kind`.
+#[inline]
+fn geometric_bound(kind: LightKind, bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
+    match kind {
+        LightKind::Omni => geometric_bound_omni(bbox, cone, p, params),
+        LightKind::Oriented => geometric_bound_oriented(bbox, cone, p, params),
+        LightKind::Directional => geometric_bound_directional(),
+    }
+}
+
+/// Where the material bound looks from: the point for lights at a position, nowhere for
+/// directional clusters (their box already holds directions).
+#[inline]
+fn seen_from(kind: LightKind, p: Vec3) -> Option<Vec3> {
+    match kind {
+        LightKind::Directional => None,
+        _ => Some(p),
+    }
+}
+
 /// Diffuse material bound without the albedo: `cos_ub(normal, x - p) / pi` over the
 /// cluster box (for directional clusters the box is already over directions: pass
 /// `p = None`).
 pub fn material_bound_diffuse(normal: Vec3, bbox: &Aabb, p: Option<Vec3>) -> f64 {
-    let (lo, hi) = match p {
-        Some(p) => {
-            let q = D3::from(p);
-            (D3::from(bbox.min).sub(q), D3::from(bbox.max).sub(q))
-        }
-        None => (D3::from(bbox.min), D3::from(bbox.max)),
-    };
-    cos_bound_box_d(D3::from(normal).normalized(), lo, hi) * FRAC_1_PI
+    let (lo, hi) = bbox.vectors_from(p);
+    cos_bound_box_unit(DVec3::from(normal).normalized_recip(), lo, hi) * FRAC_1_PI
 }
 
 /// Per-shading-point constants of the bounds: the frame of the (normalised) shading
@@ -520,18 +88,18 @@ pub fn material_bound_diffuse(normal: Vec3, bbox: &Aabb, p: Option<Vec3>) -> f64
 pub struct PointFrame {
     position: Vec3,
     /// Unit normal in f64 and its frame; `zero`: the normal is the zero vector.
-    n: D3,
-    t: D3,
-    b: D3,
+    n: DVec3,
+    t: DVec3,
+    b: DVec3,
     zero: bool,
 }
 
 impl PointFrame {
     #[inline]
     pub fn new(sp: &ShadingPoint) -> PointFrame {
-        let n = D3::from(sp.normal).normalized();
+        let n = DVec3::from(sp.normal).normalized_recip();
         let zero = n.dot(n) == 0.0;
-        let (t, b) = if zero { (D3::default(), D3::default()) } else { frame(n) };
+        let (t, b) = if zero { (DVec3::ZERO, DVec3::ZERO) } else { frame(n) };
         PointFrame { position: sp.position, n, t, b, zero }
     }
 
@@ -541,13 +109,7 @@ impl PointFrame {
         if self.zero {
             return 0.0;
         }
-        let (lo, hi) = match p {
-            Some(p) => {
-                let q = D3::from(p);
-                (D3::from(bbox.min).sub(q), D3::from(bbox.max).sub(q))
-            }
-            None => (D3::from(bbox.min), D3::from(bbox.max)),
-        };
+        let (lo, hi) = bbox.vectors_from(p);
         cos_bound_box_frame(self.t, self.b, self.n, lo, hi) * FRAC_1_PI
     }
 }
@@ -560,32 +122,30 @@ pub fn cluster_bound(kind: LightKind, bbox: &Aabb, cone: &Cone, sp: &ShadingPoin
     cluster_bound_at(kind, bbox, cone, &PointFrame::new(sp), params)
 }
 
-/// `cluster_bound` with the point's constants precomputed (`PointFrame::new(sp)`): the
-/// same value, bit for bit.
+/// A product of bounds, `f64::MAX` instead of an overflow to infinity.
 #[inline]
-pub fn cluster_bound_at(kind: LightKind, bbox: &Aabb, cone: &Cone, pf: &PointFrame, params: &ShadingParams) -> f64 {
-    let p = pf.position;
-    let m = match kind {
-        LightKind::Directional => pf.material_bound_diffuse(bbox, None),
-        _ => pf.material_bound_diffuse(bbox, Some(p)),
-    };
-    if m == 0.0 {
-        return 0.0;
-    }
-    let g = match kind {
-        LightKind::Omni => geometric_bound_omni(bbox, cone, p, params),
-        LightKind::Oriented => geometric_bound_oriented(bbox, cone, p, params),
-        LightKind::Directional => geometric_bound_directional(),
-    };
-    if g == 0.0 {
-        return 0.0;
-    }
-    let v = m * g;
+fn finite_or_max(v: f64) -> f64 {
     if v.is_finite() {
         v
     } else {
         f64::MAX
     }
+}
+
+/// `cluster_bound` with the point's constants precomputed (`PointFrame::new(sp)`): the
+/// same value, bit for bit.
+#[inline]
+pub fn cluster_bound_at(kind: LightKind, bbox: &Aabb, cone: &Cone, pf: &PointFrame, params: &ShadingParams) -> f64 {
+    let p = pf.position;
+    let m = pf.material_bound_diffuse(bbox, seen_from(kind, p));
+    if m == 0.0 {
+        return 0.0;
+    }
+    let g = geometric_bound(kind, bbox, cone, p, params);
+    if g == 0.0 {
+        return 0.0;
+    }
+    finite_or_max(m * g)
 }
 
 /// Per-channel `M_ub * G_ub` of a cluster for a point with a prepared material (any
@@ -595,55 +155,28 @@ pub fn cluster_bound_bsdf(
     bbox: &Aabb,
     cone: &Cone,
     sp: &ShadingPoint,
-    bsdf: &crate::brdf::Bsdf,
+    bsdf: &Bsdf,
     params: &ShadingParams,
 ) -> [f64; 3] {
     let p = sp.position;
-    let m = match kind {
-        LightKind::Directional => bsdf.bound_box(bbox, None),
-        _ => bsdf.bound_box(bbox, Some(p)),
-    };
+    let m = bsdf.bound_box(bbox, seen_from(kind, p));
     // The estimate clamps M at max_material, so max(min(M, k)) = min(max M, k) bounds it.
     let k = params.max_material as f64;
     let m = m.map(|v| v.min(k));
     if m.iter().all(|&v| v <= 0.0) {
         return [0.0; 3];
     }
-    let g = match kind {
-        LightKind::Omni => geometric_bound_omni(bbox, cone, p, params),
-        LightKind::Oriented => geometric_bound_oriented(bbox, cone, p, params),
-        LightKind::Directional => geometric_bound_directional(),
-    };
+    let g = geometric_bound(kind, bbox, cone, p, params);
     if g == 0.0 {
         return [0.0; 3];
     }
-    m.map(|v| {
-        let x = v * g;
-        if x.is_finite() {
-            x
-        } else {
-            f64::MAX
-        }
-    })
+    m.map(|v| finite_or_max(v * g))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn frame_is_orthonormal_for_plus_and_minus_z() {
-        for n in [D3::new(0.0, 0.0, 1.0), D3::new(0.0, 0.0, -1.0), D3::new(0.0, 0.0, -0.0), D3::new(0.6, 0.0, 0.8)] {
-            let n = if n.z == 0.0 { D3::new(0.0, 0.0, -1.0) } else { n };
-            let (t, b) = frame(n);
-            for (u, v) in [(t, b), (t, n), (b, n)] {
-                assert!(u.dot(v).abs() < 1e-12);
-            }
-            for u in [t, b] {
-                assert!((u.length() - 1.0).abs() < 1e-12 && u.x.is_finite());
-            }
-        }
-    }
+    use std::f64::consts::PI;
 
     #[test]
     fn material_bound_is_tested_before_a_huge_geometric_bound() {
@@ -662,109 +195,5 @@ mod tests {
         let bbox = Aabb { min: Vec3::new(-1.0, -1.0, -1.0), max: Vec3::new(1.0, 1.0, 1.0) };
         let b = cluster_bound(LightKind::Oriented, &bbox, &Cone::direction(Vec3::new(0.0, 0.0, -1.0)), &sp, &params);
         assert!(b.is_finite() && b >= 1.0 / (PI * 1e-80));
-    }
-
-    /// The acos/cos form of the cone bounds (before the angle-sum form), kept as the
-    /// reference the fast form must match to rounding.
-    fn cone_cos_bound_acos(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
-        if cone.is_full() {
-            return 1.0 + REL_SLACK;
-        }
-        let axis = D3::from(cone.axis).normalized();
-        let mut c = cos_bound_box_d(axis, vmin, vmax);
-        if c >= 1.0 {
-            return 1.0 + REL_SLACK;
-        }
-        if c == 0.0 {
-            c = cos_bound_box_behind(axis, vmin, vmax);
-        }
-        let t = safe_acos(c) - cone.half_angle() - ANGLE_SLACK;
-        if t <= 0.0 {
-            1.0 + REL_SLACK
-        } else if t >= std::f64::consts::FRAC_PI_2 {
-            0.0
-        } else {
-            t.cos() * (1.0 + REL_SLACK)
-        }
-    }
-
-    fn spot_bound_acos(cone: &Cone, vmin: D3, vmax: D3) -> f64 {
-        if cone.is_full() {
-            return 1.0 + REL_SLACK;
-        }
-        let c = cos_bound_box_d(D3::from(cone.axis).normalized(), vmin, vmax);
-        if c >= 1.0 || safe_acos(c) - ANGLE_SLACK < cone.half_angle() {
-            1.0 + REL_SLACK
-        } else {
-            0.0
-        }
-    }
-
-    #[test]
-    fn angle_sum_cone_bounds_match_the_acos_form() {
-        // 2e5 random boxes of vectors and cones (half-angles 0, tiny, generic, near pi,
-        // axes equal/opposite to the box direction): the acos-free bounds equal the acos
-        // form up to rounding (1e-9 absolute: far below the 1e-5 slacks), so they are as
-        // conservative as the property-tested originals and no looser.
-        let mut st = 0x1234_5678u64;
-        let mut u = || {
-            st = st.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            (crate::light_tree::splitmix64(st) >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let (mut n, mut mid) = (0, 0);
-        for _ in 0..200_000 {
-            let dir = |u: &mut dyn FnMut() -> f64| {
-                let z = 2.0 * u() - 1.0;
-                let a = 2.0 * PI * u();
-                let r = (1.0 - z * z).sqrt();
-                D3::new(r * a.cos(), r * a.sin(), z)
-            };
-            let axis = dir(&mut u);
-            let center = match (u() * 4.0) as u32 {
-                0 => axis.scale(2.0 * u() + 0.1),
-                1 => axis.scale(-(2.0 * u() + 0.1)),
-                _ => dir(&mut u).scale(3.0 * u() + 0.01),
-            };
-            let ext = match (u() * 3.0) as u32 {
-                0 => D3::default(),
-                1 => D3::new(u(), u(), u()).scale(1e-4),
-                _ => D3::new(u(), u(), u()).scale(2.0 * u()),
-            };
-            let (lo, hi) = (center.sub(ext), center.add(ext));
-            let cos_half = match (u() * 6.0) as u32 {
-                0 => 1.0,
-                1 => 1.0 - 1e-7 * u() as f32,
-                2 => -1.0 + 1e-5 * u() as f32,
-                3 => -0.999_99,
-                _ => (2.0 * u() - 1.0) as f32,
-            };
-            let cone = Cone { axis: axis.to_f32(), cos_half };
-            let (fast, acos) = (cone_cos_bound(&cone, lo, hi), cone_cos_bound_acos(&cone, lo, hi));
-            assert!(
-                fast.is_finite() && (fast - acos).abs() <= 1e-9,
-                "cone {cone:?} box {lo:?} {hi:?}: {fast} vs {acos}"
-            );
-            mid += (acos > 0.0 && acos < 1.0) as usize;
-            let (a, b) = (spot_bound(&cone, lo, hi), spot_bound_acos(&cone, lo, hi));
-            // The two forms may round differently exactly at the cone's edge only.
-            if a != b {
-                let c = cos_bound_box_d(D3::from(cone.axis).normalized(), lo, hi);
-                assert!((safe_acos(c) - ANGLE_SLACK - cone.half_angle()).abs() < 1e-7, "spot {cone:?}: {a} vs {b}");
-            }
-            n += 1;
-        }
-        assert!(n == 200_000 && mid > 10_000, "the cases must reach the formula's middle branch ({mid})");
-    }
-
-    #[test]
-    fn acos_of_rounded_dots_is_never_nan() {
-        assert_eq!(safe_acos(1.0000001), 0.0);
-        assert_eq!(safe_acos(-1.0000001), PI);
-        let a = Cone::direction(Vec3::new(0.0, 0.0, 1.0));
-        let u = a.union(a);
-        assert!(!u.cos_half.is_nan() && u.cos_half > 0.9999);
-        let o = a.union(Cone::direction(Vec3::new(0.0, 0.0, -1.0)));
-        // Opposite axes: a cone of half-angle ~pi/2 around a perpendicular axis.
-        assert!(o.is_full() || (o.cos_half.abs() < 1e-4 && o.axis.z.abs() < 1e-4), "{o:?}");
     }
 }

@@ -26,12 +26,16 @@
 //!
 //! Everything is evaluated in f64 from the f32 inputs (renormalised), so the bounds,
 //! also in f64, need only a small slack for the f32 rounding of the light directions.
+//!
+//! Layer 4 (see `lib.rs`): uses `vec3` and `geometry` (boxes, the min-angle bound); the
+//! shading points that carry a prepared `Bsdf` are in `shading.rs`, the cluster bounds that
+//! call `Bsdf::bound_box` in `bounds.rs`.
 
 use std::f64::consts::{FRAC_1_PI, PI};
 use std::sync::OnceLock;
 
-use crate::bounds::{min_angle_box_f64, Aabb};
-use crate::vec3::{Rgb, Vec3};
+use crate::geometry::{min_angle_box, Aabb};
+use crate::vec3::{DVec3, Rgb, Vec3};
 
 /// Smallest roughness (Blender's slider value; GGX alpha = roughness^2 = 1e-6).
 pub const MIN_ROUGHNESS: f32 = 1e-3;
@@ -169,7 +173,7 @@ impl Material {
     }
 }
 
-/// Number of `material_params` columns of the Python bindings (see `python.rs`).
+/// Number of `material_params` columns of the Python bindings (see `python/input.rs`).
 pub const MATERIAL_PARAMS: usize = 11;
 
 /// Material kind codes of the Python bindings.
@@ -182,7 +186,7 @@ pub mod kind {
 }
 
 impl Material {
-    /// From a kind code and a row of `MATERIAL_PARAMS` floats (layout in `python.rs`),
+    /// From a kind code and a row of `MATERIAL_PARAMS` floats (layout in `python/input.rs`),
     /// validated and clamped (`sanitized`).
     pub fn from_params(kind_code: u8, p: &[f32]) -> Result<Material, String> {
         if p.len() < MATERIAL_PARAMS {
@@ -210,33 +214,6 @@ impl Material {
         };
         m.sanitized()
     }
-}
-
-// ---------------------------------------------------------------------------------------
-// Small f64 vector helpers.
-
-type V = [f64; 3];
-
-#[inline]
-fn v64(v: Vec3) -> V {
-    [v.x as f64, v.y as f64, v.z as f64]
-}
-#[inline]
-fn dot(a: V, b: V) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline]
-fn norm(a: V) -> V {
-    let l = dot(a, a).sqrt();
-    if l > 0.0 {
-        [a[0] / l, a[1] / l, a[2] / l]
-    } else {
-        [0.0; 3]
-    }
-}
-#[inline]
-fn neg(a: V) -> V {
-    [-a[0], -a[1], -a[2]]
 }
 
 // ---------------------------------------------------------------------------------------
@@ -340,23 +317,23 @@ fn f0_cell(f0: f64) -> (usize, f64) {
 }
 
 /// Sample a visible normal (Heitz 2018) in the frame n = +z.
-fn sample_vndf(wo: V, alpha: f64, u1: f64, u2: f64) -> V {
-    let vh = norm([alpha * wo[0], alpha * wo[1], wo[2]]);
-    let lensq = vh[0] * vh[0] + vh[1] * vh[1];
-    let t1 = if lensq > 1e-14 { [-vh[1] / lensq.sqrt(), vh[0] / lensq.sqrt(), 0.0] } else { [1.0, 0.0, 0.0] };
-    let t2 = [vh[1] * t1[2] - vh[2] * t1[1], vh[2] * t1[0] - vh[0] * t1[2], vh[0] * t1[1] - vh[1] * t1[0]];
+fn sample_vndf(wo: DVec3, alpha: f64, u1: f64, u2: f64) -> DVec3 {
+    let vh = DVec3::new(alpha * wo.x, alpha * wo.y, wo.z).normalized();
+    let lensq = vh.x * vh.x + vh.y * vh.y;
+    let t1 = if lensq > 1e-14 {
+        DVec3::new(-vh.y / lensq.sqrt(), vh.x / lensq.sqrt(), 0.0)
+    } else {
+        DVec3::new(1.0, 0.0, 0.0)
+    };
+    let t2 = vh.cross(t1);
     let r = u1.sqrt();
     let phi = 2.0 * PI * u2;
     let (p1, mut p2) = (r * phi.cos(), r * phi.sin());
-    let s = 0.5 * (1.0 + vh[2]);
+    let s = 0.5 * (1.0 + vh.z);
     p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * p2;
     let pz = (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
-    let nh = [
-        p1 * t1[0] + p2 * t2[0] + pz * vh[0],
-        p1 * t1[1] + p2 * t2[1] + pz * vh[1],
-        p1 * t1[2] + p2 * t2[2] + pz * vh[2],
-    ];
-    norm([alpha * nh[0], alpha * nh[1], nh[2].max(0.0)])
+    let nh = t1 * p1 + t2 * p2 + vh * pz;
+    DVec3::new(alpha * nh.x, alpha * nh.y, nh.z.max(0.0)).normalized()
 }
 
 fn build_tables() -> Tables {
@@ -368,7 +345,7 @@ fn build_tables() -> Tables {
             let (mu, r) = (grid_mu(i), grid_r(j));
             let alpha = r * r;
             let a2 = alpha * alpha;
-            let wo = [(1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu];
+            let wo = DVec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
             let lo = ggx_lambda(a2, mu);
             let g1o = 1.0 / (1.0 + lo);
             let etas: Vec<f64> = (0..NF).map(|k| ior_from_f0(grid_f0(k))).collect();
@@ -377,12 +354,12 @@ fn build_tables() -> Tables {
             for a in 0..QUAD {
                 for b in 0..QUAD {
                     let h = sample_vndf(wo, alpha, (a as f64 + 0.5) / QUAD as f64, (b as f64 + 0.5) / QUAD as f64);
-                    let d = dot(wo, h);
-                    let wi = [2.0 * d * h[0] - wo[0], 2.0 * d * h[1] - wo[1], 2.0 * d * h[2] - wo[2]];
-                    if wi[2] <= 0.0 {
+                    let d = wo.dot(h);
+                    let wi = h * (2.0 * d) - wo;
+                    if wi.z <= 0.0 {
                         continue;
                     }
-                    let w = (1.0 / (1.0 + lo + ggx_lambda(a2, wi[2]))) / g1o;
+                    let w = (1.0 / (1.0 + lo + ggx_lambda(a2, wi.z))) / g1o;
                     e += w;
                     for k in 0..NF {
                         // Remapped Fresnel (F - f0) / (1 - f0): smooth in f0 down to 0.
@@ -516,16 +493,22 @@ struct Ggx {
 enum Lobe {
     None,
     Ggx(Ggx),
-    Phong { ks: [f64; 3], e: f64, r: V },
+    Phong { ks: [f64; 3], e: f64, r: DVec3 },
     Ward { ks: [f64; 3], a2: f64 },
+}
+
+/// Mirror direction of `wo` about the unit normal `n`, `cos_o = n.wo`.
+#[inline]
+fn mirror(n: DVec3, wo: DVec3, cos_o: f64) -> DVec3 {
+    (n * (2.0 * cos_o) - wo).normalized()
 }
 
 /// A material prepared for one view direction and normal: `eval` and `bound_rgb` are
 /// then cheap.
 #[derive(Clone, Copy, Debug)]
 pub struct Bsdf {
-    n: V,
-    wo: V,
+    n: DVec3,
+    wo: DVec3,
     cos_o: f64,
     /// Lambert coefficient (already including layering weights), times 1/pi.
     kd: [f64; 3],
@@ -538,9 +521,9 @@ pub struct Bsdf {
 impl Bsdf {
     /// `material` should be `sanitized`; `wo` and `n` need not be exactly unit.
     pub fn new(material: &Material, wo: Vec3, n: Vec3) -> Bsdf {
-        let n = norm(v64(n));
-        let wo = norm(v64(wo));
-        let cos_o = dot(n, wo);
+        let n = DVec3::from(n).normalized();
+        let wo = DVec3::from(wo).normalized();
+        let cos_o = n.dot(wo);
         let f3 = |c: Rgb| [c[0] as f64, c[1] as f64, c[2] as f64];
         let mut b = Bsdf { n, wo, cos_o, kd: [0.0; 3], lobe: Lobe::None, diffuse_only: false, albedo: [0.0; 3] };
         match *material {
@@ -620,7 +603,7 @@ impl Bsdf {
             Material::Phong { kd, ks, exponent } => {
                 b.kd = f3(kd).map(|v| v * FRAC_1_PI);
                 let e = exponent as f64;
-                let r = norm([2.0 * cos_o * n[0] - wo[0], 2.0 * cos_o * n[1] - wo[1], 2.0 * cos_o * n[2] - wo[2]]);
+                let r = mirror(n, wo, cos_o);
                 b.lobe = Lobe::Phong { ks: f3(ks).map(|v| v * (e + 2.0) * 0.5 * FRAC_1_PI), e, r };
             }
             Material::Ward { kd, ks, alpha } => {
@@ -664,8 +647,8 @@ impl Bsdf {
 
     /// `f(wo, wi) cos(n, wi)` in f64; zero below the shading horizon.
     pub fn eval64(&self, wi: Vec3) -> [f64; 3] {
-        let wi = norm(v64(wi));
-        let ci = dot(self.n, wi);
+        let wi = DVec3::from(wi).normalized();
+        let ci = self.n.dot(wi);
         if ci <= 0.0 {
             return [0.0; 3];
         }
@@ -676,11 +659,11 @@ impl Bsdf {
         match self.lobe {
             Lobe::None => {}
             Lobe::Ggx(g) => {
-                let h = norm([wi[0] + self.wo[0], wi[1] + self.wo[1], wi[2] + self.wo[2]]);
-                let ch = dot(self.n, h);
+                let h = (wi + self.wo).normalized();
+                let ch = self.n.dot(h);
                 let common = ggx_d(g.a2, ch) / (1.0 + g.lambda_o + ggx_lambda(g.a2, ci)) / (4.0 * self.cos_o);
                 if common > 0.0 {
-                    let cd = dot(self.wo, h).clamp(0.0, 1.0);
+                    let cd = self.wo.dot(h).clamp(0.0, 1.0);
                     if let Some(d) = g.diel {
                         let fr = fresnel_dielectric(cd, d.eta);
                         let s = ((fr - d.f0r) / (1.0 - d.f0r)).clamp(0.0, 1.0);
@@ -704,7 +687,7 @@ impl Bsdf {
                 }
             }
             Lobe::Phong { ks, e, r } => {
-                let cr = dot(r, wi);
+                let cr = r.dot(wi);
                 if cr > 0.0 {
                     let p = cr.powf(e) * ci;
                     for c in 0..3 {
@@ -713,8 +696,8 @@ impl Bsdf {
                 }
             }
             Lobe::Ward { ks, a2 } => {
-                let h = norm([wi[0] + self.wo[0], wi[1] + self.wo[1], wi[2] + self.wo[2]]);
-                let ch = dot(self.n, h);
+                let h = (wi + self.wo).normalized();
+                let ch = self.n.dot(h);
                 if ch > 0.0 {
                     let tan2 = (1.0 / (ch * ch) - 1.0).max(0.0);
                     let v = (-tan2 / a2).exp() * (ci / self.cos_o).sqrt();
@@ -737,7 +720,7 @@ impl Bsdf {
     /// Per-channel upper bound of `eval(wi)` over every direction `wi = v / |v|`, `v` in
     /// the box `[lo, hi]` of vectors from the shading point (for directional clusters the
     /// box of directions itself). Widened for the f32 rounding of directions and values.
-    pub fn bound_rgb(&self, lo: [f64; 3], hi: [f64; 3]) -> [f64; 3] {
+    pub fn bound_rgb(&self, lo: DVec3, hi: DVec3) -> [f64; 3] {
         // Upper bound of cos(n, wi): 0 means the whole box is below the horizon.
         let cn = self.max_cos(self.n, lo, hi);
         if cn <= 0.0 {
@@ -799,8 +782,8 @@ impl Bsdf {
     /// Upper bound of `cos(n, h)` and lower bound of `cos(wo, h)`, `h = (wo + wi)/|wo + wi|`,
     /// over the box: with `c = n.wi <= cn` and `t = wo.wi >= t_min`,
     /// `n.h = (n.wo + c) / sqrt(2 + 2t)` and `wo.h = sqrt((1 + t) / 2)`.
-    fn half_vector_bounds(&self, cn: f64, lo: [f64; 3], hi: [f64; 3]) -> (f64, f64) {
-        let t_min = -self.max_cos(neg(self.wo), lo, hi);
+    fn half_vector_bounds(&self, cn: f64, lo: DVec3, hi: DVec3) -> (f64, f64) {
+        let t_min = -self.max_cos(-self.wo, lo, hi);
         let num = self.cos_o + cn;
         let den2 = 2.0 + 2.0 * t_min;
         let ch = if num <= 0.0 {
@@ -813,25 +796,18 @@ impl Bsdf {
         // Second bound, tight near the highlight: wi is wo turned by a half-turn about h, and
         // half-turns about axes delta apart differ by a rotation of 2 delta, so
         // angle(h, n) >= angle(wi, r) / 2 with r the mirror direction (h = n).
-        let r = self.mirror();
-        // (`min_angle_box_f64` says pi for "beyond a right angle": then psi >= pi/2.)
-        let psi = (min_angle_box_f64(r, lo, hi, BOX_REL).min(0.5 * PI) - ANGLE_SLACK).max(0.0);
+        let r = mirror(self.n, self.wo, self.cos_o);
+        // (`min_angle_box` says pi for "beyond a right angle": then psi >= pi/2.)
+        let psi = (min_angle_box(r, lo, hi, BOX_REL).min(0.5 * PI) - ANGLE_SLACK).max(0.0);
         let ch = ch.min((0.5 * psi).cos());
         let cd_min = (0.5 * (1.0 + t_min)).max(0.0).sqrt();
         (ch, cd_min)
     }
 
-    /// Mirror direction of wo about n.
-    #[inline]
-    fn mirror(&self) -> V {
-        let (n, wo, c) = (self.n, self.wo, self.cos_o);
-        norm([2.0 * c * n[0] - wo[0], 2.0 * c * n[1] - wo[1], 2.0 * c * n[2] - wo[2]])
-    }
-
     /// Upper bound of `cos(axis, wi)` over the box, from the smallest angle minus the slack
     /// (exact to ~1e-8 rad near 0, where sharp lobes need it); may be negative.
-    fn max_cos(&self, axis: V, lo: [f64; 3], hi: [f64; 3]) -> f64 {
-        let a = min_angle_box_f64(axis, lo, hi, BOX_REL) - ANGLE_SLACK;
+    fn max_cos(&self, axis: DVec3, lo: DVec3, hi: DVec3) -> f64 {
+        let a = min_angle_box(axis, lo, hi, BOX_REL) - ANGLE_SLACK;
         if a <= 0.0 {
             1.0
         } else if a >= std::f64::consts::FRAC_PI_2 {
@@ -849,14 +825,7 @@ impl Bsdf {
     /// Max over channels of `bound_rgb` for a cluster box; `p = None` for directional
     /// clusters (the box holds directions).
     pub fn bound_box(&self, bbox: &Aabb, p: Option<Vec3>) -> [f64; 3] {
-        let (lo, hi) = match p {
-            Some(p) => {
-                let q = v64(p);
-                let (a, b) = (v64(bbox.min), v64(bbox.max));
-                ([a[0] - q[0], a[1] - q[1], a[2] - q[2]], [b[0] - q[0], b[1] - q[1], b[2] - q[2]])
-            }
-            None => (v64(bbox.min), v64(bbox.max)),
-        };
+        let (lo, hi) = bbox.vectors_from(p);
         self.bound_rgb(lo, hi)
     }
 }
@@ -866,16 +835,6 @@ impl Bsdf {
 pub fn material_bound(m: &Material, wo: Vec3, n: Vec3, bbox: &Aabb, p: Option<Vec3>) -> f64 {
     let b = Bsdf::new(m, wo, n).bound_box(bbox, p);
     b[0].max(b[1]).max(b[2])
-}
-
-/// Copies the albedo of diffuse materials into their shading points (the integrators'
-/// diffuse path reads `ShadingPoint::albedo`).
-pub fn apply_diffuse_albedo(points: &mut [crate::shading::ShadingPoint], bsdfs: &[Bsdf]) {
-    for (p, b) in points.iter_mut().zip(bsdfs) {
-        if b.is_diffuse() {
-            p.albedo = b.albedo();
-        }
-    }
 }
 
 #[cfg(test)]

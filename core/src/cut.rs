@@ -11,6 +11,10 @@
 //! Each point's sequence of decisions depends only on its own inputs and the
 //! visibility answers, never on batching or threads, so results are bit-identical
 //! for any `max_rays`, any number of points in flight and any thread count.
+//!
+//! Layer 8 (see `lib.rs`): the tree comes from `light_tree.rs`, the bounds from `bounds.rs`,
+//! each light's term from `shading.rs`; `reconstruction.rs` runs this integrator at its
+//! corner samples and shares `error_bound`.
 
 use std::sync::Arc;
 
@@ -20,9 +24,11 @@ use crate::bounds::{cluster_bound_at, cluster_bound_bsdf, PointFrame};
 use crate::brdf::Bsdf;
 use crate::light_tree::{LightTree, Node};
 use crate::lights::{LightKind, LightSet};
-use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, INV_PI};
+use crate::shading::{
+    estimate, shadow_ray, unshadowed_term, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay,
+};
 use crate::vec3::Rgb;
-use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
+use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, Parts, RayBatch};
 
 /// Shading points whose cuts are being refined at once: bounds the memory of the
 /// per-point cuts (a cut of 1000 nodes is 16 kB) while keeping waves large enough
@@ -202,11 +208,7 @@ struct PointState {
     /// `M G V` of the heap's entries for a non-diffuse point (`Entry::mgv` indexes it).
     mgvs: Vec<Rgb>,
     /// Leaves and zero-bound clusters: exact, never refined.
-    done: [f64; 3],
-    /// The directional-light (environment) part of `done`.
-    done_env: [f64; 3],
-    /// The indirect (VPL) part of `done`.
-    done_ind: [f64; 3],
+    done: Parts,
     /// Scalar (sum of channels) of the current cut's estimate.
     total: f64,
     cut_size: u32,
@@ -216,9 +218,7 @@ struct PointState {
     batch_at: u32,
     /// Clusters whose representative's visibility is being traced, in evaluation order.
     pending: Vec<Pending>,
-    result: Rgb,
-    result_env: Rgb,
-    result_ind: Rgb,
+    result: Parts,
     /// With `keep_cuts`: the final cut as (node, its representative's `M G V`), the exact
     /// nodes summed into `done` included.
     cut: Vec<(u32, Rgb)>,
@@ -234,7 +234,7 @@ struct TreeInfo {
     end: u32,
     kind: LightKind,
     comp: Component,
-    indirect: bool,
+    group: u8,
 }
 
 fn tree_infos(lights: &LightSet, tree: &LightTree) -> Vec<TreeInfo> {
@@ -246,12 +246,7 @@ fn tree_infos(lights: &LightSet, tree: &LightTree) -> Vec<TreeInfo> {
         let rep = tree.nodes[r as usize].rep;
         let kind = lights.lights[rep as usize].kind;
         let group = tree.group(rep);
-        out.push(TreeInfo {
-            end: r,
-            kind,
-            comp: Component::of(kind, group),
-            indirect: group == crate::shading::GROUP_INDIRECT,
-        });
+        out.push(TreeInfo { end: r, kind, comp: Component::of(kind, group), group });
     }
     if let Some(&last) = tree.roots.last() {
         assert_eq!(last as usize + 1, tree.nodes.len(), "the last root must be the last node");
@@ -263,37 +258,14 @@ struct Ctx<'a> {
     lights: &'a LightSet,
     tree: &'a LightTree,
     trees: &'a [TreeInfo],
-    params: &'a ShadingParams,
-    /// `params.for_group(GROUP_INDIRECT)`: the VPL clamp, for estimates and bounds alike.
-    vpl_params: ShadingParams,
-    /// Per-point materials; `None` or a diffuse entry: the diffuse path.
-    bsdfs: Option<&'a [Bsdf]>,
+    /// Per group: VPLs get their clamps, for estimates and bounds alike.
+    params: &'a GroupParams,
+    rx: &'a Receivers,
     ratio: f64,
     max_cut: u32,
     rays_per_wave: usize,
     /// Record every point's final cut (`LightcutIntegrator::with_kept_cuts`).
     keep_cuts: bool,
-}
-
-#[inline]
-fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, intensity: &Rgb, mgv: Rgb) -> Rgb {
-    // Same operation order as `shading::sample_light` (albedo * I * s) and
-    // `sample_light_bsdf` (I * s): a leaf's estimate is bit-identical to the reference
-    // integrator's term.
-    match b {
-        None => [
-            sp.albedo[0] * intensity[0] * mgv[0],
-            sp.albedo[1] * intensity[1] * mgv[1],
-            sp.albedo[2] * intensity[2] * mgv[2],
-        ],
-        Some(_) => [intensity[0] * mgv[0], intensity[1] * mgv[1], intensity[2] * mgv[2]],
-    }
-}
-
-/// The material of point `i` when it is not diffuse.
-#[inline]
-fn glossy_of<'a>(ctx: &Ctx<'a>, i: u32) -> Option<&'a Bsdf> {
-    ctx.bsdfs.map(|v| &v[i as usize]).filter(|b| !b.is_diffuse())
 }
 
 impl<'a> Ctx<'a> {
@@ -309,11 +281,7 @@ impl<'a> Ctx<'a> {
     /// Parameters for a cluster of tree `t` (a cluster never mixes groups).
     #[inline]
     fn params_for(&self, t: &TreeInfo) -> &ShadingParams {
-        if t.indirect {
-            &self.vpl_params
-        } else {
-            self.params
-        }
+        self.params.of(t.group)
     }
 }
 
@@ -325,7 +293,22 @@ fn scalar(c: Rgb) -> f64 {
 /// Error bound of a node for a point (0: exact, never refined).
 #[inline]
 fn bound_of(ctx: &Ctx, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, n: &Node, t: &TreeInfo) -> f32 {
-    match b {
+    error_bound(t.kind, n, sp, pf, b, ctx.params_for(t))
+}
+
+/// The lightcut error bound of a cluster of `kind` at a point: `sum_c M_ub,c G_ub I_c`, with
+/// the albedo on the diffuse path (`glossy = None`), as f32; 0 for a leaf or a black
+/// cluster (exact, never refined). `params`: the cluster's group's.
+#[inline]
+pub(crate) fn error_bound(
+    kind: LightKind,
+    n: &Node,
+    sp: &ShadingPoint,
+    pf: &PointFrame,
+    glossy: Option<&Bsdf>,
+    params: &ShadingParams,
+) -> f32 {
+    match glossy {
         None => {
             let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
                 + sp.albedo[1] as f64 * n.intensity[1] as f64
@@ -333,7 +316,7 @@ fn bound_of(ctx: &Ctx, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, n: 
             if n.is_leaf() || weight <= 0.0 {
                 0.0
             } else {
-                (cluster_bound_at(t.kind, &n.bbox, &n.cone, pf, ctx.params_for(t)) * weight).min(f32::MAX as f64) as f32
+                (cluster_bound_at(kind, &n.bbox, &n.cone, pf, params) * weight).min(f32::MAX as f64) as f32
             }
         }
         Some(b) => {
@@ -341,7 +324,7 @@ fn bound_of(ctx: &Ctx, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, n: 
                 0.0
             } else {
                 // Scalar error criterion: sum over channels of M_ub,c G_ub I_c.
-                let m = cluster_bound_bsdf(t.kind, &n.bbox, &n.cone, sp, b, ctx.params_for(t));
+                let m = cluster_bound_bsdf(kind, &n.bbox, &n.cone, sp, b, params);
                 let s = m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64;
                 if s.is_finite() {
                     s.min(f32::MAX as f64) as f32
@@ -362,18 +345,14 @@ impl PointState {
             cold: Vec::new(),
             cold_max: 0,
             mgvs: Vec::new(),
-            done: [0.0; 3],
-            done_env: [0.0; 3],
-            done_ind: [0.0; 3],
+            done: Parts::default(),
             total: 0.0,
             cut_size: 0,
             rays: 0,
             evals: 0,
             batch_at: 0,
             pending: Vec::new(),
-            result: [0.0; 3],
-            result_env: [0.0; 3],
-            result_ind: [0.0; 3],
+            result: Parts::default(),
             cut: Vec::new(),
         }
     }
@@ -466,7 +445,7 @@ impl PointState {
         mgv: Rgb,
         bound: f32,
     ) {
-        let est = estimate_of(sp, b, intensity, mgv);
+        let est = estimate(sp, b, intensity, mgv);
         self.total += scalar(est);
         self.cut_size += 1;
         if bound > 0.0 {
@@ -488,14 +467,7 @@ impl PointState {
             if ctx.keep_cuts {
                 self.cut.push((node, mgv));
             }
-            for c in 0..3 {
-                self.done[c] += est[c] as f64;
-                match comp {
-                    Component::Environment => self.done_env[c] += est[c] as f64,
-                    Component::Indirect => self.done_ind[c] += est[c] as f64,
-                    Component::Direct => {}
-                }
-            }
+            self.done.add_f32(comp, est);
         }
     }
 
@@ -507,29 +479,10 @@ impl PointState {
         let t = ctx.tree_of(node);
         let light = &ctx.lights.lights[n.rep as usize];
         let prm = ctx.params_for(t);
-        let (w, dist, g) = geometry(light, sp.position, prm);
-        let s = match b {
-            None => {
-                let cos = sp.normal.dot(w);
-                if cos <= 0.0 || g <= 0.0 {
-                    self.insert(ctx, sp, pf, b, node, [0.0; 3]);
-                    return false;
-                }
-                // Same expression as sample_light: (cos / pi) * g.
-                let s = cos * INV_PI * g;
-                [s, s, s]
-            }
-            Some(bsdf) => {
-                if g <= 0.0 {
-                    self.insert(ctx, sp, pf, b, node, [0.0; 3]);
-                    return false;
-                }
-                // Same expression as sample_light_bsdf: M_c * g.
-                let m = crate::shading::clamp_material(bsdf.eval(w), prm);
-                [m[0] * g, m[1] * g, m[2] * g]
-            }
-        };
-        let black = estimate_of(sp, b, &n.intensity, s).iter().all(|&v| v <= 0.0);
+        // The reference integrator's term for the same light (`shading::sample_light_bsdf`).
+        let term = unshadowed_term(light, sp, b, prm);
+        let s = term.mg;
+        let black = estimate(sp, b, &n.intensity, s).iter().all(|&v| v <= 0.0);
         if !light.cast_shadow || black || s.iter().all(|&v| v <= 0.0) {
             self.insert(ctx, sp, pf, b, node, s);
             return false;
@@ -542,14 +495,14 @@ impl PointState {
             comp: t.comp,
             vis: false,
             s,
-            ray: shadow_ray(sp, w, dist, prm),
+            ray: shadow_ray(sp, term.w, term.dist, prm),
         });
         true
     }
 
     /// Run until a shadow ray is needed or the cut is final.
     fn advance(&mut self, ctx: &Ctx, sp: &ShadingPoint) {
-        let b = glossy_of(ctx, self.index);
+        let b = ctx.rx.glossy(self.index as usize);
         let pf = PointFrame::new(sp);
         match self.stage {
             Stage::Fresh => {
@@ -599,7 +552,7 @@ impl PointState {
                 prefetch(&nodes[next.node() as usize] as *const Node as *const u8);
             }
             let mgv = self.mgv_of(b, &top);
-            self.total -= scalar(estimate_of(sp, b, &n.intensity, mgv));
+            self.total -= scalar(estimate(sp, b, &n.intensity, mgv));
             self.cut_size -= 1;
             let (shared, other) =
                 if nodes[n.left as usize].rep == n.rep { (n.left, n.right) } else { (n.right, n.left) };
@@ -655,25 +608,14 @@ impl PointState {
     }
 
     fn finish(&mut self, sp: &ShadingPoint, ctx: &Ctx) {
-        let b = glossy_of(ctx, self.index);
-        let (mut acc, mut env, mut ind) = (self.done, self.done_env, self.done_ind);
+        let b = ctx.rx.glossy(self.index as usize);
+        let mut sum = self.done;
         for e in self.heap.iter().chain(self.cold.iter()) {
             let node = e.node();
             let n = &ctx.tree.nodes[node as usize];
-            let est = estimate_of(sp, b, &n.intensity, self.mgv_of(b, e));
-            let comp = ctx.tree_of(node).comp;
-            for c in 0..3 {
-                acc[c] += est[c] as f64;
-                match comp {
-                    Component::Environment => env[c] += est[c] as f64,
-                    Component::Indirect => ind[c] += est[c] as f64,
-                    Component::Direct => {}
-                }
-            }
+            sum.add_f32(ctx.tree_of(node).comp, estimate(sp, b, &n.intensity, self.mgv_of(b, e)));
         }
-        self.result = [acc[0] as f32, acc[1] as f32, acc[2] as f32];
-        self.result_env = [env[0] as f32, env[1] as f32, env[2] as f32];
-        self.result_ind = [ind[0] as f32, ind[1] as f32, ind[2] as f32];
+        self.result = sum;
         if ctx.keep_cuts {
             let mut cut = std::mem::take(&mut self.cut);
             cut.extend(self.heap.iter().chain(self.cold.iter()).map(|e| (e.node(), self.mgv_of(b, e))));
@@ -692,9 +634,8 @@ pub struct LightcutIntegrator {
     lights: Arc<LightSet>,
     tree: Arc<LightTree>,
     trees: Vec<TreeInfo>,
-    points: Vec<ShadingPoint>,
-    bsdfs: Option<Vec<Bsdf>>,
-    params: ShadingParams,
+    rx: Receivers,
+    params: GroupParams,
     error_ratio: f32,
     max_cut_size: u32,
     max_active: usize,
@@ -721,25 +662,26 @@ pub struct LightcutIntegrator {
 }
 
 impl LightcutIntegrator {
-    /// `error_ratio`: the Weber fraction (0.02 in the paper); 0 refines every cluster
-    /// that can contribute, i.e. the exact sum. `max_cut_size`: at least 1.
+    /// `points`: shading points (diffuse) or `Receivers` (with materials). `error_ratio`:
+    /// the Weber fraction (0.02 in the paper); 0 refines every cluster that can contribute,
+    /// i.e. the exact sum. `max_cut_size`: at least 1.
     pub fn new(
         lights: Arc<LightSet>,
         tree: Arc<LightTree>,
-        points: Vec<ShadingPoint>,
+        points: impl Into<Receivers>,
         params: ShadingParams,
         error_ratio: f32,
         max_cut_size: u32,
     ) -> Self {
-        let n = points.len();
+        let rx = points.into();
+        let n = rx.len();
         let trees = tree_infos(&lights, &tree);
         LightcutIntegrator {
             lights,
             tree,
             trees,
-            points,
-            bsdfs: None,
-            params,
+            rx,
+            params: GroupParams::new(params),
             error_ratio: error_ratio.max(0.0),
             max_cut_size: max_cut_size.max(1),
             max_active: DEFAULT_MAX_ACTIVE,
@@ -771,12 +713,10 @@ impl LightcutIntegrator {
         Self::new(lights, tree, points, params, error_ratio, max_cut_size)
     }
 
-    /// Per-point materials (see `ReferenceIntegrator::with_materials`): estimates use
-    /// `Bsdf::eval`, error bounds `Bsdf::bound_rgb`. Panics if the lengths differ.
+    /// Per-point materials (`Receivers::set_materials`): estimates use `Bsdf::eval`, error
+    /// bounds `Bsdf::bound_rgb`. Panics if the lengths differ.
     pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
-        assert_eq!(bsdfs.len(), self.points.len(), "one material per shading point");
-        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
-        self.bsdfs = Some(bsdfs);
+        self.rx.set_materials(bsdfs);
         self
     }
 
@@ -796,7 +736,7 @@ impl LightcutIntegrator {
     /// reconstruction cuts turn them into impostors).
     pub fn with_kept_cuts(mut self) -> Self {
         self.keep_cuts = true;
-        self.cuts = vec![Vec::new(); self.points.len()];
+        self.cuts = vec![Vec::new(); self.rx.len()];
         self
     }
 
@@ -807,12 +747,13 @@ impl LightcutIntegrator {
     }
 
     /// Shading points and materials as the integrator uses them (diffuse albedo applied).
-    pub fn points(&self) -> &[ShadingPoint] {
-        &self.points
+    pub fn receivers(&self) -> &Receivers {
+        &self.rx
     }
 
-    pub fn materials(&self) -> Option<&[Bsdf]> {
-        self.bsdfs.as_deref()
+    /// The shading parameters per light group.
+    pub fn params(&self) -> &GroupParams {
+        &self.params
     }
 
     pub fn tree(&self) -> &Arc<LightTree> {
@@ -828,12 +769,7 @@ impl LightcutIntegrator {
             if s.stage == Stage::Finished {
                 spare.push(s.take_buffers());
                 let i = s.index as usize;
-                est.radiance[i] = s.result;
-                est.environment[i] = s.result_env;
-                est.indirect[i] = s.result_ind;
-                est.shadow_rays[i] = s.rays;
-                est.lights_evaluated[i] = s.evals;
-                est.cut_size[i] = s.cut_size;
+                est.store(i, &s.result, s.rays, s.evals, s.cut_size);
                 if keep {
                     cuts[i] = std::mem::take(&mut s.cut);
                 }
@@ -844,7 +780,7 @@ impl LightcutIntegrator {
             }
         });
         self.finished += fin;
-        while self.active.len() < self.max_active && self.cursor < self.points.len() {
+        while self.active.len() < self.max_active && self.cursor < self.rx.len() {
             let i = self.cursor as u32;
             self.active.push(match self.spare.pop() {
                 Some(b) => PointState::with_buffers(i, b),
@@ -852,7 +788,7 @@ impl LightcutIntegrator {
             });
             self.cursor += 1;
         }
-        if self.cursor >= self.points.len() {
+        if self.cursor >= self.rx.len() {
             self.spare = Vec::new();
         }
         if self.rr >= self.active.len() {
@@ -877,14 +813,13 @@ impl Integrator for LightcutIntegrator {
                 tree: &self.tree,
                 trees: &self.trees,
                 params: &self.params,
-                vpl_params: self.params.for_group(crate::shading::GROUP_INDIRECT),
-                bsdfs: self.bsdfs.as_deref(),
+                rx: &self.rx,
                 ratio: self.error_ratio as f64,
                 max_cut: self.max_cut_size,
                 rays_per_wave: self.rays_per_wave,
                 keep_cuts: self.keep_cuts,
             };
-            let points = &self.points;
+            let points = &self.rx.points;
             let answers = &self.answers;
             self.active.par_chunks_mut(CHUNK).for_each(|chunk| {
                 for j in 0..chunk.len() {
@@ -978,13 +913,7 @@ impl Integrator for LightcutIntegrator {
     }
 
     fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        if unoccluded.len() != self.in_flight_rays {
-            return Err(format!(
-                "visibility has {} entries but the batch had {} rays",
-                unoccluded.len(),
-                self.in_flight_rays
-            ));
-        }
+        check_answer(unoccluded.len(), self.in_flight_rays)?;
         // Every point in flight is in this batch, at its `batch_at`; `next_rays` applies them.
         self.answers.clear();
         self.answers.extend_from_slice(unoccluded);
@@ -994,12 +923,7 @@ impl Integrator for LightcutIntegrator {
     }
 
     fn progress(&self) -> f64 {
-        let n = self.points.len();
-        if n == 0 {
-            1.0
-        } else {
-            self.finished as f64 / n as f64
-        }
+        fraction(self.finished as u64, self.rx.len() as u64)
     }
 
     fn estimate(&self) -> &Estimate {

@@ -1,16 +1,42 @@
 //! Lightcuts core: point lights, shading, integrators and the wavefront protocol.
 //! Python (the Blender add-on) feeds arrays in and traces the shadow rays with Embree.
+//!
+//! The modules form layers; a module uses only modules of lower layers (checked by the
+//! test `layers::modules_use_only_lower_layers`; unit tests may use anything):
+//!
+//! 1. `vec3`: `Vec3` (f32), `DVec3` (f64), RGB helpers.
+//! 2. `geometry`: `Aabb`, `Cone`, cosine bounds over boxes of vectors.
+//! 3. `lights`: point lights and the light set.
+//! 4. `brdf`: materials and their bounds over a box.
+//! 5. `shading`: shading points, parameters, one light's term and shadow ray.
+//! 6. `bounds`: the cluster error bounds `M_ub G_ub`.
+//! 7. `light_tree`, `wavefront`: the light tree; the ray-batch protocol and results.
+//! 8. `cut`, `reference`: the lightcut and the reference integrators.
+//! 9. `reconstruction`: reconstruction cuts (corner lightcuts, then eye rays).
+//! 10. `python` (feature `python`): the PyO3 bindings, `python/mod.rs` and its files.
+
+pub mod vec3;
+
+pub mod geometry;
+
+pub mod lights;
+
+pub mod brdf;
+
+pub mod shading;
 
 pub mod bounds;
-pub mod brdf;
-pub mod cut;
+
 pub mod light_tree;
-pub mod lights;
-pub mod reconstruction;
-pub mod reference;
-pub mod shading;
-pub mod vec3;
 pub mod wavefront;
+
+pub mod cut;
+pub mod reference;
+
+pub mod reconstruction;
 
 #[cfg(feature = "python")]
 mod python;
+
+#[cfg(test)]
+mod layers;

@@ -12,7 +12,7 @@
 
 use rayon::prelude::*;
 
-use crate::bounds::{Aabb, Cone};
+use crate::geometry::{Aabb, Cone};
 use crate::lights::{LightKind, LightSet, PointLight};
 use crate::shading::{GROUP_DIRECT, GROUP_INDIRECT};
 use crate::vec3::{rgb_add, rgb_sum, Rgb};

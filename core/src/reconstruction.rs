@@ -34,20 +34,27 @@
 //!
 //! Deterministic: every decision depends on the point's inputs and visibility answers only,
 //! results are bit-identical for any `max_rays` and thread count.
+//!
+//! Top layer of the integrators (see `lib.rs`): the corner lightcuts are `cut.rs`'s
+//! integrator and share its `error_bound`; each light's term comes from `shading.rs`. The
+//! Python bindings `CornerCuts` and `ReconstructionCuts` are in `python/reconstruction.rs`.
 
 use std::collections::HashMap;
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::bounds::{cluster_bound, cluster_bound_bsdf};
+use crate::bounds::PointFrame;
 use crate::brdf::Bsdf;
-use crate::cut::LightcutIntegrator;
+use crate::cut::{error_bound, LightcutIntegrator};
 use crate::light_tree::{LightTree, Node, NONE};
 use crate::lights::LightSet;
-use crate::shading::{geometry, shadow_ray, ShadingParams, ShadingPoint, ShadowRay, GROUP_INDIRECT, INV_PI};
+use crate::shading::{
+    clamp_material, estimate, shadow_ray, unshadowed_term, GroupParams, Receivers, ShadingParams, ShadingPoint,
+    ShadowRay, Term, INV_PI,
+};
 use crate::vec3::{Rgb, Vec3};
-use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
+use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, Parts, RayBatch};
 
 /// Clusters a corner refines per wave (as `cut::DEFAULT_RAYS_PER_WAVE`).
 pub const RAYS_PER_WAVE: usize = 8;
@@ -139,127 +146,34 @@ fn lum_f64(c: [f64; 3]) -> f64 {
     c[0] + c[1] + c[2]
 }
 
-/// Shading parameters per light group, as `cut.rs` uses them: VPLs (the indirect group) get
-/// the instant-radiosity clamp of `ShadingParams::for_group`, in estimates and bounds alike.
-#[derive(Clone, Copy, Debug)]
-struct GroupParams {
-    direct: ShadingParams,
-    indirect: ShadingParams,
-}
-
-impl GroupParams {
-    fn new(p: ShadingParams) -> Self {
-        GroupParams { direct: p, indirect: p.for_group(GROUP_INDIRECT) }
-    }
-
-    /// Parameters of the cluster represented by `light` (a cluster never mixes groups).
-    #[inline]
-    fn of(&self, tree: &LightTree, light: u32) -> &ShadingParams {
-        if tree.group(light) == GROUP_INDIRECT {
-            &self.indirect
-        } else {
-            &self.direct
-        }
-    }
-}
-
 #[inline]
 fn component(lights: &LightSet, tree: &LightTree, light: u32) -> Component {
     Component::of(lights.lights[light as usize].kind, tree.group(light))
 }
 
-/// Adds `v` to the radiance and to the part (environment or indirect) it belongs to.
+/// The parameters of the cluster represented by `light` (a cluster never mixes groups).
 #[inline]
-fn accumulate(acc: &mut [f64; 3], env: &mut [f64; 3], ind: &mut [f64; 3], part: Component, v: [f64; 3]) {
-    for c in 0..3 {
-        acc[c] += v[c];
-    }
-    let to = match part {
-        Component::Environment => env,
-        Component::Indirect => ind,
-        Component::Direct => return,
-    };
-    for c in 0..3 {
-        to[c] += v[c];
-    }
+fn params_of<'a>(params: &'a GroupParams, tree: &LightTree, light: u32) -> &'a ShadingParams {
+    params.of(tree.group(light))
 }
 
+/// The unshadowed term of a node's representative (`shading::unshadowed_term`).
 #[inline]
-fn estimate_of(sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, mgv: Rgb) -> Rgb {
-    match b {
-        None => [
-            sp.albedo[0] * n.intensity[0] * mgv[0],
-            sp.albedo[1] * n.intensity[1] * mgv[1],
-            sp.albedo[2] * n.intensity[2] * mgv[2],
-        ],
-        Some(_) => [n.intensity[0] * mgv[0], n.intensity[1] * mgv[1], n.intensity[2] * mgv[2]],
-    }
+fn rep_term(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, params: &ShadingParams) -> Term {
+    unshadowed_term(&lights.lights[n.rep as usize], sp, b, params)
 }
 
-/// Unshadowed `M G` (per channel, without albedo for diffuse points) of a node's
-/// representative, its direction and the shadow ray; `None` when it is zero.
+/// The lightcut error bound of a node at a point (0 for leaves), `cut.rs`'s.
 #[inline]
-fn rep_term(
+fn node_bound(
     lights: &LightSet,
     sp: &ShadingPoint,
+    pf: &PointFrame,
     b: Option<&Bsdf>,
     n: &Node,
     params: &ShadingParams,
-) -> (Vec3, f32, f32, Rgb) {
-    let light = &lights.lights[n.rep as usize];
-    let (w, dist, g) = geometry(light, sp.position, params);
-    let s = match b {
-        None => {
-            let cos = sp.normal.dot(w);
-            if cos <= 0.0 || g <= 0.0 {
-                [0.0; 3]
-            } else {
-                let s = cos * INV_PI * g;
-                [s, s, s]
-            }
-        }
-        Some(bsdf) => {
-            if g <= 0.0 {
-                [0.0; 3]
-            } else {
-                let m = crate::shading::clamp_material(bsdf.eval(w), params);
-                [m[0] * g, m[1] * g, m[2] * g]
-            }
-        }
-    };
-    (w, dist, g, s)
-}
-
-/// The lightcut error bound of a node at a point (0 for leaves), as `cut.rs` computes it.
-fn node_bound(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, params: &ShadingParams) -> f32 {
-    if n.is_leaf() {
-        return 0.0;
-    }
-    let kind = lights.lights[n.rep as usize].kind;
-    match b {
-        None => {
-            let weight = sp.albedo[0] as f64 * n.intensity[0] as f64
-                + sp.albedo[1] as f64 * n.intensity[1] as f64
-                + sp.albedo[2] as f64 * n.intensity[2] as f64;
-            if weight <= 0.0 {
-                0.0
-            } else {
-                (cluster_bound(kind, &n.bbox, &n.cone, sp, params) * weight).min(f32::MAX as f64) as f32
-            }
-        }
-        Some(b) => {
-            if n.intensity.iter().all(|&v| v <= 0.0) {
-                return 0.0;
-            }
-            let m = cluster_bound_bsdf(kind, &n.bbox, &n.cone, sp, b, params);
-            let s = m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64;
-            if s.is_finite() {
-                s.min(f32::MAX as f64) as f32
-            } else {
-                f32::MAX
-            }
-        }
-    }
+) -> f32 {
+    error_bound(lights.lights[n.rep as usize].kind, n, sp, pf, b, params)
 }
 
 /// The cluster looks like one light from all corners (its lit part within about 0.8
@@ -315,9 +229,9 @@ fn build_impostors(
     let (mut total, mut vis_est, mut uns_est) = (0.0f64, 0.0f64, 0.0f64);
     for &(node, mgv) in cut {
         let n = &tree.nodes[node as usize];
-        let (w, _dist, g, s) = rep_term(lights, sp, b, n, params.of(tree, n.rep));
-        let est = lum(estimate_of(sp, b, n, mgv));
-        let unshadowed = lum(estimate_of(sp, b, n, s));
+        let Term { w, g, mg: s, .. } = rep_term(lights, sp, b, n, params_of(params, tree, n.rep));
+        let est = lum(estimate(sp, b, &n.intensity, mgv));
+        let unshadowed = lum(estimate(sp, b, &n.intensity, s));
         total += est;
         vis_est += est;
         uns_est += unshadowed;
@@ -359,19 +273,14 @@ fn build_impostors(
 pub struct CornerIntegrator {
     inner: LightcutIntegrator,
     lights: Arc<LightSet>,
-    params: GroupParams,
     corners: Option<Vec<CornerCut>>,
-}
-
-fn glossy(bsdfs: Option<&[Bsdf]>, i: usize) -> Option<&Bsdf> {
-    bsdfs.map(|v| &v[i]).filter(|b| !b.is_diffuse())
 }
 
 impl CornerIntegrator {
     pub fn new(
         lights: Arc<LightSet>,
         tree: Arc<LightTree>,
-        points: Vec<ShadingPoint>,
+        points: impl Into<Receivers>,
         params: ShadingParams,
         error_ratio: f32,
         max_cut_size: u32,
@@ -379,7 +288,7 @@ impl CornerIntegrator {
         let inner = LightcutIntegrator::new(lights.clone(), tree, points, params, error_ratio, max_cut_size.max(1))
             .with_rays_per_wave(RAYS_PER_WAVE)
             .with_kept_cuts();
-        CornerIntegrator { inner, lights, params: GroupParams::new(params), corners: None }
+        CornerIntegrator { inner, lights, corners: None }
     }
 
     pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
@@ -401,12 +310,11 @@ impl CornerIntegrator {
         let cuts = self.inner.take_cuts();
         let tree = self.inner.tree().clone();
         let parent = parents(&tree);
-        let (lights, params, points, bsdfs) =
-            (&*self.lights, &self.params, self.inner.points(), self.inner.materials());
+        let (lights, params, rx) = (&*self.lights, self.inner.params(), self.inner.receivers());
         let corners: Vec<CornerCut> = cuts
             .par_iter()
             .enumerate()
-            .map(|(i, cut)| build_impostors(lights, &tree, &parent, &points[i], glossy(bsdfs, i), params, cut))
+            .map(|(i, cut)| build_impostors(lights, &tree, &parent, &rx.points[i], rx.glossy(i), params, cut))
             .collect();
         self.corners = Some(corners);
     }
@@ -452,9 +360,8 @@ pub const SHADOW_RAYED: usize = 3;
 
 struct EyeWork {
     index: u32,
-    base: [f64; 3],
-    base_env: [f64; 3],
-    base_ind: [f64; 3],
+    /// What is known without the eye ray's shadow rays.
+    base: Parts,
     /// (estimate without V, the part it feeds, ray)
     rays: Vec<(Rgb, Component, ShadowRay)>,
     counts: [u32; 4],
@@ -463,15 +370,7 @@ struct EyeWork {
 
 impl EyeWork {
     fn new(index: u32) -> Self {
-        EyeWork {
-            index,
-            base: [0.0; 3],
-            base_env: [0.0; 3],
-            base_ind: [0.0; 3],
-            rays: Vec::new(),
-            counts: [0; 4],
-            evals: 0,
-        }
+        EyeWork { index, base: Parts::default(), rays: Vec::new(), counts: [0; 4], evals: 0 }
     }
 }
 
@@ -482,8 +381,7 @@ pub struct ReconstructionIntegrator {
     lights: Arc<LightSet>,
     tree: Arc<LightTree>,
     corners: Arc<Vec<CornerCut>>,
-    points: Vec<ShadingPoint>,
-    bsdfs: Option<Vec<Bsdf>>,
+    rx: Receivers,
     links: Vec<CornerLinks>,
     params: GroupParams,
     settings: ReconSettings,
@@ -504,20 +402,20 @@ impl ReconstructionIntegrator {
         lights: Arc<LightSet>,
         tree: Arc<LightTree>,
         corners: Arc<Vec<CornerCut>>,
-        points: Vec<ShadingPoint>,
+        points: impl Into<Receivers>,
         links: Vec<CornerLinks>,
         params: ShadingParams,
         settings: ReconSettings,
     ) -> Self {
-        assert_eq!(links.len(), points.len(), "one corner set per eye ray");
+        let rx: Receivers = points.into();
+        assert_eq!(links.len(), rx.len(), "one corner set per eye ray");
         assert!(links.iter().flatten().all(|&(c, _)| c < corners.len() as i32), "corner index out of range");
-        let n = points.len();
+        let n = rx.len();
         ReconstructionIntegrator {
             lights,
             tree,
             corners,
-            points,
-            bsdfs: None,
+            rx,
             links,
             params: GroupParams::new(params),
             settings,
@@ -532,10 +430,9 @@ impl ReconstructionIntegrator {
         }
     }
 
+    /// Per-eye-ray materials (`Receivers::set_materials`). Panics if the lengths differ.
     pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
-        assert_eq!(bsdfs.len(), self.points.len(), "one material per eye ray");
-        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
-        self.bsdfs = Some(bsdfs);
+        self.rx.set_materials(bsdfs);
         self
     }
 
@@ -550,7 +447,7 @@ impl ReconstructionIntegrator {
                 if len <= 0.0 {
                     return [0.0; 3];
                 }
-                let m = crate::shading::clamp_material(bsdf.eval(d / len), params);
+                let m = clamp_material(bsdf.eval(d / len), params);
                 std::array::from_fn(|k| m[k] as f64 * len as f64 * imp.e[k] as f64)
             }
         }
@@ -558,18 +455,19 @@ impl ReconstructionIntegrator {
 
     /// Upper bound of a node's unshadowed contribution at a point (channel sum): the exact
     /// value for a leaf, the lightcut bound `M_ub G_ub I_C` otherwise.
-    fn upper_bound(&self, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node) -> f64 {
+    fn upper_bound(&self, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, n: &Node) -> f64 {
+        let prm = params_of(&self.params, &self.tree, n.rep);
         if n.is_leaf() {
-            let (_w, _dist, _g, s) = rep_term(&self.lights, sp, b, n, self.params.of(&self.tree, n.rep));
-            lum(estimate_of(sp, b, n, s))
+            lum(estimate(sp, b, &n.intensity, rep_term(&self.lights, sp, b, n, prm).mg))
         } else {
-            node_bound(&self.lights, sp, b, n, self.params.of(&self.tree, n.rep)) as f64
+            node_bound(&self.lights, sp, pf, b, n, prm) as f64
         }
     }
 
     fn walk(&self, i: usize) -> EyeWork {
-        let sp = &self.points[i];
-        let b = glossy(self.bsdfs.as_deref(), i);
+        let sp = &self.rx.points[i];
+        let pf = PointFrame::new(sp);
+        let b = self.rx.glossy(i);
         let st = &self.settings;
         let mut corners: [(Option<&CornerCut>, f64); 4] = [(None, 0.0); 4];
         let mut nc = 0;
@@ -595,7 +493,7 @@ impl ReconstructionIntegrator {
         while let Some(node) = stack.pop() {
             let n = &self.tree.nodes[node as usize];
             let part = component(&self.lights, &self.tree, n.rep);
-            let prm = self.params.of(&self.tree, n.rep);
+            let prm = params_of(&self.params, &self.tree, n.rep);
             let mut all = nc > 0;
             for k in 0..nc {
                 imps[k] = corners[k].0.unwrap().get(node);
@@ -626,18 +524,18 @@ impl ReconstructionIntegrator {
                     // above the plane of a downward-facing area light while its corners are
                     // below it, or one extrapolated from the corners on one side of it. The
                     // cluster's unshadowed bound at the sample itself catches such cases.
-                    if lum_f64(v) <= sim * self.upper_bound(sp, b, n) {
+                    if lum_f64(v) <= sim * self.upper_bound(sp, &pf, b, n) {
                         work.counts[INTERPOLATED] += 1;
                         let (w, dist) = if lum_f64(v) > verify && self.lights.lights[n.rep as usize].cast_shadow {
-                            let (w, dist, _g, _s) = rep_term(&self.lights, sp, b, n, prm);
-                            (w, dist)
+                            let t = rep_term(&self.lights, sp, b, n, prm);
+                            (t.w, t.dist)
                         } else {
                             (Vec3::ZERO, 0.0)
                         };
                         if w != Vec3::ZERO && point_like(&imps[..nc], w) {
                             work.rays.push((v.map(|x| x as f32), part, shadow_ray(sp, w, dist, prm)));
                         } else {
-                            accumulate(&mut work.base, &mut work.base_env, &mut work.base_ind, part, v);
+                            work.base.add(part, v);
                         }
                         continue;
                     }
@@ -645,18 +543,18 @@ impl ReconstructionIntegrator {
             }
             let used = work.counts[INTERPOLATED] + work.counts[DISCARDED] + work.counts[SHADOW_RAYED];
             let forced = used + stack.len() as u32 + 2 > st.max_cut_size;
-            if n.is_leaf() || forced || (node_bound(&self.lights, sp, b, n, prm) as f64) <= threshold {
+            if n.is_leaf() || forced || (node_bound(&self.lights, sp, &pf, b, n, prm) as f64) <= threshold {
                 work.counts[SHADOW_RAYED] += 1;
                 work.evals += 1;
-                let (w, dist, _g, s) = rep_term(&self.lights, sp, b, n, prm);
-                let est = estimate_of(sp, b, n, s);
+                let t = rep_term(&self.lights, sp, b, n, prm);
+                let est = estimate(sp, b, &n.intensity, t.mg);
                 if est.iter().all(|&v| v <= 0.0) {
                     continue;
                 }
                 if !self.lights.lights[n.rep as usize].cast_shadow {
-                    accumulate(&mut work.base, &mut work.base_env, &mut work.base_ind, part, est.map(|v| v as f64));
+                    work.base.add_f32(part, est);
                 } else {
-                    work.rays.push((est, part, shadow_ray(sp, w, dist, prm)));
+                    work.rays.push((est, part, shadow_ray(sp, t.w, t.dist, prm)));
                 }
             } else {
                 work.counts[RECURSED] += 1;
@@ -668,19 +566,15 @@ impl ReconstructionIntegrator {
     }
 
     fn finalize(&mut self, w: &EyeWork, vis: &[bool]) {
-        let (mut acc, mut env, mut ind) = (w.base, w.base_env, w.base_ind);
+        let mut sum = w.base;
         for (r, &v) in w.rays.iter().zip(vis) {
             if v {
-                accumulate(&mut acc, &mut env, &mut ind, r.1, r.0.map(|v| v as f64));
+                sum.add_f32(r.1, r.0);
             }
         }
         let i = w.index as usize;
-        self.estimate.radiance[i] = acc.map(|v| v as f32);
-        self.estimate.environment[i] = env.map(|v| v as f32);
-        self.estimate.indirect[i] = ind.map(|v| v as f32);
-        self.estimate.shadow_rays[i] = w.rays.len() as u32;
-        self.estimate.lights_evaluated[i] = w.evals;
-        self.estimate.cut_size[i] = w.counts[INTERPOLATED] + w.counts[DISCARDED] + w.counts[SHADOW_RAYED];
+        let cut_size = w.counts[INTERPOLATED] + w.counts[DISCARDED] + w.counts[SHADOW_RAYED];
+        self.estimate.store(i, &sum, w.rays.len() as u32, w.evals, cut_size);
         self.decisions[i] = w.counts;
         self.finished += 1;
     }
@@ -692,10 +586,10 @@ impl Integrator for ReconstructionIntegrator {
         let max_rays = max_rays.max(1);
         loop {
             if self.chunk_pos >= self.chunk.len() {
-                if self.cursor >= self.points.len() {
+                if self.cursor >= self.rx.len() {
                     return None;
                 }
-                let end = (self.cursor + EYE_CHUNK).min(self.points.len());
+                let end = (self.cursor + EYE_CHUNK).min(self.rx.len());
                 let this = &*self;
                 let chunk: Vec<EyeWork> = (this.cursor..end).into_par_iter().map(|i| this.walk(i)).collect();
                 self.chunk = chunk;
@@ -728,13 +622,7 @@ impl Integrator for ReconstructionIntegrator {
     }
 
     fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        if unoccluded.len() != self.in_flight_rays {
-            return Err(format!(
-                "visibility has {} entries but the batch had {} rays",
-                unoccluded.len(),
-                self.in_flight_rays
-            ));
-        }
+        check_answer(unoccluded.len(), self.in_flight_rays)?;
         let mut at = 0;
         let slots = std::mem::take(&mut self.in_flight);
         for slot in slots {
@@ -748,316 +636,10 @@ impl Integrator for ReconstructionIntegrator {
     }
 
     fn progress(&self) -> f64 {
-        if self.points.is_empty() {
-            1.0
-        } else {
-            self.finished as f64 / self.points.len() as f64
-        }
+        fraction(self.finished as u64, self.rx.len() as u64)
     }
 
     fn estimate(&self) -> &Estimate {
         &self.estimate
-    }
-}
-
-// -- Python bindings (registered from `python.rs`) ------------------------------------------
-
-#[cfg(feature = "python")]
-pub(crate) mod py {
-    use super::*;
-    use crate::python::{materials, params_with_clamp, shading_points, LightTreePy};
-    use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
-    use pyo3::exceptions::{PyRuntimeError, PyValueError};
-    use pyo3::prelude::*;
-
-    type Batch<'py> = Option<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)>;
-
-    fn next_rays<'py, I: Integrator + Send>(
-        py: Python<'py>,
-        inner: &mut I,
-        in_flight: &mut usize,
-        max_rays: usize,
-    ) -> PyResult<Batch<'py>> {
-        if *in_flight > 0 {
-            return Err(PyRuntimeError::new_err("set_visibility must answer the previous batch first"));
-        }
-        let batch = py.detach(|| inner.next_rays(max_rays.max(1)));
-        let Some(b) = batch else { return Ok(None) };
-        let n = b.len();
-        *in_flight = n;
-        let o = PyArray1::from_vec(py, b.origins).reshape([n, 3])?;
-        let d = PyArray1::from_vec(py, b.directions).reshape([n, 3])?;
-        let t = PyArray1::from_vec(py, b.tfar);
-        Ok(Some((o, d, t)))
-    }
-
-    fn set_visibility<I: Integrator + Send>(
-        py: Python<'_>,
-        inner: &mut I,
-        in_flight: &mut usize,
-        v: PyReadonlyArray1<bool>,
-    ) -> PyResult<()> {
-        let v = v.as_slice()?.to_vec();
-        py.detach(|| inner.set_visibility(&v)).map_err(PyValueError::new_err)?;
-        *in_flight = 0;
-        Ok(())
-    }
-
-    type Result4<'py> =
-        (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>);
-
-    fn result<'py>(py: Python<'py>, e: &Estimate) -> PyResult<Result4<'py>> {
-        let n = e.radiance.len();
-        let flat: Vec<f32> = e.radiance.iter().flat_map(|c| c.iter().copied()).collect();
-        Ok((
-            PyArray1::from_vec(py, flat).reshape([n, 3])?,
-            PyArray1::from_slice(py, &e.shadow_rays),
-            PyArray1::from_slice(py, &e.lights_evaluated),
-            PyArray1::from_slice(py, &e.cut_size),
-        ))
-    }
-
-    fn rgb_array<'py>(py: Python<'py>, v: &[Rgb]) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let flat: Vec<f32> = v.iter().flat_map(|c| c.iter().copied()).collect();
-        PyArray1::from_vec(py, flat).reshape([v.len(), 3])
-    }
-
-    /// Lightcuts at block-corner samples that keep, per corner, the impostors of every node
-    /// on or above the cut (for `ReconstructionCuts`). Same arguments as
-    /// `Integrator.lightcuts`; the same wavefront protocol.
-    #[pyclass(module = "lightcuts_core")]
-    pub struct CornerCuts {
-        inner: CornerIntegrator,
-        in_flight: usize,
-    }
-
-    #[pymethods]
-    impl CornerCuts {
-        #[new]
-        #[pyo3(signature = (tree, position, normal, geom_normal, albedo, error_ratio=0.02, max_cut_size=1000, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
-        #[allow(clippy::too_many_arguments)]
-        fn new(
-            py: Python<'_>,
-            tree: &LightTreePy,
-            position: PyReadonlyArray2<f32>,
-            normal: PyReadonlyArray2<f32>,
-            geom_normal: PyReadonlyArray2<f32>,
-            albedo: PyReadonlyArray2<f32>,
-            error_ratio: f32,
-            max_cut_size: i64,
-            min_distance: f32,
-            ray_epsilon: f32,
-            far: f32,
-            view: Option<PyReadonlyArray2<f32>>,
-            material_kind: Option<PyReadonlyArray1<u8>>,
-            material_params: Option<PyReadonlyArray2<f32>>,
-            vpl_clamp_distance: f32,
-            vpl_glossy_clamp: f32,
-        ) -> PyResult<Self> {
-            if !(error_ratio >= 0.0 && error_ratio.is_finite()) || max_cut_size < 1 {
-                return Err(PyValueError::new_err("error_ratio must be finite and >= 0, max_cut_size >= 1"));
-            }
-            let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp)?;
-            let mats = materials(&pts, view, material_kind, material_params)?;
-            let (ls, tr) = tree.shared();
-            let max_cut = max_cut_size.min(u32::MAX as i64) as u32;
-            let inner = py.detach(|| {
-                let i = CornerIntegrator::new(ls, tr, pts, p, error_ratio, max_cut);
-                match mats {
-                    Some(m) => i.with_materials(m),
-                    None => i,
-                }
-            });
-            Ok(CornerCuts { inner, in_flight: 0 })
-        }
-
-        fn next_rays<'py>(&mut self, py: Python<'py>, max_rays: usize) -> PyResult<Batch<'py>> {
-            next_rays(py, &mut self.inner, &mut self.in_flight, max_rays)
-        }
-
-        fn set_visibility(&mut self, py: Python<'_>, unoccluded: PyReadonlyArray1<bool>) -> PyResult<()> {
-            set_visibility(py, &mut self.inner, &mut self.in_flight, unoccluded)
-        }
-
-        fn progress(&self) -> f64 {
-            self.inner.progress()
-        }
-
-        /// As `Integrator.result`: the corners' lightcut radiance, rays, lights, cut sizes.
-        fn result<'py>(&self, py: Python<'py>) -> PyResult<Result4<'py>> {
-            result(py, self.inner.estimate())
-        }
-
-        fn environment<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-            rgb_array(py, &self.inner.estimate().environment)
-        }
-
-        /// The part of the radiance from VPLs (indirect light), (n,3) float32.
-        fn indirect<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-            rgb_array(py, &self.inner.estimate().indirect)
-        }
-
-        /// Shadowed over unshadowed cut estimate per corner (the local shadowing
-        /// configuration the block subdivision compares), (n,) float32.
-        fn visible_fraction<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f32>>> {
-            let c =
-                self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
-            Ok(PyArray1::from_vec(py, c.iter().map(|c| c.visible_fraction).collect()))
-        }
-
-        /// Impostors stored per corner, (n,) uint32.
-        fn impostor_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u32>>> {
-            let c =
-                self.inner.corners().ok_or_else(|| PyRuntimeError::new_err("the corner lightcuts are not finished"))?;
-            Ok(PyArray1::from_vec(py, c.iter().map(|c| c.impostors.len() as u32).collect()))
-        }
-    }
-
-    /// Reconstruction cuts at eye rays from the impostors of finished `CornerCuts`.
-    ///
-    /// `corners`: list of finished `CornerCuts`; their corners are numbered in list order.
-    /// `corner_index` (n,4) int64 (-1 = no corner) and `corner_weight` (n,4) float32: the
-    /// corners of each eye ray's block and bilinear weights (renormalised here). Settings:
-    /// `error_ratio` (shadow ray instead of recursion below this bound / interpolated
-    /// estimate), `similarity`, `glossy_coherence`, `max_cut_size` (see the README).
-    /// `decisions()` gives per eye ray the nodes interpolated, discarded, recursed, rayed.
-    #[pyclass(module = "lightcuts_core")]
-    pub struct ReconstructionCuts {
-        inner: ReconstructionIntegrator,
-        in_flight: usize,
-    }
-
-    #[pymethods]
-    impl ReconstructionCuts {
-        #[new]
-        #[pyo3(signature = (tree, corners, position, normal, geom_normal, albedo, corner_index, corner_weight, error_ratio=0.02, similarity=0.25, glossy_coherence=0.995, max_cut_size=1000, verify_fraction=0.1, min_distance=1e-4, ray_epsilon=1e-5, far=1e7, *, view=None, material_kind=None, material_params=None, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
-        #[allow(clippy::too_many_arguments)]
-        fn new(
-            py: Python<'_>,
-            tree: &LightTreePy,
-            corners: Vec<PyRef<CornerCuts>>,
-            position: PyReadonlyArray2<f32>,
-            normal: PyReadonlyArray2<f32>,
-            geom_normal: PyReadonlyArray2<f32>,
-            albedo: PyReadonlyArray2<f32>,
-            corner_index: PyReadonlyArray2<i64>,
-            corner_weight: PyReadonlyArray2<f32>,
-            error_ratio: f32,
-            similarity: f32,
-            glossy_coherence: f32,
-            max_cut_size: i64,
-            verify_fraction: f32,
-            min_distance: f32,
-            ray_epsilon: f32,
-            far: f32,
-            view: Option<PyReadonlyArray2<f32>>,
-            material_kind: Option<PyReadonlyArray1<u8>>,
-            material_params: Option<PyReadonlyArray2<f32>>,
-            vpl_clamp_distance: f32,
-            vpl_glossy_clamp: f32,
-        ) -> PyResult<Self> {
-            for (name, v) in [
-                ("error_ratio", error_ratio),
-                ("similarity", similarity),
-                ("glossy_coherence", glossy_coherence),
-                ("verify_fraction", verify_fraction),
-            ] {
-                if !(v >= 0.0 && v.is_finite()) {
-                    return Err(PyValueError::new_err(format!("{name} must be finite and >= 0, got {v}")));
-                }
-            }
-            if max_cut_size < 1 {
-                return Err(PyValueError::new_err("max_cut_size must be >= 1"));
-            }
-            let pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
-            let n = pts.len();
-            let (ci, cw) = (corner_index.shape(), corner_weight.shape());
-            if ci[0] != n || ci[1] != 4 || cw[0] != n || cw[1] != 4 {
-                return Err(PyValueError::new_err(format!("corner_index and corner_weight must have shape ({n}, 4)")));
-            }
-            let mut all: Vec<CornerCut> = Vec::new();
-            for c in &corners {
-                let cc = c.inner.corners().ok_or_else(|| PyRuntimeError::new_err("a CornerCuts is not finished"))?;
-                all.extend_from_slice(cc);
-            }
-            let ci = corner_index.as_slice()?;
-            let cw = corner_weight.as_slice()?;
-            let mut links = Vec::with_capacity(n);
-            for i in 0..n {
-                let mut l: CornerLinks = [(-1, 0.0); 4];
-                for k in 0..4 {
-                    let (c, w) = (ci[4 * i + k], cw[4 * i + k]);
-                    if c >= all.len() as i64 || c < -1 {
-                        return Err(PyValueError::new_err(format!("eye ray {i}: corner index {c} out of range")));
-                    }
-                    if !(w.is_finite() && w >= 0.0) {
-                        return Err(PyValueError::new_err(format!(
-                            "eye ray {i}: corner weights must be finite and >= 0"
-                        )));
-                    }
-                    l[k] = (c as i32, if c >= 0 { w } else { 0.0 });
-                }
-                links.push(l);
-            }
-            let p = params_with_clamp(min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp)?;
-            let mats = materials(&pts, view, material_kind, material_params)?;
-            let (ls, tr) = tree.shared();
-            let settings = ReconSettings {
-                error_ratio,
-                similarity,
-                glossy_coherence,
-                max_cut_size: max_cut_size.min(u32::MAX as i64) as u32,
-                verify_fraction,
-            };
-            let inner = py.detach(|| {
-                let i = ReconstructionIntegrator::new(ls, tr, Arc::new(all), pts, links, p, settings);
-                match mats {
-                    Some(m) => i.with_materials(m),
-                    None => i,
-                }
-            });
-            Ok(ReconstructionCuts { inner, in_flight: 0 })
-        }
-
-        fn next_rays<'py>(&mut self, py: Python<'py>, max_rays: usize) -> PyResult<Batch<'py>> {
-            next_rays(py, &mut self.inner, &mut self.in_flight, max_rays)
-        }
-
-        fn set_visibility(&mut self, py: Python<'_>, unoccluded: PyReadonlyArray1<bool>) -> PyResult<()> {
-            set_visibility(py, &mut self.inner, &mut self.in_flight, unoccluded)
-        }
-
-        fn progress(&self) -> f64 {
-            self.inner.progress()
-        }
-
-        /// `(radiance (n,3), shadow_rays, lights_evaluated, cut_size)`: as `Integrator.result`
-        /// (cut_size = nodes interpolated + discarded + shadow-rayed).
-        fn result<'py>(&self, py: Python<'py>) -> PyResult<Result4<'py>> {
-            result(py, self.inner.estimate())
-        }
-
-        fn environment<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-            rgb_array(py, &self.inner.estimate().environment)
-        }
-
-        /// The part of the radiance from VPLs (indirect light), (n,3) float32.
-        fn indirect<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-            rgb_array(py, &self.inner.estimate().indirect)
-        }
-
-        /// (n,4) uint32: nodes interpolated, discarded, recursed, shadow-rayed per eye ray.
-        fn decisions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<u32>>> {
-            let d = &self.inner.decisions;
-            let flat: Vec<u32> = d.iter().flat_map(|c| c.iter().copied()).collect();
-            PyArray1::from_vec(py, flat).reshape([d.len(), 4])
-        }
-    }
-
-    pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-        m.add_class::<CornerCuts>()?;
-        m.add_class::<ReconstructionCuts>()?;
-        Ok(())
     }
 }

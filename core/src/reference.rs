@@ -1,5 +1,8 @@
 //! The reference integrator: every point light at every shading point, with a shadow
 //! ray each. Exact up to float rounding; the ground truth lightcuts are checked against.
+//!
+//! Layer 8 (see `lib.rs`): each light's term and ray come from `shading.rs` (the same code
+//! the lightcut integrator of `cut.rs` evaluates its representatives with).
 
 use std::sync::Arc;
 
@@ -7,16 +10,14 @@ use rayon::prelude::*;
 
 use crate::brdf::Bsdf;
 use crate::lights::LightSet;
-use crate::shading::{sample_light_bsdf, ShadingParams, ShadingPoint, GROUP_DIRECT, GROUP_INDIRECT};
+use crate::shading::{sample_light_bsdf, GroupParams, Receivers, ShadingParams, GROUP_DIRECT};
 use crate::vec3::{rgb_add, Rgb};
-use crate::wavefront::{Component, Estimate, Integrator, RayBatch};
+use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, RayBatch};
 
 pub struct ReferenceIntegrator {
     lights: Arc<LightSet>,
-    points: Vec<ShadingPoint>,
-    /// Per-point materials (`None`: every point diffuse with its `albedo`).
-    bsdfs: Option<Vec<Bsdf>>,
-    params: ShadingParams,
+    rx: Receivers,
+    params: GroupParams,
     /// Group per light (`shading::GROUP_*`); empty = all direct. VPLs (indirect) are
     /// evaluated with `params.for_group(GROUP_INDIRECT)` (the clamp) and feed `indirect`.
     groups: Arc<Vec<u8>>,
@@ -33,17 +34,18 @@ pub struct ReferenceIntegrator {
 const CHUNK: u64 = 8192;
 
 impl ReferenceIntegrator {
-    pub fn new(lights: Arc<LightSet>, points: Vec<ShadingPoint>, params: ShadingParams) -> Self {
-        let n = points.len();
+    /// `points`: shading points (diffuse) or `Receivers` (with materials).
+    pub fn new(lights: Arc<LightSet>, points: impl Into<Receivers>, params: ShadingParams) -> Self {
+        let rx = points.into();
+        let n = rx.len();
         let mut estimate = Estimate::new(n);
         let nl = lights.len() as u32;
         estimate.lights_evaluated.iter_mut().for_each(|v| *v = nl);
         estimate.cut_size.iter_mut().for_each(|v| *v = nl);
         ReferenceIntegrator {
             lights,
-            points,
-            bsdfs: None,
-            params,
+            rx,
+            params: GroupParams::new(params),
             groups: Arc::new(Vec::new()),
             cursor: 0,
             pending: Vec::new(),
@@ -59,13 +61,9 @@ impl ReferenceIntegrator {
         self
     }
 
-    /// Per-point materials, one per shading point (prepared for the point's view
-    /// direction and normal). A diffuse `Bsdf` sets the point's `albedo` and keeps the
-    /// diffuse path bit-identical. Panics if the lengths differ.
+    /// Per-point materials (`Receivers::set_materials`). Panics if the lengths differ.
     pub fn with_materials(mut self, bsdfs: Vec<Bsdf>) -> Self {
-        assert_eq!(bsdfs.len(), self.points.len(), "one material per shading point");
-        crate::brdf::apply_diffuse_albedo(&mut self.points, &bsdfs);
-        self.bsdfs = Some(bsdfs);
+        self.rx.set_materials(bsdfs);
         self
     }
 
@@ -81,7 +79,7 @@ impl ReferenceIntegrator {
     }
 
     fn total(&self) -> u64 {
-        self.points.len() as u64 * self.lights.len() as u64
+        self.rx.len() as u64 * self.lights.len() as u64
     }
 }
 
@@ -105,10 +103,8 @@ impl Integrator for ReferenceIntegrator {
         let end = (self.cursor + max_rays.max(1) as u64).min(total);
         let starts: Vec<u64> = (self.cursor..end).step_by(CHUNK as usize).collect();
         let lights = &self.lights.lights;
-        let points = &self.points;
-        let bsdfs = self.bsdfs.as_deref();
+        let rx = &self.rx;
         let params = &self.params;
-        let vpl_params = self.params.for_group(GROUP_INDIRECT);
         let groups = &self.groups;
         let outs: Vec<ChunkOut> = starts
             .par_iter()
@@ -122,8 +118,8 @@ impl Integrator for ReferenceIntegrator {
                 for k in s..e {
                     let (pi, li) = ((k / nl) as usize, (k % nl) as usize);
                     let group = groups.get(li).copied().unwrap_or(GROUP_DIRECT);
-                    let prm = if group == GROUP_INDIRECT { &vpl_params } else { params };
-                    if let Some(smp) = sample_light_bsdf(&lights[li], &points[pi], bsdfs.map(|b| &b[pi]), prm) {
+                    let prm = params.of(group);
+                    if let Some(smp) = sample_light_bsdf(&lights[li], &rx.points[pi], rx.glossy(pi), prm) {
                         let comp = Component::of(lights[li].kind, group);
                         if lights[li].cast_shadow {
                             out.rays.push(&smp.ray);
@@ -152,13 +148,7 @@ impl Integrator for ReferenceIntegrator {
     }
 
     fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        if unoccluded.len() != self.pending.len() {
-            return Err(format!(
-                "visibility has {} entries but the batch had {} rays",
-                unoccluded.len(),
-                self.pending.len()
-            ));
-        }
+        check_answer(unoccluded.len(), self.pending.len())?;
         let pending = std::mem::take(&mut self.pending);
         for (&(p, v, comp), &vis) in pending.iter().zip(unoccluded) {
             if vis {
@@ -169,12 +159,7 @@ impl Integrator for ReferenceIntegrator {
     }
 
     fn progress(&self) -> f64 {
-        let t = self.total();
-        if t == 0 {
-            1.0
-        } else {
-            self.cursor as f64 / t as f64
-        }
+        fraction(self.cursor, self.total())
     }
 
     fn estimate(&self) -> &Estimate {
@@ -182,20 +167,13 @@ impl Integrator for ReferenceIntegrator {
     }
 }
 
-/// Drive an integrator to completion with a visibility oracle (tests, benches).
-pub fn run_with<I: Integrator, F: FnMut(&RayBatch) -> Vec<bool>>(integ: &mut I, max_rays: usize, mut vis: F) {
-    while let Some(batch) = integ.next_rays(max_rays) {
-        let v = vis(&batch);
-        integ.set_visibility(&v).expect("visibility length");
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::lights::{LightKind, PointLight, Spot};
-    use crate::shading::unshadowed_sum;
+    use crate::shading::{unshadowed_sum, ShadingPoint, GROUP_INDIRECT};
     use crate::vec3::Vec3;
+    use crate::wavefront::run_with;
 
     fn scene(nl: usize, np: usize) -> (Arc<LightSet>, Vec<ShadingPoint>) {
         let mut lights = Vec::new();

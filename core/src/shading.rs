@@ -1,9 +1,15 @@
-//! The illumination equation of the seed, `sum_i M_i G_i V_i I_i`, for one
-//! point light at one shading point, with a diffuse (Lambertian) material.
+//! The illumination equation of the seed, `sum_i M_i G_i V_i I_i`, for one point light
+//! at one shading point: the shading points and their materials (`Receivers`), the
+//! numerical settings per light group, the term `M G` of one light and its shadow ray.
+//! Every integrator evaluates a light through `unshadowed_term` and `estimate`, so that a
+//! light's estimate is bit-identical whichever integrator computes it.
+//!
+//! Layer 5 (see `lib.rs`): uses `vec3`, `lights` and `brdf`; the bounds of these terms
+//! are in `bounds.rs`, the integrators in `reference.rs`, `cut.rs`, `reconstruction.rs`.
 
 use crate::brdf::Bsdf;
 use crate::lights::{LightKind, PointLight};
-use crate::vec3::{rgb_scale, Rgb, Vec3};
+use crate::vec3::{Rgb, Vec3};
 
 pub const INV_PI: f32 = std::f32::consts::FRAC_1_PI;
 
@@ -16,6 +22,53 @@ pub struct ShadingPoint {
     pub geom_normal: Vec3,
     /// Diffuse reflectance.
     pub albedo: Rgb,
+}
+
+/// Shading points with their optional per-point materials: what every integrator shades.
+#[derive(Clone, Debug, Default)]
+pub struct Receivers {
+    pub points: Vec<ShadingPoint>,
+    /// One prepared material per point; `None`: every point diffuse with its `albedo`.
+    pub bsdfs: Option<Vec<Bsdf>>,
+}
+
+impl Receivers {
+    pub fn diffuse(points: Vec<ShadingPoint>) -> Receivers {
+        Receivers { points, bsdfs: None }
+    }
+
+    /// Per-point materials (prepared for each point's view direction and normal). A diffuse
+    /// `Bsdf` sets its point's `albedo`: the diffuse path, which reads the albedo, stays
+    /// bit-identical. Panics if the lengths differ.
+    pub fn set_materials(&mut self, bsdfs: Vec<Bsdf>) {
+        assert_eq!(bsdfs.len(), self.points.len(), "one material per shading point");
+        for (p, b) in self.points.iter_mut().zip(&bsdfs) {
+            if b.is_diffuse() {
+                p.albedo = b.albedo();
+            }
+        }
+        self.bsdfs = Some(bsdfs);
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The material of point `i` when it is not diffuse; `None`: the diffuse path.
+    #[inline]
+    pub fn glossy(&self, i: usize) -> Option<&Bsdf> {
+        self.bsdfs.as_ref().map(|v| &v[i]).filter(|b| !b.is_diffuse())
+    }
+}
+
+impl From<Vec<ShadingPoint>> for Receivers {
+    fn from(points: Vec<ShadingPoint>) -> Receivers {
+        Receivers::diffuse(points)
+    }
 }
 
 /// Numerical settings shared by every integrator.
@@ -82,6 +135,29 @@ impl ShadingParams {
     }
 }
 
+/// The parameters of each light group (`ShadingParams::for_group`), computed once.
+#[derive(Clone, Copy, Debug)]
+pub struct GroupParams {
+    pub direct: ShadingParams,
+    pub indirect: ShadingParams,
+}
+
+impl GroupParams {
+    pub fn new(p: ShadingParams) -> GroupParams {
+        GroupParams { direct: p, indirect: p.for_group(GROUP_INDIRECT) }
+    }
+
+    /// The parameters of a light of `group` (of a cluster: a cluster never mixes groups).
+    #[inline]
+    pub fn of(&self, group: u8) -> &ShadingParams {
+        if group == GROUP_INDIRECT {
+            &self.indirect
+        } else {
+            &self.direct
+        }
+    }
+}
+
 /// The material term `M` (per channel) clamped to `params.max_material` (a no-op for
 /// direct lights, whose limit is infinite).
 #[inline]
@@ -137,31 +213,73 @@ pub fn geometry(light: &PointLight, p: Vec3, params: &ShadingParams) -> (Vec3, f
     }
 }
 
+/// The unshadowed `M G` of one light at one shading point, per channel, without the light's
+/// intensity (and, on the diffuse path, without the albedo): the term `M_j G_j` of a
+/// cluster's representative in the estimate `M_j G_j V_j I_C`.
+#[derive(Clone, Copy, Debug)]
+pub struct Term {
+    /// Unit direction towards the light and its distance (infinite for directional lights).
+    pub w: Vec3,
+    pub dist: f32,
+    /// The geometric factor G, without the receiver cosine.
+    pub g: f32,
+    /// `M G` per channel; zero when the light cannot contribute (below the horizon, outside
+    /// its cone, behind an oriented emitter).
+    pub mg: Rgb,
+}
+
+/// `glossy`: the point's material when it is not diffuse (`Receivers::glossy`), then
+/// `M = bsdf.eval(wi)` clamped by `clamp_material`, RGB; `None`: the diffuse path
+/// `M = cos / pi`, the same in every channel (the albedo enters in `estimate`).
+#[inline]
+pub fn unshadowed_term(light: &PointLight, sp: &ShadingPoint, glossy: Option<&Bsdf>, params: &ShadingParams) -> Term {
+    let (w, dist, g) = geometry(light, sp.position, params);
+    let mg = match glossy {
+        None => {
+            let cos = sp.normal.dot(w);
+            if cos <= 0.0 || g <= 0.0 {
+                [0.0; 3]
+            } else {
+                let s = cos * INV_PI * g;
+                [s, s, s]
+            }
+        }
+        Some(b) => {
+            if g <= 0.0 {
+                [0.0; 3]
+            } else {
+                let m = clamp_material(b.eval(w), params);
+                [m[0] * g, m[1] * g, m[2] * g]
+            }
+        }
+    };
+    Term { w, dist, g, mg }
+}
+
+/// The estimate of a light, or of a cluster of total intensity `intensity` whose
+/// representative's term is `mg` (`Term::mg`, or zero when occluded): `albedo * I * mg` on
+/// the diffuse path, `I * mg` otherwise. The one operation order of every integrator.
+#[inline]
+pub fn estimate(sp: &ShadingPoint, glossy: Option<&Bsdf>, intensity: &Rgb, mg: Rgb) -> Rgb {
+    match glossy {
+        None => [
+            sp.albedo[0] * intensity[0] * mg[0],
+            sp.albedo[1] * intensity[1] * mg[1],
+            sp.albedo[2] * intensity[2] * mg[2],
+        ],
+        Some(_) => [intensity[0] * mg[0], intensity[1] * mg[1], intensity[2] * mg[2]],
+    }
+}
+
 /// `M G I` for a diffuse material and the matching shadow ray; `None` when the
 /// contribution is exactly zero (light below the horizon, outside a cone, black).
 #[inline]
 pub fn sample_light(light: &PointLight, sp: &ShadingPoint, params: &ShadingParams) -> Option<LightSample> {
-    let (w, dist, g) = geometry(light, sp.position, params);
-    let cos = sp.normal.dot(w);
-    if cos <= 0.0 || g <= 0.0 {
-        return None;
-    }
-    let m = cos * INV_PI;
-    let s = m * g;
-    let value = [
-        sp.albedo[0] * light.intensity[0] * s,
-        sp.albedo[1] * light.intensity[1] * s,
-        sp.albedo[2] * light.intensity[2] * s,
-    ];
-    if value[0] <= 0.0 && value[1] <= 0.0 && value[2] <= 0.0 {
-        return None;
-    }
-    Some(LightSample { value, ray: shadow_ray(sp, w, dist, params) })
+    sample_light_bsdf(light, sp, None, params)
 }
 
-/// `M G I` for any material: `bsdf = None` or a diffuse `Bsdf` is exactly `sample_light`
-/// (the point's `albedo` is the diffuse reflectance); otherwise `M = bsdf.eval(wi)`,
-/// RGB, and the value is `I_c * (M_c * G)`, the operation order of the lightcut estimate.
+/// `M G I` for any material (`bsdf = None` or a diffuse `Bsdf`: `sample_light`, the point's
+/// `albedo` is the diffuse reflectance) and the matching shadow ray; `None` when zero.
 #[inline]
 pub fn sample_light_bsdf(
     light: &PointLight,
@@ -169,20 +287,13 @@ pub fn sample_light_bsdf(
     bsdf: Option<&Bsdf>,
     params: &ShadingParams,
 ) -> Option<LightSample> {
-    let b = match bsdf {
-        Some(b) if !b.is_diffuse() => b,
-        _ => return sample_light(light, sp, params),
-    };
-    let (w, dist, g) = geometry(light, sp.position, params);
-    if g <= 0.0 {
-        return None;
-    }
-    let m = clamp_material(b.eval(w), params);
-    let value = [light.intensity[0] * (m[0] * g), light.intensity[1] * (m[1] * g), light.intensity[2] * (m[2] * g)];
+    let glossy = bsdf.filter(|b| !b.is_diffuse());
+    let t = unshadowed_term(light, sp, glossy, params);
+    let value = estimate(sp, glossy, &light.intensity, t.mg);
     if value[0] <= 0.0 && value[1] <= 0.0 && value[2] <= 0.0 {
         return None;
     }
-    Some(LightSample { value, ray: shadow_ray(sp, w, dist, params) })
+    Some(LightSample { value, ray: shadow_ray(sp, t.w, t.dist, params) })
 }
 
 /// The shadow ray towards a light in direction `w` at distance `dist` (infinite for
@@ -210,7 +321,7 @@ pub fn unshadowed_sum(lights: &[PointLight], sp: &ShadingPoint, params: &Shading
             }
         }
     }
-    rgb_scale([acc[0] as f32, acc[1] as f32, acc[2] as f32], 1.0)
+    [acc[0] as f32, acc[1] as f32, acc[2] as f32]
 }
 
 #[cfg(test)]

@@ -3,8 +3,13 @@
 //! An integrator hands out a batch of shadow rays for all its active shading points,
 //! the caller traces them (on all cores) and hands back one visibility flag per ray.
 //! Python therefore runs once per batch, never once per ray.
+//!
+//! Layer 7 (see `lib.rs`): the `Integrator` trait and the per-point results every
+//! integrator fills; the integrators are `reference.rs`, `cut.rs` and `reconstruction.rs`,
+//! their Python wrapper is `python/integrator.rs`.
 
-use crate::shading::ShadowRay;
+use crate::lights::LightKind;
+use crate::shading::{ShadowRay, GROUP_INDIRECT};
 use crate::vec3::Rgb;
 
 /// Structure-of-arrays batch of shadow rays, flat `[x, y, z, x, y, z, ...]`.
@@ -53,14 +58,47 @@ pub enum Component {
 
 impl Component {
     #[inline]
-    pub fn of(kind: crate::lights::LightKind, group: u8) -> Component {
-        if group == crate::shading::GROUP_INDIRECT {
+    pub fn of(kind: LightKind, group: u8) -> Component {
+        if group == GROUP_INDIRECT {
             Component::Indirect
-        } else if kind == crate::lights::LightKind::Directional {
+        } else if kind == LightKind::Directional {
             Component::Environment
         } else {
             Component::Direct
         }
+    }
+}
+
+/// Running f64 sums of one point's estimate: the radiance and its environment and
+/// indirect parts (see `Estimate`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Parts {
+    pub radiance: [f64; 3],
+    pub environment: [f64; 3],
+    pub indirect: [f64; 3],
+}
+
+impl Parts {
+    /// Adds `v` to the radiance and to the part it belongs to.
+    #[inline]
+    pub fn add(&mut self, part: Component, v: [f64; 3]) {
+        for c in 0..3 {
+            self.radiance[c] += v[c];
+        }
+        let to = match part {
+            Component::Environment => &mut self.environment,
+            Component::Indirect => &mut self.indirect,
+            Component::Direct => return,
+        };
+        for c in 0..3 {
+            to[c] += v[c];
+        }
+    }
+
+    /// `add` of an f32 value.
+    #[inline]
+    pub fn add_f32(&mut self, part: Component, v: Rgb) {
+        self.add(part, [v[0] as f64, v[1] as f64, v[2] as f64]);
     }
 }
 
@@ -95,6 +133,37 @@ impl Estimate {
             cut_size: vec![0; n],
         }
     }
+
+    /// Stores point `i`'s finished estimate (the sums rounded to f32) and its counts.
+    #[inline]
+    pub fn store(&mut self, i: usize, parts: &Parts, shadow_rays: u32, lights_evaluated: u32, cut_size: u32) {
+        let f = |v: [f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32];
+        self.radiance[i] = f(parts.radiance);
+        self.environment[i] = f(parts.environment);
+        self.indirect[i] = f(parts.indirect);
+        self.shadow_rays[i] = shadow_rays;
+        self.lights_evaluated[i] = lights_evaluated;
+        self.cut_size[i] = cut_size;
+    }
+}
+
+/// The error `set_visibility` returns for an answer of the wrong length.
+pub fn check_answer(answers: usize, rays: usize) -> Result<(), String> {
+    if answers == rays {
+        Ok(())
+    } else {
+        Err(format!("visibility has {answers} entries but the batch had {rays} rays"))
+    }
+}
+
+/// `done / total` as `Integrator::progress` reports it (1 when there is nothing to do).
+#[inline]
+pub fn fraction(done: u64, total: u64) -> f64 {
+    if total == 0 {
+        1.0
+    } else {
+        done as f64 / total as f64
+    }
 }
 
 pub trait Integrator {
@@ -106,4 +175,12 @@ pub trait Integrator {
     /// Fraction of the work done, in [0, 1].
     fn progress(&self) -> f64;
     fn estimate(&self) -> &Estimate;
+}
+
+/// Drives an integrator to completion with a visibility oracle (tests, benches, examples).
+pub fn run_with<I: Integrator, F: FnMut(&RayBatch) -> Vec<bool>>(integ: &mut I, max_rays: usize, mut vis: F) {
+    while let Some(batch) = integ.next_rays(max_rays) {
+        let v = vis(&batch);
+        integ.set_visibility(&v).expect("visibility length");
+    }
 }

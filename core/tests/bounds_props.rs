@@ -7,9 +7,8 @@
 mod common;
 
 use common::Rng;
-use lightcuts_core::bounds::{
-    cluster_bound, cos_bound_box, geometric_bound_omni, geometric_bound_oriented, material_bound_diffuse, Aabb, Cone,
-};
+use lightcuts_core::bounds::{cluster_bound, geometric_bound_omni, geometric_bound_oriented, material_bound_diffuse};
+use lightcuts_core::geometry::{cos_bound_box, Aabb, Cone};
 use lightcuts_core::lights::{LightKind, PointLight, Spot};
 use lightcuts_core::shading::{geometry, ShadingParams, ShadingPoint, INV_PI};
 use lightcuts_core::vec3::Vec3;

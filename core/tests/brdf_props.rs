@@ -11,12 +11,13 @@ mod common;
 use std::sync::Arc;
 
 use common::Rng;
-use lightcuts_core::bounds::Aabb;
 use lightcuts_core::brdf::{Bsdf, Material, MIN_ROUGHNESS};
 use lightcuts_core::cut::LightcutIntegrator;
-use lightcuts_core::reference::{run_with, ReferenceIntegrator};
+use lightcuts_core::geometry::Aabb;
+use lightcuts_core::reference::ReferenceIntegrator;
 use lightcuts_core::shading::ShadingParams;
 use lightcuts_core::vec3::Vec3;
+use lightcuts_core::wavefront::run_with;
 use lightcuts_core::wavefront::Integrator;
 
 const CASES: usize = 100_000;

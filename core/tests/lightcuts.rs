@@ -10,9 +10,10 @@ use lightcuts_core::bounds::cluster_bound;
 use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::light_tree::LightTree;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
-use lightcuts_core::reference::{run_with, ReferenceIntegrator};
+use lightcuts_core::reference::ReferenceIntegrator;
 use lightcuts_core::shading::{unshadowed_sum, ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::{rgb_sum, Vec3};
+use lightcuts_core::wavefront::run_with;
 use lightcuts_core::wavefront::{Estimate, Integrator, RayBatch};
 
 /// A checkerboard occluder on the plane z = 1.2: a ray is blocked if it crosses the
@@ -151,12 +152,15 @@ fn results_are_identical_for_any_batch_size_points_in_flight_and_thread_count() 
     for (batch, active) in [(1, 32 * 1024), (2, 3), (7, 1), (100, 16), (4096, 64)] {
         assert!(key(&run(batch, active)) == base, "batch {batch} active {active}");
     }
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let (t1, e1) = one.install(|| (LightTree::build(&ls, 5), key(&run(333, 50))));
-    assert!(e1 == base, "single thread");
-    assert_eq!(t1.nodes.len(), tree.nodes.len());
-    for (a, b) in t1.nodes.iter().zip(&tree.nodes) {
-        assert!(a.rep == b.rep && a.left == b.left && a.right == b.right && a.bbox == b.bbox && a.cone == b.cone);
+    // One and two threads (whatever the machine's core count): the same tree and estimates.
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let (t, e) = pool.install(|| (LightTree::build(&ls, 5), key(&run(333, 50))));
+        assert!(e == base, "{threads} threads");
+        assert_eq!(t.nodes.len(), tree.nodes.len());
+        for (a, b) in t.nodes.iter().zip(&tree.nodes) {
+            assert!(a.rep == b.rep && a.left == b.left && a.right == b.right && a.bbox == b.bbox && a.cone == b.cone);
+        }
     }
 }
 

@@ -11,9 +11,9 @@ use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::light_tree::LightTree;
 use lightcuts_core::lights::LightSet;
 use lightcuts_core::reconstruction::{CornerIntegrator, CornerLinks, ReconSettings, ReconstructionIntegrator};
-use lightcuts_core::reference::run_with;
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::{rgb_sum, Vec3};
+use lightcuts_core::wavefront::run_with;
 use lightcuts_core::wavefront::{Integrator, RayBatch};
 
 /// A half-plane occluder at z = 1.2 (x < 0.3 blocked): a straight shadow edge.
@@ -170,4 +170,41 @@ fn interpolation_between_corners_tracks_per_point_lightcuts_and_is_batch_indepen
     assert!(mean < 0.02, "mean relative error {mean}");
     assert!(worst < 0.15, "worst relative error {worst}");
     assert!(rays_r * 2 < rays_l, "reconstruction {rays_r} rays vs lightcuts {rays_l}");
+}
+
+#[test]
+fn corner_and_reconstruction_cuts_are_identical_on_one_and_two_threads() {
+    let (ls, tree) = setup();
+    let (n, h) = (7usize, 0.3f32);
+    let pts = grid(n, n, h);
+    // Eye points at the cell centres, linked to the four cell corners.
+    let (mut eyes, mut links) = (Vec::new(), Vec::new());
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let mut p = pts[j * n + i];
+            p.position = Vec3::new(p.position.x + 0.5 * h, p.position.y + 0.5 * h, 0.0);
+            eyes.push(p);
+            let k = |a: usize, b: usize| ((j + b) * n + i + a) as i32;
+            links.push([(k(0, 0), 0.25), (k(1, 0), 0.25), (k(0, 1), 0.25), (k(1, 1), 0.25)]);
+        }
+    }
+    let bits = |e: &lightcuts_core::wavefront::Estimate| {
+        let f = |v: &Vec<[f32; 3]>| v.iter().map(|c| c.map(f32::to_bits)).collect::<Vec<_>>();
+        (f(&e.radiance), f(&e.environment), f(&e.indirect), e.shadow_rays.clone(), e.cut_size.clone())
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut c = corners(&ls, &tree, &pts, 101);
+            let corner_bits = bits(c.estimate());
+            let cc = c.take_corners().unwrap();
+            let imps: Vec<Vec<(u32, [u32; 3])>> =
+                cc.iter().map(|c| c.impostors.iter().map(|i| (i.node, i.e.map(f32::to_bits))).collect()).collect();
+            let r = recon(&ls, &tree, cc, &eyes, links.clone(), 53);
+            (corner_bits, imps, bits(r.estimate()), r.decisions.clone())
+        })
+    };
+    let one = run(1);
+    assert!(one.2 .3.iter().any(|&r| r > 0), "the eye points must trace rays");
+    assert!(run(2) == one, "two threads changed the corner or reconstruction cuts");
 }
