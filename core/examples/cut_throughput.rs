@@ -10,8 +10,7 @@ use lightcuts_core::light_tree::{splitmix64, LightTree};
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::Vec3;
-use lightcuts_core::wavefront::run_with;
-use lightcuts_core::wavefront::Integrator;
+use lightcuts_core::wavefront::{run_with, Integrator};
 
 fn uniform(state: &mut u64) -> f32 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);

@@ -8,15 +8,14 @@
 
 use std::sync::Arc;
 
-use lightcuts_core::brdf::{Bsdf, Material};
+use lightcuts_core::brdf::{Bsdf, Material, Principled};
 use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::geometry::Aabb;
 use lightcuts_core::light_tree::splitmix64;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::Vec3;
-use lightcuts_core::wavefront::run_with;
-use lightcuts_core::wavefront::Integrator;
+use lightcuts_core::wavefront::{run_with, Integrator};
 
 struct Rng(u64);
 impl Rng {
@@ -30,7 +29,7 @@ impl Rng {
 }
 
 fn principled(r: f32, metallic: f32) -> Material {
-    Material::Principled {
+    Material::Principled(Principled {
         base_color: [0.8, 0.5, 0.3],
         metallic,
         roughness: r,
@@ -38,7 +37,7 @@ fn principled(r: f32, metallic: f32) -> Material {
         ior: 1.5,
         specular_tint: [1.0; 3],
         multiscatter: true,
-    }
+    })
 }
 
 fn materials() -> Vec<(&'static str, Material)> {

@@ -13,8 +13,7 @@ use lightcuts_core::light_tree::LightTree;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::Vec3;
-use lightcuts_core::wavefront::run_with;
-use lightcuts_core::wavefront::Integrator;
+use lightcuts_core::wavefront::{run_with, Integrator};
 
 /// Counts live heap bytes and their high-water mark.
 struct Counting;

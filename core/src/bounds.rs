@@ -27,24 +27,29 @@ pub fn inverse_square_bound(bbox: &Aabb, p: Vec3, params: &ShadingParams) -> f64
     (1.0 / (dc * dc)) * (1.0 + REL_SLACK)
 }
 
-/// Omni G bound: inverse square times the spot term (`cone` = union of the spot cones).
-pub fn geometric_bound_omni(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
+/// A bound of the emitter's directional term over the light-to-point vectors (spot
+/// cone or emitter cosine) times the inverse-square bound; the inverse square is not
+/// computed when the term is 0.
+#[inline]
+fn emitter_bound(
+    term: fn(&Cone, DVec3, DVec3) -> f64, bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams,
+) -> f64 {
     let (lo, hi) = bbox.vectors_to(p);
-    let s = spot_bound(cone, lo, hi);
-    if s == 0.0 {
+    let t = term(cone, lo, hi);
+    if t == 0.0 {
         return 0.0;
     }
-    s * inverse_square_bound(bbox, p, params)
+    t * inverse_square_bound(bbox, p, params)
+}
+
+/// Omni G bound: inverse square times the spot term (`cone` = union of the spot cones).
+pub fn geometric_bound_omni(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
+    emitter_bound(spot_bound, bbox, cone, p, params)
 }
 
 /// Oriented G bound: max emitter cosine over the normal cone and the box, over d_min^2.
 pub fn geometric_bound_oriented(bbox: &Aabb, cone: &Cone, p: Vec3, params: &ShadingParams) -> f64 {
-    let (lo, hi) = bbox.vectors_to(p);
-    let e = cone_cos_bound(cone, lo, hi);
-    if e == 0.0 {
-        return 0.0;
-    }
-    e * inverse_square_bound(bbox, p, params)
+    emitter_bound(cone_cos_bound, bbox, cone, p, params)
 }
 
 /// Directional G: lights at infinity, G = 1.
@@ -151,12 +156,7 @@ pub fn cluster_bound_at(kind: LightKind, bbox: &Aabb, cone: &Cone, pf: &PointFra
 /// Per-channel `M_ub * G_ub` of a cluster for a point with a prepared material (any
 /// kind); the error bound is `sum_c this_c * I_c`. The material bound is tested first.
 pub fn cluster_bound_bsdf(
-    kind: LightKind,
-    bbox: &Aabb,
-    cone: &Cone,
-    sp: &ShadingPoint,
-    bsdf: &Bsdf,
-    params: &ShadingParams,
+    kind: LightKind, bbox: &Aabb, cone: &Cone, sp: &ShadingPoint, bsdf: &Bsdf, params: &ShadingParams,
 ) -> [f64; 3] {
     let p = sp.position;
     let m = bsdf.bound_box(bbox, seen_from(kind, p));

@@ -52,28 +52,45 @@ const BOX_REL: f64 = 2e-7;
 /// Relative widening of every returned bound.
 const REL_SLACK: f64 = 1e-5;
 
+/// Blender's Principled BSDF without transmission, coat, sheen, subsurface, emission.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Principled {
+    pub base_color: Rgb,
+    pub metallic: f32,
+    pub roughness: f32,
+    pub specular_ior_level: f32,
+    pub ior: f32,
+    pub specular_tint: Rgb,
+    /// Blender's "Multiscatter GGX" distribution (the default) instead of "GGX".
+    pub multiscatter: bool,
+}
+
 /// A surface material at a shading point, in Blender's parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Material {
     /// Lambert.
-    Diffuse { albedo: Rgb },
-    /// Principled BSDF without transmission, coat, sheen, subsurface, emission.
-    Principled {
-        base_color: Rgb,
-        metallic: f32,
+    Diffuse {
+        albedo: Rgb,
+    },
+    Principled(Principled),
+    /// Glossy BSDF, GGX or Multiscatter GGX (no Fresnel: `color` is the reflectance).
+    Glossy {
+        color: Rgb,
         roughness: f32,
-        specular_ior_level: f32,
-        ior: f32,
-        specular_tint: Rgb,
-        /// Blender's "Multiscatter GGX" distribution (the default) instead of "GGX".
         multiscatter: bool,
     },
-    /// Glossy BSDF, GGX or Multiscatter GGX (no Fresnel: `color` is the reflectance).
-    Glossy { color: Rgb, roughness: f32, multiscatter: bool },
     /// Normalised Phong: `kd / pi + ks (e + 2) / (2 pi) max(0, R.wi)^e`, R the mirror of wo.
-    Phong { kd: Rgb, ks: Rgb, exponent: f32 },
+    Phong {
+        kd: Rgb,
+        ks: Rgb,
+        exponent: f32,
+    },
     /// Isotropic Ward: `kd / pi + ks exp(-tan^2(h) / a^2) / (4 pi a^2 sqrt(cos_i cos_o))`.
-    Ward { kd: Rgb, ks: Rgb, alpha: f32 },
+    Ward {
+        kd: Rgb,
+        ks: Rgb,
+        alpha: f32,
+    },
 }
 
 impl Default for Material {
@@ -107,31 +124,23 @@ impl Material {
                 }
                 Ok(Material::Diffuse { albedo: clamp0(albedo) })
             }
-            Material::Principled {
-                base_color,
-                metallic,
-                roughness,
-                specular_ior_level,
-                ior,
-                specular_tint,
-                multiscatter,
-            } => {
-                if !rgb_ok(&base_color) || !rgb_ok(&specular_tint) {
+            Material::Principled(p) => {
+                if !rgb_ok(&p.base_color) || !rgb_ok(&p.specular_tint) {
                     return Err("base_color and specular_tint must be finite".into());
                 }
-                let ior = fin(ior, "ior")?;
+                let ior = fin(p.ior, "ior")?;
                 if ior <= 0.0 {
                     return Err(format!("ior must be > 0, got {ior}"));
                 }
-                Ok(Material::Principled {
-                    base_color: clamp01(base_color),
-                    metallic: fin(metallic, "metallic")?.clamp(0.0, 1.0),
-                    roughness: fin(roughness, "roughness")?.clamp(MIN_ROUGHNESS, 1.0),
-                    specular_ior_level: fin(specular_ior_level, "specular_ior_level")?.max(0.0),
+                Ok(Material::Principled(Principled {
+                    base_color: clamp01(p.base_color),
+                    metallic: fin(p.metallic, "metallic")?.clamp(0.0, 1.0),
+                    roughness: fin(p.roughness, "roughness")?.clamp(MIN_ROUGHNESS, 1.0),
+                    specular_ior_level: fin(p.specular_ior_level, "specular_ior_level")?.max(0.0),
                     ior: if ior < 1.0 { 1.0 / ior } else { ior },
-                    specular_tint: clamp01(specular_tint),
-                    multiscatter,
-                })
+                    specular_tint: clamp01(p.specular_tint),
+                    multiscatter: p.multiscatter,
+                }))
             }
             Material::Glossy { color, roughness, multiscatter } => {
                 if !rgb_ok(&color) {
@@ -198,7 +207,7 @@ impl Material {
         let c = |i: usize| [p[i], p[i + 1], p[i + 2]];
         let m = match kind_code {
             kind::DIFFUSE => Material::Diffuse { albedo: c(0) },
-            kind::PRINCIPLED => Material::Principled {
+            kind::PRINCIPLED => Material::Principled(Principled {
                 base_color: c(0),
                 metallic: p[3],
                 roughness: p[4],
@@ -206,7 +215,7 @@ impl Material {
                 ior: p[6],
                 specular_tint: c(7),
                 multiscatter: p[10] != 0.0,
-            },
+            }),
             kind::GLOSSY => Material::Glossy { color: c(0), roughness: p[3], multiscatter: p[4] != 0.0 },
             kind::PHONG => Material::Phong { kd: c(0), ks: c(3), exponent: p[6] },
             kind::WARD => Material::Ward { kd: c(0), ks: c(3), alpha: p[6] },
@@ -472,6 +481,27 @@ struct Dielectric {
     w: [f64; 3],
 }
 
+impl Dielectric {
+    /// Adds `w_c F_c(cos) common` to `out`, `F_c` the exact Fresnel at `cos` remapped to
+    /// `[f0_c, 1]` (the estimate at `cos = wo.h`, the bound at its lower bound: the exact
+    /// Fresnel decreases with the cosine and the remap is increasing).
+    #[inline]
+    fn add(&self, out: &mut [f64; 3], cos: f64, common: f64) {
+        let fr = fresnel_dielectric(cos, self.eta);
+        let s = ((fr - self.f0r) / (1.0 - self.f0r)).clamp(0.0, 1.0);
+        for c in 0..3 {
+            out[c] += self.w[c] * (self.f0[c] + (1.0 - self.f0[c]) * s) * common;
+        }
+    }
+}
+
+/// Ward's `exp(-tan^2(h) / a^2) sqrt(cos_i / cos_o)` for `ch = cos(n, h) > 0`.
+#[inline]
+fn ward_lobe(a2: f64, ch: f64, cos_i: f64, cos_o: f64) -> f64 {
+    let tan2 = (1.0 / (ch * ch) - 1.0).max(0.0);
+    (-tan2 / a2).exp() * (cos_i / cos_o).sqrt()
+}
+
 #[derive(Clone, Copy, Debug)]
 struct Metal {
     f0: [f64; 3],
@@ -532,25 +562,17 @@ impl Bsdf {
                 b.diffuse_only = true;
                 b.albedo = albedo;
             }
-            Material::Principled {
-                base_color,
-                metallic,
-                roughness,
-                specular_ior_level,
-                ior,
-                specular_tint,
-                multiscatter,
-            } => {
-                let (m, r) = (metallic as f64, roughness as f64);
+            Material::Principled(p) => {
+                let (m, r, multiscatter) = (p.metallic as f64, p.roughness as f64, p.multiscatter);
                 let alpha = r * r;
                 let a2 = alpha * alpha;
                 let mu = cos_o.clamp(0.0, 1.0);
                 let (e, eavg) = if multiscatter { (ggx_albedo(mu, r), ggx_albedo_avg(r)) } else { (1.0, 1.0) };
-                let base = f3(base_color);
-                let tint = f3(specular_tint);
+                let base = f3(p.base_color);
+                let tint = f3(p.specular_tint);
                 let mut g = Ggx { a2, lambda_o: ggx_lambda(a2, mu), diel: None, metal: None, plain: None };
                 if m < 1.0 {
-                    let f0r = (f0_from_ior(ior as f64) * 2.0 * specular_ior_level as f64).clamp(0.0, MAX_F0);
+                    let f0r = (f0_from_ior(p.ior as f64) * 2.0 * p.specular_ior_level as f64).clamp(0.0, MAX_F0);
                     let eta = ior_from_f0(f0r);
                     let f0 = tint.map(|t| f0r * t);
                     // Albedo of the remapped Fresnel: f0 E + (1 - f0) (S - f0r E) / (1 - f0r).
@@ -665,11 +687,7 @@ impl Bsdf {
                 if common > 0.0 {
                     let cd = self.wo.dot(h).clamp(0.0, 1.0);
                     if let Some(d) = g.diel {
-                        let fr = fresnel_dielectric(cd, d.eta);
-                        let s = ((fr - d.f0r) / (1.0 - d.f0r)).clamp(0.0, 1.0);
-                        for c in 0..3 {
-                            out[c] += d.w[c] * (d.f0[c] + (1.0 - d.f0[c]) * s) * common;
-                        }
+                        d.add(&mut out, cd, common);
                     }
                     if let Some(m) = g.metal {
                         let x = 1.0 - cd;
@@ -699,8 +717,7 @@ impl Bsdf {
                 let h = (wi + self.wo).normalized();
                 let ch = self.n.dot(h);
                 if ch > 0.0 {
-                    let tan2 = (1.0 / (ch * ch) - 1.0).max(0.0);
-                    let v = (-tan2 / a2).exp() * (ci / self.cos_o).sqrt();
+                    let v = ward_lobe(a2, ch, ci, self.cos_o);
                     for c in 0..3 {
                         out[c] += ks[c] * v;
                     }
@@ -734,13 +751,8 @@ impl Bsdf {
                     let (ch, cd_min) = self.half_vector_bounds(cn, lo, hi);
                     let d = ggx_d(g.a2, ch.min(1.0)).max(if ch >= 1.0 { 1.0 / (PI * g.a2) } else { 0.0 });
                     let common = d / (1.0 + g.lambda_o + ggx_lambda(g.a2, cn)) / (4.0 * self.cos_o);
-                    if let Some(dl) = g.diel {
-                        // The exact Fresnel decreases with the cosine; the remap is increasing.
-                        let fr = fresnel_dielectric(cd_min, dl.eta);
-                        let s = ((fr - dl.f0r) / (1.0 - dl.f0r)).clamp(0.0, 1.0);
-                        for c in 0..3 {
-                            out[c] += dl.w[c] * (dl.f0[c] + (1.0 - dl.f0[c]) * s) * common;
-                        }
+                    if let Some(d) = g.diel {
+                        d.add(&mut out, cd_min, common);
                     }
                     if let Some(m) = g.metal {
                         // F82-tint <= Schlick (b >= 0 as tint <= 1), decreasing in the cosine.
@@ -766,9 +778,7 @@ impl Bsdf {
                 Lobe::Ward { ks, a2 } => {
                     let (ch, _) = self.half_vector_bounds(cn, lo, hi);
                     if ch > 0.0 {
-                        let ch = ch.min(1.0);
-                        let tan2 = (1.0 / (ch * ch) - 1.0).max(0.0);
-                        let v = (-tan2 / a2).exp() * (cn / self.cos_o).sqrt();
+                        let v = ward_lobe(a2, ch.min(1.0), cn, self.cos_o);
                         for c in 0..3 {
                             out[c] += ks[c] * v;
                         }
@@ -887,7 +897,7 @@ mod tests {
 
     #[test]
     fn principled_is_energy_conserving_and_dielectric_table_matches() {
-        let m = Material::Principled {
+        let white = Principled {
             base_color: [1.0; 3],
             metallic: 0.0,
             roughness: 0.5,
@@ -896,19 +906,12 @@ mod tests {
             specular_tint: [1.0; 3],
             multiscatter: true,
         };
+        let m = Material::Principled(white);
         for &t in &[0.1f64, 0.7, 1.2] {
             let a = albedo(&m, dir(t, 0.3))[0];
             assert!(a <= 1.0 + 6e-3 && a > 0.9, "t {t} albedo {a}");
         }
-        let g = Material::Principled {
-            base_color: [0.0; 3],
-            metallic: 0.0,
-            roughness: 0.5,
-            specular_ior_level: 0.5,
-            ior: 1.5,
-            specular_tint: [1.0; 3],
-            multiscatter: false,
-        };
+        let g = Material::Principled(Principled { base_color: [0.0; 3], multiscatter: false, ..white });
         let a = albedo(&g, dir(0.7, 0.0))[0];
         let (e, f0) = (ggx_albedo(0.7f64.cos(), 0.5), 0.04);
         let want = f0 * e + (1.0 - f0) * ggx_dielectric_albedo_remapped(0.7f64.cos(), 0.5, f0);

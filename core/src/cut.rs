@@ -28,7 +28,7 @@ use crate::shading::{
     estimate, shadow_ray, unshadowed_term, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay,
 };
 use crate::vec3::Rgb;
-use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, Parts, RayBatch};
+use crate::wavefront::{check_answer, Component, Estimate, Integrator, Parts, RayBatch};
 
 /// Shading points whose cuts are being refined at once: bounds the memory of the
 /// per-point cuts (a cut of 1000 nodes is 16 kB) while keeping waves large enough
@@ -301,12 +301,7 @@ fn bound_of(ctx: &Ctx, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, n: 
 /// cluster (exact, never refined). `params`: the cluster's group's.
 #[inline]
 pub(crate) fn error_bound(
-    kind: LightKind,
-    n: &Node,
-    sp: &ShadingPoint,
-    pf: &PointFrame,
-    glossy: Option<&Bsdf>,
-    params: &ShadingParams,
+    kind: LightKind, n: &Node, sp: &ShadingPoint, pf: &PointFrame, glossy: Option<&Bsdf>, params: &ShadingParams,
 ) -> f32 {
     match glossy {
         None => {
@@ -435,15 +430,8 @@ impl PointState {
     #[inline]
     #[allow(clippy::too_many_arguments)]
     fn insert_known(
-        &mut self,
-        ctx: &Ctx,
-        sp: &ShadingPoint,
-        b: Option<&Bsdf>,
-        node: u32,
-        intensity: &Rgb,
-        comp: Component,
-        mgv: Rgb,
-        bound: f32,
+        &mut self, ctx: &Ctx, sp: &ShadingPoint, b: Option<&Bsdf>, node: u32, intensity: &Rgb, comp: Component,
+        mgv: Rgb, bound: f32,
     ) {
         let est = estimate(sp, b, intensity, mgv);
         self.total += scalar(est);
@@ -643,7 +631,6 @@ pub struct LightcutIntegrator {
     rays_per_wave: usize,
     /// Next shading point to start.
     cursor: usize,
-    finished: usize,
     active: Vec<PointState>,
     /// Buffers of finished points, for the next points started.
     spare: Vec<Buffers>,
@@ -666,12 +653,8 @@ impl LightcutIntegrator {
     /// the Weber fraction (0.02 in the paper); 0 refines every cluster that can contribute,
     /// i.e. the exact sum. `max_cut_size`: at least 1.
     pub fn new(
-        lights: Arc<LightSet>,
-        tree: Arc<LightTree>,
-        points: impl Into<Receivers>,
-        params: ShadingParams,
-        error_ratio: f32,
-        max_cut_size: u32,
+        lights: Arc<LightSet>, tree: Arc<LightTree>, points: impl Into<Receivers>, params: ShadingParams,
+        error_ratio: f32, max_cut_size: u32,
     ) -> Self {
         let rx = points.into();
         let n = rx.len();
@@ -687,7 +670,6 @@ impl LightcutIntegrator {
             max_active: DEFAULT_MAX_ACTIVE,
             rays_per_wave: DEFAULT_RAYS_PER_WAVE,
             cursor: 0,
-            finished: 0,
             active: Vec::new(),
             spare: Vec::new(),
             in_flight: Vec::new(),
@@ -702,11 +684,7 @@ impl LightcutIntegrator {
 
     /// Builds the light tree (PLOC, seeded representatives) and the integrator.
     pub fn with_tree_built(
-        lights: Arc<LightSet>,
-        points: Vec<ShadingPoint>,
-        params: ShadingParams,
-        error_ratio: f32,
-        max_cut_size: u32,
+        lights: Arc<LightSet>, points: Vec<ShadingPoint>, params: ShadingParams, error_ratio: f32, max_cut_size: u32,
         seed: u64,
     ) -> Self {
         let tree = Arc::new(LightTree::build(&lights, seed));
@@ -762,7 +740,6 @@ impl LightcutIntegrator {
 
     fn retire_and_refill(&mut self) {
         let est = &mut self.estimate;
-        let mut fin = 0;
         let spare = &mut self.spare;
         let (keep, cuts) = (self.keep_cuts, &mut self.cuts);
         self.active.retain_mut(|s| {
@@ -773,13 +750,11 @@ impl LightcutIntegrator {
                 if keep {
                     cuts[i] = std::mem::take(&mut s.cut);
                 }
-                fin += 1;
                 false
             } else {
                 true
             }
         });
-        self.finished += fin;
         while self.active.len() < self.max_active && self.cursor < self.rx.len() {
             let i = self.cursor as u32;
             self.active.push(match self.spare.pop() {
@@ -920,10 +895,6 @@ impl Integrator for LightcutIntegrator {
         self.in_flight.clear();
         self.in_flight_rays = 0;
         Ok(())
-    }
-
-    fn progress(&self) -> f64 {
-        fraction(self.finished as u64, self.rx.len() as u64)
     }
 
     fn estimate(&self) -> &Estimate {

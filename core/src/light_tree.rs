@@ -242,12 +242,7 @@ impl LightTree {
     /// PLOC passes until one cluster is left. `half[k]` is the metric half-angle of
     /// node `base + k`.
     fn ploc(
-        &mut self,
-        mut clusters: Vec<u32>,
-        half: &mut Vec<f32>,
-        base: usize,
-        kind: LightKind,
-        seed: u64,
+        &mut self, mut clusters: Vec<u32>, half: &mut Vec<f32>, base: usize, kind: LightKind, seed: u64,
         metric: &Metric,
     ) -> u32 {
         let mut nn: Vec<u32> = Vec::with_capacity(clusters.len());
@@ -317,13 +312,7 @@ impl LightTree {
 
     /// Exact greedy: keep every cluster's nearest neighbour, merge the global best.
     fn greedy(
-        &mut self,
-        mut active: Vec<u32>,
-        half: &mut Vec<f32>,
-        base: usize,
-        kind: LightKind,
-        seed: u64,
-        metric: &Metric,
+        &mut self, mut active: Vec<u32>, half: &mut Vec<f32>, base: usize, kind: LightKind, seed: u64, metric: &Metric,
     ) -> u32 {
         let m = active.len();
         let mut alive = vec![true; m];

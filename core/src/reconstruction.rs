@@ -54,7 +54,7 @@ use crate::shading::{
     ShadowRay, Term, INV_PI,
 };
 use crate::vec3::{Rgb, Vec3};
-use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, Parts, RayBatch};
+use crate::wavefront::{check_answer, Component, Estimate, Integrator, Parts, RayBatch};
 
 /// Clusters a corner refines per wave (as `cut::DEFAULT_RAYS_PER_WAVE`).
 pub const RAYS_PER_WAVE: usize = 8;
@@ -166,12 +166,7 @@ fn rep_term(lights: &LightSet, sp: &ShadingPoint, b: Option<&Bsdf>, n: &Node, pa
 /// The lightcut error bound of a node at a point (0 for leaves), `cut.rs`'s.
 #[inline]
 fn node_bound(
-    lights: &LightSet,
-    sp: &ShadingPoint,
-    pf: &PointFrame,
-    b: Option<&Bsdf>,
-    n: &Node,
-    params: &ShadingParams,
+    lights: &LightSet, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, n: &Node, params: &ShadingParams,
 ) -> f32 {
     error_bound(lights.lights[n.rep as usize].kind, n, sp, pf, b, params)
 }
@@ -217,12 +212,7 @@ struct Acc {
 
 /// Impostors of every node on or above a corner's cut.
 fn build_impostors(
-    lights: &LightSet,
-    tree: &LightTree,
-    parent: &[u32],
-    sp: &ShadingPoint,
-    b: Option<&Bsdf>,
-    params: &GroupParams,
+    lights: &LightSet, tree: &LightTree, parent: &[u32], sp: &ShadingPoint, b: Option<&Bsdf>, params: &GroupParams,
     cut: &[(u32, Rgb)],
 ) -> CornerCut {
     let mut acc: HashMap<u32, Acc> = HashMap::with_capacity(cut.len() * 2);
@@ -278,12 +268,8 @@ pub struct CornerIntegrator {
 
 impl CornerIntegrator {
     pub fn new(
-        lights: Arc<LightSet>,
-        tree: Arc<LightTree>,
-        points: impl Into<Receivers>,
-        params: ShadingParams,
-        error_ratio: f32,
-        max_cut_size: u32,
+        lights: Arc<LightSet>, tree: Arc<LightTree>, points: impl Into<Receivers>, params: ShadingParams,
+        error_ratio: f32, max_cut_size: u32,
     ) -> Self {
         let inner = LightcutIntegrator::new(lights.clone(), tree, points, params, error_ratio, max_cut_size.max(1))
             .with_rays_per_wave(RAYS_PER_WAVE)
@@ -390,7 +376,6 @@ pub struct ReconstructionIntegrator {
     chunk_pos: usize,
     in_flight: Vec<u32>,
     in_flight_rays: usize,
-    finished: usize,
     estimate: Estimate,
     /// Per eye ray: [interpolated, discarded, recursed, shadow-rayed] node counts.
     pub decisions: Vec<[u32; 4]>,
@@ -399,13 +384,8 @@ pub struct ReconstructionIntegrator {
 impl ReconstructionIntegrator {
     /// Panics if `links` has another length than `points` or names a corner out of range.
     pub fn new(
-        lights: Arc<LightSet>,
-        tree: Arc<LightTree>,
-        corners: Arc<Vec<CornerCut>>,
-        points: impl Into<Receivers>,
-        links: Vec<CornerLinks>,
-        params: ShadingParams,
-        settings: ReconSettings,
+        lights: Arc<LightSet>, tree: Arc<LightTree>, corners: Arc<Vec<CornerCut>>, points: impl Into<Receivers>,
+        links: Vec<CornerLinks>, params: ShadingParams, settings: ReconSettings,
     ) -> Self {
         let rx: Receivers = points.into();
         assert_eq!(links.len(), rx.len(), "one corner set per eye ray");
@@ -424,7 +404,6 @@ impl ReconstructionIntegrator {
             chunk_pos: 0,
             in_flight: Vec::new(),
             in_flight_rays: 0,
-            finished: 0,
             estimate: Estimate::new(n),
             decisions: vec![[0; 4]; n],
         }
@@ -576,7 +555,6 @@ impl ReconstructionIntegrator {
         let cut_size = w.counts[INTERPOLATED] + w.counts[DISCARDED] + w.counts[SHADOW_RAYED];
         self.estimate.store(i, &sum, w.rays.len() as u32, w.evals, cut_size);
         self.decisions[i] = w.counts;
-        self.finished += 1;
     }
 }
 
@@ -633,10 +611,6 @@ impl Integrator for ReconstructionIntegrator {
         }
         self.in_flight_rays = 0;
         Ok(())
-    }
-
-    fn progress(&self) -> f64 {
-        fraction(self.finished as u64, self.rx.len() as u64)
     }
 
     fn estimate(&self) -> &Estimate {

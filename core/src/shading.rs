@@ -282,10 +282,7 @@ pub fn sample_light(light: &PointLight, sp: &ShadingPoint, params: &ShadingParam
 /// `albedo` is the diffuse reflectance) and the matching shadow ray; `None` when zero.
 #[inline]
 pub fn sample_light_bsdf(
-    light: &PointLight,
-    sp: &ShadingPoint,
-    bsdf: Option<&Bsdf>,
-    params: &ShadingParams,
+    light: &PointLight, sp: &ShadingPoint, bsdf: Option<&Bsdf>, params: &ShadingParams,
 ) -> Option<LightSample> {
     let glossy = bsdf.filter(|b| !b.is_diffuse());
     let t = unshadowed_term(light, sp, glossy, params);

@@ -5,49 +5,118 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Vec3 {
-    pub x: f32,
-    pub y: f32,
-    pub z: f32,
+/// A 3-vector type over a float type: the struct, its algebra and its component-wise
+/// `+ - * / neg`. Every operation is written out per component in the obvious order
+/// (`a + b` is `(a.x + b.x, ...)`, `a * s` is `(a.x * s, ...)`), so an expression written
+/// with them rounds exactly as the same expression written out per component.
+macro_rules! vector3 {
+    ($(#[$doc:meta])* $v:ident, $s:ty) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, Default, PartialEq)]
+        pub struct $v {
+            pub x: $s,
+            pub y: $s,
+            pub z: $s,
+        }
+
+        impl $v {
+            pub const ZERO: $v = $v { x: 0.0, y: 0.0, z: 0.0 };
+
+            #[inline]
+            pub const fn new(x: $s, y: $s, z: $s) -> Self {
+                $v { x, y, z }
+            }
+            #[inline]
+            pub fn dot(self, o: $v) -> $s {
+                self.x * o.x + self.y * o.y + self.z * o.z
+            }
+            #[inline]
+            pub fn cross(self, o: $v) -> $v {
+                $v::new(self.y * o.z - self.z * o.y, self.z * o.x - self.x * o.z, self.x * o.y - self.y * o.x)
+            }
+            #[inline]
+            pub fn length_squared(self) -> $s {
+                self.dot(self)
+            }
+            #[inline]
+            pub fn length(self) -> $s {
+                self.length_squared().sqrt()
+            }
+            /// Unit vector by three divisions by the length; the zero vector stays zero
+            /// instead of becoming NaN.
+            #[inline]
+            pub fn normalized(self) -> $v {
+                let l = self.length();
+                if l > 0.0 {
+                    self / l
+                } else {
+                    $v::ZERO
+                }
+            }
+            #[inline]
+            pub fn abs(self) -> $v {
+                $v::new(self.x.abs(), self.y.abs(), self.z.abs())
+            }
+            #[inline]
+            pub fn is_finite(self) -> bool {
+                self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+            }
+        }
+
+        impl Add for $v {
+            type Output = $v;
+            #[inline]
+            fn add(self, o: $v) -> $v {
+                $v::new(self.x + o.x, self.y + o.y, self.z + o.z)
+            }
+        }
+        impl Sub for $v {
+            type Output = $v;
+            #[inline]
+            fn sub(self, o: $v) -> $v {
+                $v::new(self.x - o.x, self.y - o.y, self.z - o.z)
+            }
+        }
+        impl Mul<$s> for $v {
+            type Output = $v;
+            #[inline]
+            fn mul(self, s: $s) -> $v {
+                $v::new(self.x * s, self.y * s, self.z * s)
+            }
+        }
+        impl Div<$s> for $v {
+            type Output = $v;
+            #[inline]
+            fn div(self, s: $s) -> $v {
+                $v::new(self.x / s, self.y / s, self.z / s)
+            }
+        }
+        impl Neg for $v {
+            type Output = $v;
+            #[inline]
+            fn neg(self) -> $v {
+                $v::new(-self.x, -self.y, -self.z)
+            }
+        }
+    };
 }
 
-impl Vec3 {
-    pub const ZERO: Vec3 = Vec3 { x: 0.0, y: 0.0, z: 0.0 };
+vector3!(
+    /// Single-precision 3-vector: positions, normals, directions as stored and traced.
+    Vec3,
+    f32
+);
 
-    #[inline]
-    pub const fn new(x: f32, y: f32, z: f32) -> Self {
-        Vec3 { x, y, z }
-    }
+vector3!(
+    /// Double-precision 3-vector, for bounds and materials evaluated from f32 inputs.
+    DVec3,
+    f64
+);
+
+impl Vec3 {
     #[inline]
     pub fn from_slice(s: &[f32]) -> Self {
         Vec3::new(s[0], s[1], s[2])
-    }
-    #[inline]
-    pub fn dot(self, o: Vec3) -> f32 {
-        self.x * o.x + self.y * o.y + self.z * o.z
-    }
-    #[inline]
-    pub fn cross(self, o: Vec3) -> Vec3 {
-        Vec3::new(self.y * o.z - self.z * o.y, self.z * o.x - self.x * o.z, self.x * o.y - self.y * o.x)
-    }
-    #[inline]
-    pub fn length_squared(self) -> f32 {
-        self.dot(self)
-    }
-    #[inline]
-    pub fn length(self) -> f32 {
-        self.length_squared().sqrt()
-    }
-    /// Unit vector; the zero vector stays zero instead of becoming NaN.
-    #[inline]
-    pub fn normalized(self) -> Vec3 {
-        let l = self.length();
-        if l > 0.0 {
-            self / l
-        } else {
-            Vec3::ZERO
-        }
     }
     #[inline]
     pub fn min(self, o: Vec3) -> Vec3 {
@@ -58,16 +127,8 @@ impl Vec3 {
         Vec3::new(self.x.max(o.x), self.y.max(o.y), self.z.max(o.z))
     }
     #[inline]
-    pub fn abs(self) -> Vec3 {
-        Vec3::new(self.x.abs(), self.y.abs(), self.z.abs())
-    }
-    #[inline]
     pub fn max_component(self) -> f32 {
         self.x.max(self.y).max(self.z)
-    }
-    #[inline]
-    pub fn is_finite(self) -> bool {
-        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
     }
     #[inline]
     pub fn to_array(self) -> [f32; 3] {
@@ -75,81 +136,7 @@ impl Vec3 {
     }
 }
 
-impl Add for Vec3 {
-    type Output = Vec3;
-    #[inline]
-    fn add(self, o: Vec3) -> Vec3 {
-        Vec3::new(self.x + o.x, self.y + o.y, self.z + o.z)
-    }
-}
-impl Sub for Vec3 {
-    type Output = Vec3;
-    #[inline]
-    fn sub(self, o: Vec3) -> Vec3 {
-        Vec3::new(self.x - o.x, self.y - o.y, self.z - o.z)
-    }
-}
-impl Mul<f32> for Vec3 {
-    type Output = Vec3;
-    #[inline]
-    fn mul(self, s: f32) -> Vec3 {
-        Vec3::new(self.x * s, self.y * s, self.z * s)
-    }
-}
-impl Div<f32> for Vec3 {
-    type Output = Vec3;
-    #[inline]
-    fn div(self, s: f32) -> Vec3 {
-        Vec3::new(self.x / s, self.y / s, self.z / s)
-    }
-}
-impl Neg for Vec3 {
-    type Output = Vec3;
-    #[inline]
-    fn neg(self) -> Vec3 {
-        Vec3::new(-self.x, -self.y, -self.z)
-    }
-}
-
-/// Double-precision 3-vector. Operators work per component in the obvious order
-/// (`a + b` is `(a.x + b.x, ...)`, `a * s` is `(a.x * s, ...)`), so an expression written
-/// with them rounds exactly as the same expression written out per component.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct DVec3 {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
-}
-
 impl DVec3 {
-    pub const ZERO: DVec3 = DVec3 { x: 0.0, y: 0.0, z: 0.0 };
-
-    #[inline]
-    pub const fn new(x: f64, y: f64, z: f64) -> Self {
-        DVec3 { x, y, z }
-    }
-    #[inline]
-    pub fn dot(self, o: DVec3) -> f64 {
-        self.x * o.x + self.y * o.y + self.z * o.z
-    }
-    #[inline]
-    pub fn cross(self, o: DVec3) -> DVec3 {
-        DVec3::new(self.y * o.z - self.z * o.y, self.z * o.x - self.x * o.z, self.x * o.y - self.y * o.x)
-    }
-    #[inline]
-    pub fn length(self) -> f64 {
-        self.dot(self).sqrt()
-    }
-    /// Unit vector by three divisions by the length; zero stays zero.
-    #[inline]
-    pub fn normalized(self) -> DVec3 {
-        let l = self.length();
-        if l > 0.0 {
-            self / l
-        } else {
-            DVec3::ZERO
-        }
-    }
     /// Unit vector by one division and three multiplications (rounds differently from
     /// `normalized`; the bounds were written, and tested, with this one); zero stays zero.
     #[inline]
@@ -162,10 +149,6 @@ impl DVec3 {
         }
     }
     #[inline]
-    pub fn abs(self) -> DVec3 {
-        DVec3::new(self.x.abs(), self.y.abs(), self.z.abs())
-    }
-    #[inline]
     pub fn to_f32(self) -> Vec3 {
         Vec3::new(self.x as f32, self.y as f32, self.z as f32)
     }
@@ -175,42 +158,6 @@ impl From<Vec3> for DVec3 {
     #[inline]
     fn from(v: Vec3) -> DVec3 {
         DVec3::new(v.x as f64, v.y as f64, v.z as f64)
-    }
-}
-
-impl Add for DVec3 {
-    type Output = DVec3;
-    #[inline]
-    fn add(self, o: DVec3) -> DVec3 {
-        DVec3::new(self.x + o.x, self.y + o.y, self.z + o.z)
-    }
-}
-impl Sub for DVec3 {
-    type Output = DVec3;
-    #[inline]
-    fn sub(self, o: DVec3) -> DVec3 {
-        DVec3::new(self.x - o.x, self.y - o.y, self.z - o.z)
-    }
-}
-impl Mul<f64> for DVec3 {
-    type Output = DVec3;
-    #[inline]
-    fn mul(self, s: f64) -> DVec3 {
-        DVec3::new(self.x * s, self.y * s, self.z * s)
-    }
-}
-impl Div<f64> for DVec3 {
-    type Output = DVec3;
-    #[inline]
-    fn div(self, s: f64) -> DVec3 {
-        DVec3::new(self.x / s, self.y / s, self.z / s)
-    }
-}
-impl Neg for DVec3 {
-    type Output = DVec3;
-    #[inline]
-    fn neg(self) -> DVec3 {
-        DVec3::new(-self.x, -self.y, -self.z)
     }
 }
 

@@ -120,6 +120,8 @@ pub struct Estimate {
     pub lights_evaluated: Vec<u32>,
     /// Nodes in the cut per shading point (`LC Cut Size`; equals lights for the reference).
     pub cut_size: Vec<u32>,
+    /// Points whose estimate is stored (`store`).
+    finished: usize,
 }
 
 impl Estimate {
@@ -131,6 +133,7 @@ impl Estimate {
             shadow_rays: vec![0; n],
             lights_evaluated: vec![0; n],
             cut_size: vec![0; n],
+            finished: 0,
         }
     }
 
@@ -144,6 +147,12 @@ impl Estimate {
         self.shadow_rays[i] = shadow_rays;
         self.lights_evaluated[i] = lights_evaluated;
         self.cut_size[i] = cut_size;
+        self.finished += 1;
+    }
+
+    /// Fraction of the points whose estimate is stored.
+    pub fn finished_fraction(&self) -> f64 {
+        fraction(self.finished as u64, self.radiance.len() as u64)
     }
 }
 
@@ -172,8 +181,10 @@ pub trait Integrator {
     fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch>;
     /// Visibility for the batch last handed out: `true` = unoccluded.
     fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String>;
-    /// Fraction of the work done, in [0, 1].
-    fn progress(&self) -> f64;
+    /// Fraction of the work done, in [0, 1]; by default the points finished (`Estimate::store`).
+    fn progress(&self) -> f64 {
+        self.estimate().finished_fraction()
+    }
     fn estimate(&self) -> &Estimate;
 }
 

@@ -6,11 +6,11 @@
 
 mod common;
 
-use common::Rng;
+use common::{point_in, Rng};
 use lightcuts_core::bounds::{cluster_bound, geometric_bound_omni, geometric_bound_oriented, material_bound_diffuse};
 use lightcuts_core::geometry::{cos_bound_box, Aabb, Cone};
 use lightcuts_core::lights::{LightKind, PointLight, Spot};
-use lightcuts_core::shading::{geometry, ShadingParams, ShadingPoint, INV_PI};
+use lightcuts_core::shading::{geometry, unshadowed_term, ShadingParams, ShadingPoint, INV_PI};
 use lightcuts_core::vec3::Vec3;
 
 const CASES: usize = 100_000;
@@ -23,15 +23,6 @@ struct Case {
     cone: Cone,
     sp: ShadingPoint,
     params: ShadingParams,
-}
-
-fn point_in(r: &mut Rng, b: &Aabb) -> Vec3 {
-    let l = |r: &mut Rng, a: f32, c: f32| match r.below(8) {
-        0 => a,
-        1 => c,
-        _ => (a as f64 + (c as f64 - a as f64) * r.f()) as f32,
-    };
-    Vec3::new(l(r, b.min.x, b.max.x), l(r, b.min.y, b.max.y), l(r, b.min.z, b.max.z))
 }
 
 /// A random cluster of one kind with its box and cone built by the tree's unions.
@@ -146,16 +137,28 @@ fn check(name: &str, bound: f64, truth: f32, c: &Case) {
     );
 }
 
+/// A G bound against the G of sampled members of the cluster.
+fn check_g(r: &mut Rng, c: &Case, name: &str, b: f64) {
+    for l in members(r, c) {
+        let (_, _, g) = geometry(&l, c.sp.position, &c.params);
+        check(name, b, g, c);
+    }
+}
+
+/// The cluster's `M G` bound against each of its lights.
+fn check_mg(c: &Case, kind: LightKind, name: &str) {
+    let cb = cluster_bound(kind, &c.bbox, &c.cone, &c.sp, &c.params);
+    for l in &c.lights {
+        check(name, cb, mg(l, c), c);
+    }
+}
+
 #[test]
 fn omni_geometric_bound_is_conservative() {
     let mut r = Rng(1);
     for _ in 0..CASES {
         let c = case(&mut r, LightKind::Omni, false);
-        let b = geometric_bound_omni(&c.bbox, &Cone::FULL, c.sp.position, &c.params);
-        for l in members(&mut r, &c) {
-            let (_, _, g) = geometry(&l, c.sp.position, &c.params);
-            check("omni G", b, g, &c);
-        }
+        check_g(&mut r, &c, "omni G", geometric_bound_omni(&c.bbox, &Cone::FULL, c.sp.position, &c.params));
     }
 }
 
@@ -167,14 +170,8 @@ fn spot_bound_is_conservative() {
         let c = case(&mut r, LightKind::Omni, true);
         let b = geometric_bound_omni(&c.bbox, &c.cone, c.sp.position, &c.params);
         zero += (b == 0.0) as usize;
-        for l in members(&mut r, &c) {
-            let (_, _, g) = geometry(&l, c.sp.position, &c.params);
-            check("spot G", b, g, &c);
-        }
-        let cb = cluster_bound(LightKind::Omni, &c.bbox, &c.cone, &c.sp, &c.params);
-        for l in &c.lights {
-            check("spot M*G", cb, mg(l, &c), &c);
-        }
+        check_g(&mut r, &c, "spot G", b);
+        check_mg(&c, LightKind::Omni, "spot M*G");
     }
     // The spot term must also be useful: some clusters are provably dark.
     assert!(zero > CASES / 50, "spot bound never culls ({zero})");
@@ -185,27 +182,14 @@ fn oriented_geometric_bound_is_conservative() {
     let mut r = Rng(3);
     for _ in 0..CASES {
         let c = case(&mut r, LightKind::Oriented, false);
-        let b = geometric_bound_oriented(&c.bbox, &c.cone, c.sp.position, &c.params);
-        for l in members(&mut r, &c) {
-            let (_, _, g) = geometry(&l, c.sp.position, &c.params);
-            check("oriented G", b, g, &c);
-        }
-        let cb = cluster_bound(LightKind::Oriented, &c.bbox, &c.cone, &c.sp, &c.params);
-        for l in &c.lights {
-            check("oriented M*G", cb, mg(l, &c), &c);
-        }
+        check_g(&mut r, &c, "oriented G", geometric_bound_oriented(&c.bbox, &c.cone, c.sp.position, &c.params));
+        check_mg(&c, LightKind::Oriented, "oriented M*G");
     }
 }
 
-/// `M G` of one light exactly as the integrators compute it (sample_light without albedo/I).
+/// `M G` of one light exactly as the integrators compute it (diffuse, without albedo and I).
 fn mg(l: &PointLight, c: &Case) -> f32 {
-    let (w, _, g) = geometry(l, c.sp.position, &c.params);
-    let cos = c.sp.normal.dot(w);
-    if cos <= 0.0 || g <= 0.0 {
-        0.0
-    } else {
-        cos * INV_PI * g
-    }
+    unshadowed_term(l, &c.sp, None, &c.params).mg[0]
 }
 
 #[test]
@@ -232,10 +216,7 @@ fn diffuse_material_bound_is_conservative() {
             let m = c.sp.normal.dot(w).max(0.0) * INV_PI;
             check("diffuse M", b, m, &c);
         }
-        let cb = cluster_bound(c.lights[0].kind, &c.bbox, &c.cone, &c.sp, &c.params);
-        for l in &c.lights {
-            check("M*G", cb, mg(l, &c), &c);
-        }
+        check_mg(&c, c.lights[0].kind, "M*G");
     }
 }
 

@@ -10,15 +10,14 @@ mod common;
 
 use std::sync::Arc;
 
-use common::Rng;
-use lightcuts_core::brdf::{Bsdf, Material, MIN_ROUGHNESS};
+use common::{point_in, Rng};
+use lightcuts_core::brdf::{Bsdf, Material, Principled, MIN_ROUGHNESS};
 use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::geometry::Aabb;
 use lightcuts_core::reference::ReferenceIntegrator;
 use lightcuts_core::shading::ShadingParams;
 use lightcuts_core::vec3::Vec3;
-use lightcuts_core::wavefront::run_with;
-use lightcuts_core::wavefront::Integrator;
+use lightcuts_core::wavefront::{run_with, Integrator};
 
 const CASES: usize = 100_000;
 const SAMPLES: usize = 16;
@@ -46,7 +45,7 @@ fn color(r: &mut Rng) -> [f32; 3] {
 
 fn material(r: &mut Rng, lobe: Lobe) -> Material {
     match lobe {
-        Lobe::Dielectric | Lobe::Metal => Material::Principled {
+        Lobe::Dielectric | Lobe::Metal => Material::Principled(Principled {
             base_color: color(r),
             metallic: if lobe == Lobe::Metal {
                 1.0
@@ -60,7 +59,7 @@ fn material(r: &mut Rng, lobe: Lobe) -> Material {
             ior: if r.chance(0.5) { 1.5 } else { r.range(1.0, 3.0) as f32 },
             specular_tint: if r.chance(0.5) { [1.0; 3] } else { color(r) },
             multiscatter: r.chance(0.7),
-        },
+        }),
         Lobe::Glossy => Material::Glossy { color: color(r), roughness: roughness(r), multiscatter: r.chance(0.5) },
         Lobe::Phong => Material::Phong {
             kd: color(r),
@@ -93,15 +92,6 @@ fn view(r: &mut Rng, n: Vec3) -> Vec3 {
 
 fn reflect(wo: Vec3, n: Vec3) -> Vec3 {
     (n * (2.0 * n.dot(wo)) - wo).normalized()
-}
-
-fn point_in(r: &mut Rng, b: &Aabb) -> Vec3 {
-    let l = |r: &mut Rng, a: f32, c: f32| match r.below(8) {
-        0 => a,
-        1 => c,
-        _ => (a as f64 + (c as f64 - a as f64) * r.f()) as f32,
-    };
-    Vec3::new(l(r, b.min.x, b.max.x), l(r, b.min.y, b.max.y), l(r, b.min.z, b.max.z))
 }
 
 fn clamp_box(b: &Aabb, p: Vec3) -> Vec3 {
@@ -232,25 +222,24 @@ fn check(lobe: Lobe, seed: u64) {
     eprintln!("{lobe:?}: bound / sampled max over {} cases: median {med:.3}, p99 {p99:.3}", s.ratios.len());
 }
 
-#[test]
-fn principled_dielectric_bound_holds() {
-    check(Lobe::Dielectric, 1);
+/// One test per lobe (they run in parallel), each with its own seed.
+macro_rules! bound_holds {
+    ($($name:ident: $lobe:expr, $seed:expr;)*) => {
+        $(
+            #[test]
+            fn $name() {
+                check($lobe, $seed);
+            }
+        )*
+    };
 }
-#[test]
-fn principled_metal_bound_holds() {
-    check(Lobe::Metal, 2);
-}
-#[test]
-fn glossy_bound_holds() {
-    check(Lobe::Glossy, 3);
-}
-#[test]
-fn phong_bound_holds() {
-    check(Lobe::Phong, 4);
-}
-#[test]
-fn ward_bound_holds() {
-    check(Lobe::Ward, 5);
+
+bound_holds! {
+    principled_dielectric_bound_holds: Lobe::Dielectric, 1;
+    principled_metal_bound_holds: Lobe::Metal, 2;
+    glossy_bound_holds: Lobe::Glossy, 3;
+    phong_bound_holds: Lobe::Phong, 4;
+    ward_bound_holds: Lobe::Ward, 5;
 }
 
 /// Glossy points through both integrators: lightcuts at ratio 0 equal the reference, and

@@ -5,7 +5,7 @@ mod common;
 
 use std::sync::Arc;
 
-use common::{points, scene, Rng};
+use common::{plane_occluder, points, scene, Rng};
 use lightcuts_core::bounds::cluster_bound;
 use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::light_tree::LightTree;
@@ -13,28 +13,13 @@ use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
 use lightcuts_core::reference::ReferenceIntegrator;
 use lightcuts_core::shading::{unshadowed_sum, ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::{rgb_sum, Vec3};
-use lightcuts_core::wavefront::run_with;
-use lightcuts_core::wavefront::{Estimate, Integrator, RayBatch};
+use lightcuts_core::wavefront::{run_with, Estimate, Integrator, RayBatch};
 
 /// A checkerboard occluder on the plane z = 1.2: a ray is blocked if it crosses the
 /// plane inside its extent on a black square. A deterministic function of the ray,
 /// so both integrators see the same visibility for the same light.
 fn occluder(b: &RayBatch) -> Vec<bool> {
-    (0..b.len())
-        .map(|i| {
-            let (o, d, t) = (&b.origins[3 * i..3 * i + 3], &b.directions[3 * i..3 * i + 3], b.tfar[i]);
-            if d[2].abs() < 1e-9 {
-                return true;
-            }
-            let s = (1.2 - o[2]) / d[2];
-            if s <= 0.0 || s >= t {
-                return true;
-            }
-            let (x, y) = (o[0] + s * d[0], o[1] + s * d[1]);
-            let black = ((x * 1.3).floor() as i64 + (y * 1.3).floor() as i64) & 1 == 0;
-            !black
-        })
-        .collect()
+    plane_occluder(b, 1.2, |x, y| ((x * 1.3).floor() as i64 + (y * 1.3).floor() as i64) & 1 == 0)
 }
 
 fn lightcut(ls: &Arc<LightSet>, pts: &[ShadingPoint], ratio: f32, max_cut: u32, batch: usize) -> Estimate {
@@ -379,12 +364,7 @@ fn max_cut_size_caps_the_cut() {
 /// visibility answers) and its operation order for the running total.
 /// Returns (radiance, shadow rays, lights evaluated, cut size).
 fn plain_lightcut(
-    ls: &LightSet,
-    tree: &LightTree,
-    sp: &ShadingPoint,
-    ratio: f64,
-    max_cut: u32,
-    rays_per_wave: usize,
+    ls: &LightSet, tree: &LightTree, sp: &ShadingPoint, ratio: f64, max_cut: u32, rays_per_wave: usize,
 ) -> ([f64; 3], u32, u32, u32) {
     use lightcuts_core::shading::{geometry, shadow_ray, INV_PI};
     use std::collections::BinaryHeap;

@@ -6,31 +6,18 @@ mod common;
 
 use std::sync::Arc;
 
-use common::scene;
+use common::{plane_occluder, scene};
 use lightcuts_core::cut::LightcutIntegrator;
 use lightcuts_core::light_tree::LightTree;
 use lightcuts_core::lights::LightSet;
 use lightcuts_core::reconstruction::{CornerIntegrator, CornerLinks, ReconSettings, ReconstructionIntegrator};
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::{rgb_sum, Vec3};
-use lightcuts_core::wavefront::run_with;
-use lightcuts_core::wavefront::{Integrator, RayBatch};
+use lightcuts_core::wavefront::{run_with, Integrator, RayBatch};
 
 /// A half-plane occluder at z = 1.2 (x < 0.3 blocked): a straight shadow edge.
 fn occluder(b: &RayBatch) -> Vec<bool> {
-    (0..b.len())
-        .map(|i| {
-            let (o, d, t) = (&b.origins[3 * i..3 * i + 3], &b.directions[3 * i..3 * i + 3], b.tfar[i]);
-            if d[2].abs() < 1e-9 {
-                return true;
-            }
-            let s = (1.2 - o[2]) / d[2];
-            if s <= 0.0 || s >= t {
-                return true;
-            }
-            o[0] + s * d[0] >= 0.3
-        })
-        .collect()
+    plane_occluder(b, 1.2, |x, _| x < 0.3)
 }
 
 /// Points on the plane z = 0 on a regular grid of spacing `h` (row-major, `nx` x `ny`).
@@ -82,12 +69,8 @@ fn corner_lightcuts_equal_the_lightcut_integrator() {
 }
 
 fn recon(
-    ls: &Arc<LightSet>,
-    tree: &Arc<LightTree>,
-    cc: Vec<lightcuts_core::reconstruction::CornerCut>,
-    eyes: &[ShadingPoint],
-    links: Vec<CornerLinks>,
-    batch: usize,
+    ls: &Arc<LightSet>, tree: &Arc<LightTree>, cc: Vec<lightcuts_core::reconstruction::CornerCut>,
+    eyes: &[ShadingPoint], links: Vec<CornerLinks>, batch: usize,
 ) -> ReconstructionIntegrator {
     let mut r = ReconstructionIntegrator::new(
         ls.clone(),

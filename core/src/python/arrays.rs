@@ -18,10 +18,7 @@ pub(crate) type Result4<'py> =
     (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>, Bound<'py, PyArray1<u32>>);
 
 pub(crate) fn check_rows<T: numpy::Element>(
-    name: &str,
-    a: &PyReadonlyArray2<T>,
-    n: usize,
-    cols: usize,
+    name: &str, a: &PyReadonlyArray2<T>, n: usize, cols: usize,
 ) -> PyResult<()> {
     let s = a.shape();
     if s[0] != n || s[1] != cols {

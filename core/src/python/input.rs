@@ -39,13 +39,9 @@ impl ShadingInput {
     #[new]
     #[pyo3(signature = (position, normal, geom_normal, albedo, *, view=None, material_kind=None, material_params=None))]
     fn new(
-        position: PyReadonlyArray2<f32>,
-        normal: PyReadonlyArray2<f32>,
-        geom_normal: PyReadonlyArray2<f32>,
-        albedo: PyReadonlyArray2<f32>,
-        view: Option<PyReadonlyArray2<f32>>,
-        material_kind: Option<PyReadonlyArray1<u8>>,
-        material_params: Option<PyReadonlyArray2<f32>>,
+        position: PyReadonlyArray2<f32>, normal: PyReadonlyArray2<f32>, geom_normal: PyReadonlyArray2<f32>,
+        albedo: PyReadonlyArray2<f32>, view: Option<PyReadonlyArray2<f32>>,
+        material_kind: Option<PyReadonlyArray1<u8>>, material_params: Option<PyReadonlyArray2<f32>>,
     ) -> PyResult<Self> {
         let mut rx = Receivers::diffuse(shading_points(&position, &normal, &geom_normal, &albedo)?);
         if let Some(m) = materials(&rx.points, view, material_kind, material_params)? {
@@ -66,9 +62,7 @@ impl ShadingInput {
 }
 
 fn shading_points(
-    position: &PyReadonlyArray2<f32>,
-    normal: &PyReadonlyArray2<f32>,
-    geom_normal: &PyReadonlyArray2<f32>,
+    position: &PyReadonlyArray2<f32>, normal: &PyReadonlyArray2<f32>, geom_normal: &PyReadonlyArray2<f32>,
     albedo: &PyReadonlyArray2<f32>,
 ) -> PyResult<Vec<ShadingPoint>> {
     let n = position.shape()[0];
@@ -100,9 +94,7 @@ fn shading_points(
 /// Per-point materials from the optional keyword arrays (layout in the module doc); `None`
 /// when none is given.
 fn materials(
-    pts: &[ShadingPoint],
-    view: Option<PyReadonlyArray2<f32>>,
-    material_kind: Option<PyReadonlyArray1<u8>>,
+    pts: &[ShadingPoint], view: Option<PyReadonlyArray2<f32>>, material_kind: Option<PyReadonlyArray1<u8>>,
     material_params: Option<PyReadonlyArray2<f32>>,
 ) -> PyResult<Option<Vec<Bsdf>>> {
     let n = pts.len();
@@ -146,6 +138,17 @@ fn materials(
 #[pyclass(name = "ShadingParams", module = "lightcuts_core", frozen)]
 pub struct ShadingParamsPy {
     pub(crate) inner: ShadingParams,
+    #[pyo3(get)]
+    min_distance: f32,
+    #[pyo3(get)]
+    ray_epsilon: f32,
+    #[pyo3(get)]
+    far: f32,
+    #[pyo3(get)]
+    vpl_clamp_distance: f32,
+    /// 0 when off.
+    #[pyo3(get)]
+    vpl_glossy_clamp: f32,
 }
 
 #[pymethods]
@@ -153,11 +156,7 @@ impl ShadingParamsPy {
     #[new]
     #[pyo3(signature = (*, min_distance, ray_epsilon, far, vpl_clamp_distance=0.0, vpl_glossy_clamp=0.0))]
     fn new(
-        min_distance: f32,
-        ray_epsilon: f32,
-        far: f32,
-        vpl_clamp_distance: f32,
-        vpl_glossy_clamp: f32,
+        min_distance: f32, ray_epsilon: f32, far: f32, vpl_clamp_distance: f32, vpl_glossy_clamp: f32,
     ) -> PyResult<Self> {
         if !(min_distance > 0.0 && min_distance.is_finite()) {
             return Err(PyValueError::new_err(format!("min_distance must be positive and finite, got {min_distance}")));
@@ -179,53 +178,21 @@ impl ShadingParamsPy {
             )));
         }
         let vpl_max_material = if vpl_glossy_clamp == 0.0 { f32::INFINITY } else { vpl_glossy_clamp };
-        Ok(ShadingParamsPy {
-            inner: ShadingParams {
-                min_distance,
-                ray_epsilon,
-                far,
-                vpl_min_distance: vpl_clamp_distance,
-                vpl_max_material,
-                ..ShadingParams::default()
-            },
-        })
-    }
-
-    #[getter]
-    fn min_distance(&self) -> f32 {
-        self.inner.min_distance
-    }
-    #[getter]
-    fn ray_epsilon(&self) -> f32 {
-        self.inner.ray_epsilon
-    }
-    #[getter]
-    fn far(&self) -> f32 {
-        self.inner.far
-    }
-    #[getter]
-    fn vpl_clamp_distance(&self) -> f32 {
-        self.inner.vpl_min_distance
-    }
-    /// 0 when off.
-    #[getter]
-    fn vpl_glossy_clamp(&self) -> f32 {
-        let v = self.inner.vpl_max_material;
-        if v.is_finite() {
-            v
-        } else {
-            0.0
-        }
+        let inner = ShadingParams {
+            min_distance,
+            ray_epsilon,
+            far,
+            vpl_min_distance: vpl_clamp_distance,
+            vpl_max_material,
+            ..ShadingParams::default()
+        };
+        Ok(ShadingParamsPy { inner, min_distance, ray_epsilon, far, vpl_clamp_distance, vpl_glossy_clamp })
     }
 
     fn __repr__(&self) -> String {
         format!(
             "ShadingParams(min_distance={}, ray_epsilon={}, far={}, vpl_clamp_distance={}, vpl_glossy_clamp={})",
-            self.min_distance(),
-            self.ray_epsilon(),
-            self.far(),
-            self.vpl_clamp_distance(),
-            self.vpl_glossy_clamp()
+            self.min_distance, self.ray_epsilon, self.far, self.vpl_clamp_distance, self.vpl_glossy_clamp
         )
     }
 }
@@ -235,12 +202,8 @@ impl ShadingParamsPy {
 /// (kind 0 reads its albedo from columns 0..2); `wo`, `wi`, `n` (n,3) float32 (normalised here).
 #[pyfunction]
 pub fn eval_brdf<'py>(
-    py: Python<'py>,
-    material_kind: PyReadonlyArray1<u8>,
-    material_params: PyReadonlyArray2<f32>,
-    wo: PyReadonlyArray2<f32>,
-    wi: PyReadonlyArray2<f32>,
-    n: PyReadonlyArray2<f32>,
+    py: Python<'py>, material_kind: PyReadonlyArray1<u8>, material_params: PyReadonlyArray2<f32>,
+    wo: PyReadonlyArray2<f32>, wi: PyReadonlyArray2<f32>, n: PyReadonlyArray2<f32>,
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let k = material_kind.len();
     check_rows("material_params", &material_params, k, MATERIAL_PARAMS)?;

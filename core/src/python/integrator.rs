@@ -58,9 +58,7 @@ pub struct Integrator {
 impl Integrator {
     /// Builds the core integrator in the pool of `threads`, without the GIL.
     pub(crate) fn build<T: Inner + 'static>(
-        py: Python<'_>,
-        threads: i64,
-        make: impl FnOnce() -> T + Send,
+        py: Python<'_>, threads: i64, make: impl FnOnce() -> T + Send,
     ) -> PyResult<Integrator> {
         let pool = Pool::get(threads)?;
         let inner = py.detach(|| pool.install(make));
@@ -79,11 +77,7 @@ impl Integrator {
     #[staticmethod]
     #[pyo3(signature = (lights, points, params, *, threads=0))]
     fn reference(
-        py: Python<'_>,
-        lights: &Lights,
-        points: &ShadingInput,
-        params: &ShadingParamsPy,
-        threads: i64,
+        py: Python<'_>, lights: &Lights, points: &ShadingInput, params: &ShadingParamsPy, threads: i64,
     ) -> PyResult<Self> {
         let (ls, groups, rx, p) = (lights.inner.clone(), lights.groups.clone(), points.rx.clone(), params.inner);
         Integrator::build(py, threads, || ReferenceIntegrator::new(ls, rx, p).with_groups(groups))
@@ -97,13 +91,8 @@ impl Integrator {
     #[staticmethod]
     #[pyo3(signature = (tree, points, params, *, error_ratio, max_cut_size, threads=0))]
     fn lightcuts(
-        py: Python<'_>,
-        tree: &LightTreePy,
-        points: &ShadingInput,
-        params: &ShadingParamsPy,
-        error_ratio: f32,
-        max_cut_size: i64,
-        threads: i64,
+        py: Python<'_>, tree: &LightTreePy, points: &ShadingInput, params: &ShadingParamsPy, error_ratio: f32,
+        max_cut_size: i64, threads: i64,
     ) -> PyResult<Self> {
         let (ratio, max_cut) = cut_settings(error_ratio, max_cut_size)?;
         let (ls, tr, rx, p) = (tree.lights.clone(), tree.tree.clone(), points.rx.clone(), params.inner);

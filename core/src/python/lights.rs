@@ -35,14 +35,9 @@ impl Lights {
     #[pyo3(signature = (kind, position, normal, intensity, spot_cos_half, spot_smooth_inv, cast_shadow, *, group=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        kind: PyReadonlyArray1<u8>,
-        position: PyReadonlyArray2<f32>,
-        normal: PyReadonlyArray2<f32>,
-        intensity: PyReadonlyArray2<f32>,
-        spot_cos_half: PyReadonlyArray1<f32>,
-        spot_smooth_inv: PyReadonlyArray1<f32>,
-        cast_shadow: PyReadonlyArray1<bool>,
-        group: Option<PyReadonlyArray1<u8>>,
+        kind: PyReadonlyArray1<u8>, position: PyReadonlyArray2<f32>, normal: PyReadonlyArray2<f32>,
+        intensity: PyReadonlyArray2<f32>, spot_cos_half: PyReadonlyArray1<f32>, spot_smooth_inv: PyReadonlyArray1<f32>,
+        cast_shadow: PyReadonlyArray1<bool>, group: Option<PyReadonlyArray1<u8>>,
     ) -> PyResult<Self> {
         let n = kind.len();
         let groups = match group {

@@ -34,13 +34,8 @@ impl CornerCuts {
     #[new]
     #[pyo3(signature = (tree, points, params, *, error_ratio, max_cut_size, threads=0))]
     fn new(
-        py: Python<'_>,
-        tree: &LightTreePy,
-        points: &ShadingInput,
-        params: &ShadingParamsPy,
-        error_ratio: f32,
-        max_cut_size: i64,
-        threads: i64,
+        py: Python<'_>, tree: &LightTreePy, points: &ShadingInput, params: &ShadingParamsPy, error_ratio: f32,
+        max_cut_size: i64, threads: i64,
     ) -> PyResult<PyClassInitializer<Self>> {
         let (ratio, max_cut) = cut_settings(error_ratio, max_cut_size)?;
         let (ls, tr, rx, p) = (tree.lights.clone(), tree.tree.clone(), points.rx.clone(), params.inner);
@@ -79,19 +74,9 @@ impl ReconstructionCuts {
     #[pyo3(signature = (tree, corner_sets, points, corners, weights, params, *, error_ratio, similarity, glossy_coherence, verify_fraction, max_cut_size, threads=0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        py: Python<'_>,
-        tree: &LightTreePy,
-        corner_sets: Vec<PyRef<CornerCuts>>,
-        points: &ShadingInput,
-        corners: PyReadonlyArray2<i64>,
-        weights: PyReadonlyArray2<f32>,
-        params: &ShadingParamsPy,
-        error_ratio: f32,
-        similarity: f32,
-        glossy_coherence: f32,
-        verify_fraction: f32,
-        max_cut_size: i64,
-        threads: i64,
+        py: Python<'_>, tree: &LightTreePy, corner_sets: Vec<PyRef<CornerCuts>>, points: &ShadingInput,
+        corners: PyReadonlyArray2<i64>, weights: PyReadonlyArray2<f32>, params: &ShadingParamsPy, error_ratio: f32,
+        similarity: f32, glossy_coherence: f32, verify_fraction: f32, max_cut_size: i64, threads: i64,
     ) -> PyResult<PyClassInitializer<Self>> {
         let (error_ratio, max_cut_size) = cut_settings(error_ratio, max_cut_size)?;
         for (name, v) in

@@ -1,10 +1,12 @@
 //! Shared helpers of the integration tests: a seeded RNG and random scenes.
 #![allow(dead_code)]
 
+use lightcuts_core::geometry::Aabb;
 use lightcuts_core::light_tree::splitmix64;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
 use lightcuts_core::shading::ShadingPoint;
 use lightcuts_core::vec3::Vec3;
+use lightcuts_core::wavefront::RayBatch;
 
 pub struct Rng(pub u64);
 
@@ -116,6 +118,35 @@ pub fn points(n: usize, seed: u64) -> Vec<ShadingPoint> {
                 geom_normal: nrm,
                 albedo: [0.8, 0.6, 0.3],
             }
+        })
+        .collect()
+}
+
+/// A point of the box: a corner coordinate a quarter of the time per axis, else uniform.
+pub fn point_in(r: &mut Rng, b: &Aabb) -> Vec3 {
+    let l = |r: &mut Rng, a: f32, c: f32| match r.below(8) {
+        0 => a,
+        1 => c,
+        _ => (a as f64 + (c as f64 - a as f64) * r.f()) as f32,
+    };
+    Vec3::new(l(r, b.min.x, b.max.x), l(r, b.min.y, b.max.y), l(r, b.min.z, b.max.z))
+}
+
+/// Visibility of a batch against the plane `z = z`, opaque where `blocked(x, y)`: a ray is
+/// occluded when it crosses the plane before its `tfar` at a blocked point. A deterministic
+/// function of the ray, so every integrator sees the same visibility for the same light.
+pub fn plane_occluder(b: &RayBatch, z: f32, blocked: impl Fn(f32, f32) -> bool) -> Vec<bool> {
+    (0..b.len())
+        .map(|i| {
+            let (o, d, t) = (&b.origins[3 * i..3 * i + 3], &b.directions[3 * i..3 * i + 3], b.tfar[i]);
+            if d[2].abs() < 1e-9 {
+                return true;
+            }
+            let s = (z - o[2]) / d[2];
+            if s <= 0.0 || s >= t {
+                return true;
+            }
+            !blocked(o[0] + s * d[0], o[1] + s * d[1])
         })
         .collect()
 }
