@@ -9,6 +9,10 @@
 //! that order. Each pass is data-parallel and removes a large fraction of the
 //! clusters, so the build is near-linear. `build_exact_greedy` is the slow exact
 //! greedy build, kept to measure tree quality against.
+//!
+//! Layer 7 (see `lib.rs`): clusters are `geometry.rs`'s boxes and cones over `lights.rs`'s
+//! lights; the cluster bounds are in `bounds.rs`, the cuts in `cut.rs` and
+//! `reconstruction.rs`; Python builds the tree in `python/tree.rs`.
 
 use rayon::prelude::*;
 

@@ -1,5 +1,8 @@
 //! Point lights: the single currency all illumination is converted into
 //! (Walter et al. 2005, section 3: omni, oriented and directional point lights).
+//!
+//! Layer 3 (see `lib.rs`): uses `vec3`; Python builds these in `python/lights.rs`, the
+//! trees over them are in `light_tree.rs`, one light's term at a point in `shading.rs`.
 
 use crate::vec3::{Rgb, Vec3};
 

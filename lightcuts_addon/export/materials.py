@@ -15,7 +15,7 @@ from .textures import image_texture
 
 FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
 
-#: Material kinds of the core (core/src/python.rs): 0 diffuse, 1 principled, 2 glossy.
+#: Material kinds of the core (core/src/python/input.rs): 0 diffuse, 1 principled, 2 glossy.
 DIFFUSE, PRINCIPLED, GLOSSY = 0, 1, 2
 #: Columns of `material_params`; columns 0-2 are the base colour for every kind.
 N_PARAMS = 11
