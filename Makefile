@@ -14,7 +14,7 @@ SCENES     := cornell_box spot_and_sun many_lights hdri_objects sun_sky
 BLENDS     := $(SCENES:%=sample_blends/%.blend)
 SCENE      ?= sample_blends/cornell_box.blend
 
-.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python golden bench clean \
+.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python lint golden bench clean \
 	blender-cli compat-venvs test-compat
 
 all: extension
@@ -82,7 +82,11 @@ test-rust:
 test-python: $(ZIP) $(BLENDS)
 	$(PY) -m pytest -q tests
 
-test: $(ZIP) $(BLENDS) test-rust test-python
+# Python lint (ruff.toml): pyflakes, pycodestyle, import order.
+lint: $(VENV)/.stamp
+	$(VENV)/bin/ruff check .
+
+test: $(ZIP) $(BLENDS) lint test-rust test-python
 
 # Re-record the golden image digests (tests/golden/images.json) after a change that is meant
 # to change images; commit them with that change.

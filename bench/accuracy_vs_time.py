@@ -15,9 +15,8 @@ import argparse
 import csv
 import time
 
-import numpy as np
-
 import common
+import numpy as np
 
 RATIOS = (0.005, 0.01, 0.02, 0.05, 0.1)
 MAX_CUTS = (100, 1000, 10000)
@@ -26,7 +25,8 @@ MAX_CUTS = (100, 1000, 10000)
 def sweep(lc, name, percent, ratios, max_cuts):
     sc = common.open_scene(name, percent)
     ref, ref_st, ref_wall = common.render(sc, lc, integrator='REFERENCE')
-    rows = [dict(scene=name, integrator="REFERENCE", error_ratio=0.0, max_cut_size=0, point_lights=ref_st["point_lights"],
+    rows = [dict(scene=name, integrator="REFERENCE", error_ratio=0.0, max_cut_size=0,
+                 point_lights=ref_st["point_lights"],
                  render_s=round(ref_wall, 3), shadow_rays_per_pixel=round(ref_st["shadow_rays_per_pixel"], 2),
                  mean_rel_error=0.0, p99_rel_error=0.0, max_rel_error=0.0, time_over_embreex_alone="")]
     for mc in max_cuts:
@@ -81,7 +81,7 @@ def scaling(lc, counts, pixels, reference_up_to):
         for integ in (["LIGHTCUTS", "REFERENCE"] if n <= reference_up_to else ["LIGHTCUTS"]):
             cam = lc.export.camera.camera_rays(sc, sc.camera, w, h, (0, 0, w, h))
             t0 = time.perf_counter()
-            r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.pipeline.Settings(integrator=integ))
+            r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.settings.Settings(integrator=integ))
             build = time.perf_counter() - t0
             with common.recorded_shadow_rays(lc) as batches:
                 t0 = time.perf_counter()
@@ -113,7 +113,8 @@ def heightfield_mesh(lc, n_side, size=24.0, seed=9):
     verts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]).astype(np.float32)
     i = np.arange(n_side)
     a = (i[None, :] + (n_side + 1) * i[:, None]).ravel()
-    tris = np.concatenate([np.column_stack([a, a + 1, a + n_side + 2]), np.column_stack([a, a + n_side + 2, a + n_side + 1])])
+    tris = np.concatenate([np.column_stack([a, a + 1, a + n_side + 2]),
+                           np.column_stack([a, a + n_side + 2, a + n_side + 1])])
     tris = tris.astype(np.int32)
     v0, v1, v2 = verts[tris[:, 0]], verts[tris[:, 1]], verts[tris[:, 2]]
     ng = np.cross(v1 - v0, v2 - v0)
@@ -131,7 +132,6 @@ def heightfield_mesh(lc, n_side, size=24.0, seed=9):
 def heavy_geometry(lc, n_lights=100_000, n_side=700, pixels=19_200):
     """Lightcuts on a 980,000-triangle terrain: where ray tracing costs what it costs in
     production scenes, how does the whole render compare with Embree alone?"""
-    import bpy
     sc = common.open_scene("many_lights")
     mesh = heightfield_mesh(lc, n_side)
     rng = np.random.default_rng(5)
@@ -141,7 +141,7 @@ def heavy_geometry(lc, n_lights=100_000, n_side=700, pixels=19_200):
     h = int(round(pixels / w))
     cam = lc.export.camera.camera_rays(sc, sc.camera, w, h, (0, 0, w, h))
     t0 = time.perf_counter()
-    r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.pipeline.Settings(integrator="LIGHTCUTS"))
+    r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.settings.Settings(integrator="LIGHTCUTS"))
     setup = time.perf_counter() - t0
     with common.recorded_shadow_rays(lc, limit=10 ** 9) as batches:
         t0 = time.perf_counter()
@@ -190,7 +190,8 @@ def plot(rows, scale_rows):
     axes[0].legend(fontsize=7)
     if scale_rows:
         n = [r["point_lights"] for r in scale_rows]
-        axes[1].plot(n, [r["lightcuts_shadow_rays_per_pixel"] for r in scale_rows], "o-", label="lightcuts: shadow rays / pixel")
+        axes[1].plot(n, [r["lightcuts_shadow_rays_per_pixel"] for r in scale_rows], "o-",
+                     label="lightcuts: shadow rays / pixel")
         ref = [r for r in scale_rows if "reference_shadow_rays_per_pixel" in r]
         axes[1].plot([r["point_lights"] for r in ref], [r["reference_shadow_rays_per_pixel"] for r in ref], "s--",
                      label="reference: shadow rays / pixel")
@@ -216,7 +217,8 @@ def main():
     ap.add_argument("--reference-up-to", type=int, default=10_000)
     ap.add_argument("--quick", action="store_true", help="two ratios, one cut size, up to 100k lights")
     ap.add_argument("--heavy-only", action="store_true", help="only the 980k-triangle terrain run")
-    ap.add_argument("scenes", nargs="*", default=["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"])
+    ap.add_argument("scenes", nargs="*",
+                    default=["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"])
     a = ap.parse_args()
     lc = common.addon()
     if a.heavy_only:

@@ -8,7 +8,6 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 import blender_env  # noqa: E402
-
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 from exr_io import read_exr  # noqa: E402

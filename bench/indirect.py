@@ -7,9 +7,8 @@ total time, and the error against Cycles rendered here with the same bounces (51
 import csv
 import sys
 
-import numpy as np
-
 import common as C
+import numpy as np
 
 RES, BOUNCES, CLAMP = 128, 3, 0.05
 COUNTS = [int(x) for x in sys.argv[1:]] or [10_000, 100_000, 500_000]

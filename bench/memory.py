@@ -58,7 +58,8 @@ def main():
     for scene, spp in runs:
         m = measure(scene, a.percent, spp, a.unbounded)
         w, h = m["region"][2:]
-        row = {"scene": scene, "bounded": not a.unbounded, "percent": a.percent, "pixels": w * h, "spp": spp, "eye_samples": w * h * spp,
+        row = {"scene": scene, "bounded": not a.unbounded, "percent": a.percent, "pixels": w * h, "spp": spp,
+               "eye_samples": w * h * spp,
                "tiles": m["tiles"], "wall_s": round(m["wall"], 2), "bpy_and_scene_mib": round(m["before_kib"] / 1024),
                "peak_mib": round(m["peak_kib"] / 1024)}
         rows.append(row)

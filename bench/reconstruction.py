@@ -15,9 +15,8 @@ import argparse
 import csv
 import time
 
-import numpy as np
-
 import common
+import numpy as np
 
 FIELDS = ("scene", "point_lights", "pixels", "integrator", "samples", "eye_rays_per_pixel", "shadow_rays_per_eye_ray",
           "shadow_rays_per_pixel", "render_s", "mean_rel_error", "p99_rel_error", "interpolated", "discarded",
@@ -27,7 +26,8 @@ FIELDS = ("scene", "point_lights", "pixels", "integrator", "samples", "eye_rays_
 def row_of(scene, lights, npix, integ, spp, wall, shadow_rays, eye_rays, recon=None):
     r = dict(scene=scene, point_lights=lights, pixels=npix, integrator=integ, samples=spp,
              eye_rays_per_pixel=round(eye_rays / npix, 3),
-             shadow_rays_per_eye_ray=round((shadow_rays - (recon or {}).get("corner_shadow_rays", 0)) / (npix * spp), 2),
+             shadow_rays_per_eye_ray=round((shadow_rays - (recon or {}).get("corner_shadow_rays", 0))
+                                           / (npix * spp), 2),
              shadow_rays_per_pixel=round(shadow_rays / npix, 2), render_s=round(wall, 3))
     for k in ("interpolated", "discarded", "recursed", "shadow_rayed", "own_lightcut_eye_rays"):
         if recon:
@@ -62,8 +62,8 @@ def sample_scenes(lc, percent, spp):
 
 
 def big_scene(lc, n_lights, pixels, spp):
-    import bpy
     import accuracy_vs_time as avt
+    import bpy
     sc = common.open_scene("many_lights")
     mesh = lc.export.mesh.export_meshes(bpy.context.evaluated_depsgraph_get())
     aspect = sc.render.resolution_x / sc.render.resolution_y
@@ -72,8 +72,7 @@ def big_scene(lc, n_lights, pixels, spp):
     lx = avt.synthetic_lights(lc, n_lights, np.random.default_rng(5))
     rows, imgs = [], {}
     for integ, n in (("LIGHTCUTS", 1), ("LIGHTCUTS", spp), ("RECONSTRUCTION", spp)):
-        r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.pipeline.Settings(integrator=integ))
-        tile, wall, rays, eye = [], 0.0, 0, 0
+        r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.settings.Settings(integrator=integ))
         # 64-pixel tiles as the engine renders them (bounds the corners and impostors in flight).
         out = np.zeros((h, w, 3), np.float32)
         t0 = time.perf_counter()
@@ -87,9 +86,10 @@ def big_scene(lc, n_lights, pixels, spp):
         st = r.stats
         rec = None
         if integ == "RECONSTRUCTION":
-            rec = lc.engine.reconstruction_stats(st, w * h, n)
+            rec = st.reconstruction.summary(st.shadow_rays, w * h, n)
         r.close()
-        rows.append(row_of(f"city_{n_lights // 1000}k", n_lights, w * h, integ, n, wall, st.shadow_rays, st.eye_rays, rec))
+        rows.append(row_of(f"city_{n_lights // 1000}k", n_lights, w * h, integ, n, wall, st.shadow_rays, st.eye_rays,
+                           rec))
         imgs[(integ, n)] = out
         print(rows[-1], flush=True)
     errors(rows[-1], imgs[("RECONSTRUCTION", spp)], imgs[("LIGHTCUTS", spp)])

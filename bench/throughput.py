@@ -39,7 +39,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--integrator", default="REFERENCE")
     ap.add_argument("--percent", type=int, default=100)
-    ap.add_argument("scenes", nargs="*", default=["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"])
+    ap.add_argument("scenes", nargs="*",
+                    default=["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"])
     a = ap.parse_args()
     lc = common.addon()
     rows = [run_scene(lc, s, a.integrator, a.percent) for s in a.scenes]

@@ -1,4 +1,5 @@
-"""The RenderEngine: reads Blender, calls export/ and the pipeline, writes passes back."""
+"""The RenderEngine: reads Blender (settings.py, export/), runs the pipeline tile by tile,
+writes the passes back, and reports what it simulated and what it measured (stats.py)."""
 import json
 import math
 import time
@@ -15,11 +16,15 @@ from .export.emission import emissive_lights
 from .export.lights import export_lights
 from .export.mesh import export_meshes
 from .export.world import export_world
-from .pipeline import Cancelled, Renderer, SceneArrays, Settings
+from .pipeline import Renderer, SceneArrays
+from .settings import Settings
+from .stats import RenderStats
+from .wavefront import Cancelled
 
-#: Statistics of the last finished render (also printed and stored in the EXR metadata).
+#: The statistics of the last finished or failed render (`RenderStats.as_dict()`; a failed
+#: render holds only {"error": message}). Also printed as `Lightcuts stats: {json}` and stored
+#: in the EXR's metadata (field "Lightcuts").
 LAST_STATS = {}
-
 
 #: Eye samples rendered at once, at most: tiles shrink at high sample counts so that memory stays
 #: bounded (1-5 KB per sample in flight, measured by bench/memory.py: camera rays, shading points,
@@ -43,17 +48,7 @@ _LIGHT_LABELS = {'POINT': "point lights", 'SPOT': "spot lights", 'AREA': "area l
                  'EMISSIVE_MESH': "emissive meshes", 'WORLD': "environment"}
 
 
-def indirect_bounces(scene):
-    """(bounces, source): Cycles' Light Paths (min of Max Bounces and Diffuse) when the
-    toggle is on and Cycles' settings exist, else the engine's own `indirect_bounces`."""
-    s = scene.lightcuts
-    cy = getattr(scene, "cycles", None)
-    if s.use_cycles_bounces and cy is not None and hasattr(cy, "diffuse_bounces"):
-        return max(0, min(int(cy.max_bounces), int(cy.diffuse_bounces))), "Cycles light paths"
-    return int(s.indirect_bounces), "engine setting"
-
-
-def simulation_report(lights, world, renderer, wanted, bounce_source="engine setting"):
+def simulation_report(lights, world, renderer, wanted, settings):
     """What this render simulates and what it skips, with counts (stats and log)."""
     out = {}
     for key, label in _LIGHT_LABELS.items():
@@ -83,34 +78,18 @@ def simulation_report(lights, world, renderer, wanted, bounce_source="engine set
                              f"{tree.build_seconds:.3f} s"
     else:
         out["light trees"] = "none (reference integrator)" if len(lights) else "none, no lights"
-    bounces = renderer.settings.indirect_bounces
+    bounces = settings.indirect_bounces
     if bounces <= 0:
-        out["indirect light"] = f"skipped, no bounces ({bounce_source})"
+        out["indirect light"] = f"skipped, no bounces ({settings.bounce_source})"
     elif vpls is None:
         out["indirect light"] = "skipped, no lights or no geometry"
     else:
         out["indirect light"] = (f"{len(vpls.lights)} VPLs from {vpls.paths} light paths, {bounces} "
-                                 f"bounce{'s' if bounces != 1 else ''} ({bounce_source}; per bounce "
+                                 f"bounce{'s' if bounces != 1 else ''} ({settings.bounce_source}; per bounce "
                                  f"{', '.join(map(str, vpls.per_bounce))}), clamp distance "
-                                 f"{renderer.settings.vpl_clamp_distance:g}, {vpls.rays} rays, {vpls.seconds:.3f} s")
+                                 f"{settings.vpl_clamp_distance:g}, {vpls.rays} rays, {vpls.seconds:.3f} s")
     out["passes"] = ", ".join(wanted)
     return out
-
-
-def reconstruction_stats(st, npix, spp):
-    """Fractions of the reconstruction cuts' node decisions and per-pixel / per-eye-ray counts."""
-    g = lambda k: getattr(st, "recon_" + k, 0)  # noqa: E731
-    nodes = max(g("interpolated") + g("discarded") + g("recursed") + g("shadow_rayed"), 1)
-    eye = max(npix * spp, 1)
-    return {
-        "interpolated": g("interpolated") / nodes, "discarded": g("discarded") / nodes,
-        "recursed": g("recursed") / nodes, "shadow_rayed": g("shadow_rayed") / nodes,
-        "own_lightcut_eye_rays": g("own_lightcut") / eye,
-        "corners": g("corners"), "blocks": g("blocks"), "corner_shadow_rays": g("corner_rays"),
-        "eye_rays_per_pixel": spp, "corner_eye_rays_per_pixel": g("corners") / max(npix, 1),
-        "shadow_rays_per_eye_ray": (st.shadow_rays - g("corner_rays")) / eye,
-        "shadow_rays_per_pixel": st.shadow_rays / max(npix, 1),
-    }
 
 
 class LightcutsRenderEngine(bpy.types.RenderEngine):
@@ -140,7 +119,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         printed to the console."""
         global LAST_STATS
         try:
-            self._render(depsgraph)
+            LAST_STATS = self._render(depsgraph).as_dict()
         except RenderError as e:
             LAST_STATS = {"error": str(e)}
             self._fail(str(e))
@@ -156,15 +135,15 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         self.report({'ERROR'}, "Lightcuts: " + message)
 
     def _render(self, depsgraph):
-        global LAST_STATS
+        """Render and return the RenderStats; raises RenderError when it cannot."""
         scene = depsgraph.scene
         view_layer = depsgraph.view_layer
-        s = scene.lightcuts
         if scene.camera is None:
             raise RenderError("the scene has no active camera")
         if scene.camera.type != 'CAMERA' or scene.camera.data.type not in {'PERSP', 'ORTHO'}:
             raise RenderError(f"the active camera '{scene.camera.name}' must be a Perspective or Orthographic camera")
         core_module()
+        settings = Settings.from_scene(scene)
         t_start = time.perf_counter()
         size_x, size_y = self.resolution_x, self.resolution_y
         region = render_region(scene, size_x, size_y)
@@ -176,12 +155,12 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         self.update_stats("Lightcuts", "Exporting scene")
         t0 = time.perf_counter()
         mesh = export_meshes(depsgraph)
-        blender_lights = export_lights(depsgraph, s, seed=s.seed)
-        emitters = emissive_lights(mesh, s.emission_samples, seed=s.seed)
+        blender_lights = export_lights(depsgraph, settings, seed=settings.seed)
+        emitters = emissive_lights(mesh, settings.emission_samples, seed=settings.seed)
         self.update_stats("Lightcuts", "Exporting world")
         try:
-            world, world_lights = export_world(scene.world, scene.frame_current, s.environment_lights,
-                                               s.environment_resolution)
+            world, world_lights = export_world(scene.world, scene.frame_current, settings.environment_lights,
+                                               settings.environment_resolution)
         except RuntimeError as e:
             raise RenderError(f"world '{scene.world.name}': {e}") from e
         lights = lights_mod.concatenate([blender_lights, emitters, world_lights])
@@ -193,50 +172,54 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         if len(lights) == 0:
             self._report_all('WARNING', ["the scene has no lights: the image is black"])
 
-        bounces, bounce_source = indirect_bounces(scene)
-        settings = Settings(integrator=s.integrator, error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
-                            seed=s.seed, threads=s.threads, indirect_bounces=bounces, vpl_count=s.vpl_count,
-                            vpl_clamp_distance=s.vpl_clamp_distance, vpl_glossy_clamp=s.vpl_glossy_clamp)
-        settings.pixel_filter, settings.filter_width = s.pixel_filter, s.filter_width
-        if s.integrator == 'RECONSTRUCTION':
-            from .reconstruction import ReconstructionSettings
-            settings.reconstruction = ReconstructionSettings(
-                similarity=s.recon_similarity, glossy_coherence=s.recon_glossy_coherence,
-                normal_angle=s.recon_normal_angle, depth_ratio=s.recon_depth_ratio,
-                shadow_difference=s.recon_shadow_difference, min_corners=s.recon_min_corners,
-                verify_fraction=s.recon_verify_fraction)
         self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
         renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
-                                        film_transparent=scene.render.film_transparent), settings)
-        simulated = simulation_report(lights, world, renderer, wanted, bounce_source)
+                                        film_transparent=settings.film_transparent), settings)
+        simulated = simulation_report(lights, world, renderer, wanted, settings)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
-        spp = max(1, s.samples)
-        tiles = list(_tiles(region, tile_side(s.tile_size, spp)))
+        spp = settings.spp
+        tiles = list(_tiles(region, tile_side(settings.tile_size, spp)))
         done = 0
         cancelled = False
         t_render0 = time.perf_counter()
+
+        def stats_now(tiles_done):
+            return RenderStats(
+                integrator=settings.integrator, resolution=[size_x, size_y], region=list(region),
+                samples_per_pixel=spp, threads=renderer.threads, point_lights=len(lights),
+                lights_by_type={k: {"sources": v[0], "points": v[1]} for k, v in lights.counts.items()},
+                triangles=int(mesh.triangle_count), indirect_bounces=settings.indirect_bounces,
+                vpl_clamp_distance=settings.vpl_clamp_distance, vpl_glossy_clamp=settings.vpl_glossy_clamp,
+                error_ratio=settings.error_ratio if settings.uses_tree else 0.0,
+                max_cut_size=settings.max_cut_size if settings.uses_tree else renderer.light_count,
+                export_seconds=t_export, render_seconds=time.perf_counter() - t_start, tiles_done=tiles_done,
+                tiles=len(tiles), cancelled=cancelled, warnings=warnings, simulated=simulated,
+                world={"kind": world.kind, "description": world.description, "bake_seconds": world.bake_seconds,
+                       "cached": world.cached},
+                counters=renderer.stats,
+                reconstruction=(renderer.stats.reconstruction.summary(renderer.stats.shadow_rays,
+                                                                      region[2] * region[3], spp)
+                                if settings.integrator == 'RECONSTRUCTION' else None))
+
+        # The evaluated camera: `blender -b -f N` does not move the original objects to frame N.
+        camera = scene.camera.evaluated_get(depsgraph)
         try:
             for i, (tx, ty, tw, th) in enumerate(tiles):
                 if self._cancel_requested():
                     cancelled = True
                     break
-                # The evaluated camera: `blender -b -f N` does not move the original objects to frame N.
-                cam = camera_rays(scene, scene.camera.evaluated_get(depsgraph), size_x, size_y, (tx, ty, tw, th),
-                                  spp=spp, seed=s.seed)
+                cam = camera_rays(scene, camera, size_x, size_y, (tx, ty, tw, th), spp=spp, seed=settings.seed)
                 base = i / len(tiles)
 
                 def progress(f, base=base):
                     self.update_progress(base + f / len(tiles))
 
-                def stop():
-                    return self._cancel_requested()
-
                 el = max(time.perf_counter() - t_render0, 1e-9)
                 self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {renderer.light_count} point lights | "
                                   f"{renderer.stats.shadow_rays / el / 1e6:.2f} M shadow rays/s")
                 try:
-                    tile = renderer.render(cam, tw * th, spp, should_stop=stop, on_progress=progress, wanted=wanted,
-                                           width=tw)
+                    tile = renderer.render(cam, tw * th, spp, should_stop=self._cancel_requested,
+                                           on_progress=progress, wanted=wanted, width=tw)
                 except Cancelled:
                     cancelled = True
                     break
@@ -244,51 +227,20 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 done += 1
         finally:
             renderer.close()
-        t_total = time.perf_counter() - t_start
-        st = renderer.stats
-        npix = region[2] * region[3]
-        LAST_STATS = {
-            "integrator": s.integrator,
-            "resolution": [size_x, size_y],
-            "region": list(region),
-            "samples_per_pixel": spp,
-            "point_lights": len(lights),
-            "vpls": st.vpls,
-            "vpl_paths": st.vpl_paths,
-            "vpl_rays": st.vpl_rays,
-            "vpl_seconds": st.vpl_seconds,
-            "indirect_bounces": bounces,
-            "vpl_clamp_distance": s.vpl_clamp_distance,
-            "vpl_glossy_clamp": s.vpl_glossy_clamp,
-            "lights_by_type": {k: {"sources": v[0], "points": v[1]} for k, v in lights.counts.items()},
-            "triangles": int(mesh.triangle_count),
-            "export_seconds": t_export,
-            "render_seconds": t_total,
-            "setup_seconds": st.build_seconds,
-            "tree_seconds": st.tree_seconds,
-            "tree_nodes": st.tree_nodes,
-            "tree_bytes_per_light": st.tree_bytes_per_light,
-            "error_ratio": s.error_ratio if s.integrator in {'LIGHTCUTS', 'RECONSTRUCTION'} else 0.0,
-            "max_cut_size": s.max_cut_size if s.integrator in {'LIGHTCUTS', 'RECONSTRUCTION'} else renderer.light_count,
-            "shadow_rays": st.shadow_rays,
-            "shadow_rays_per_pixel": st.shadow_rays / max(npix, 1),
-            "trace_seconds": st.trace_seconds,
-            "core_seconds": st.core_seconds,
-            "shadow_rays_per_second": st.shadow_rays / max(st.trace_seconds, 1e-9),
-            "tiles_done": done,
-            "tiles": len(tiles),
-            "cancelled": cancelled,
-            "warnings": warnings,
-            "simulated": simulated,
-            "world": {"kind": world.kind, "description": world.description, "bake_seconds": world.bake_seconds,
-                      "cached": world.cached},
-        }
-        if s.integrator == 'RECONSTRUCTION':
-            LAST_STATS["reconstruction"] = reconstruction_stats(st, npix, spp)
-        print("Lightcuts stats: " + json.dumps(LAST_STATS))
+        stats = stats_now(done)
+        as_json = json.dumps(stats.as_dict())
+        print("Lightcuts stats: " + as_json)
+        # The statistics in the image's metadata (EXR header "lightcuts.stats"), for farms and scripts:
+        # engines add stamp data to the whole image's result (as Cycles does).
+        full = self.get_result()
+        if full is not None:
+            full.stamp_data_add_field("lightcuts.stats", as_json)
         if cancelled:
             self.report({'INFO'}, f"Lightcuts: cancelled after {done}/{len(tiles)} tiles")
-        self.update_stats("Lightcuts", f"Done in {t_total:.2f} s | {st.shadow_rays / max(npix, 1):.1f} shadow rays/pixel")
+        npix = max(region[2] * region[3], 1)
+        self.update_stats("Lightcuts", f"Done in {stats.render_seconds:.2f} s | "
+                                       f"{renderer.stats.shadow_rays / npix:.1f} shadow rays/pixel")
+        return stats
 
     def _write_tile(self, x, y, w, h, layer_name, wanted, tile):
         result = self.begin_result(x, y, w, h, layer=layer_name)
@@ -301,9 +253,5 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                     continue
                 data = np.ascontiguousarray(arrays[name], dtype=np.float32)
                 p.rect.foreach_set(data.ravel())
-            try:
-                result.stamp_data_add_field("Lightcuts", f"{len(wanted)} passes")
-            except (AttributeError, RuntimeError):
-                pass
         finally:
             self.end_result(result)

@@ -44,11 +44,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import surface
 from .export.lights import DIRECTIONAL, NO_SPOT_COS, NO_SPOT_SMOOTH, OMNI, ORIENTED, LightExport
-
-#: R2 sequence constants (Roberts 2018): the plastic number's reciprocals.
-_G = 1.32471795724474602596
-_R2 = np.array([1.0 / _G, 1.0 / (_G * _G)])
+from .sampling import cosine_directions, orthonormal_frames, r2, sphere_directions
 
 #: VPLs are deposited this fraction of the scene diagonal above their surface (see below).
 VPL_OFFSET = 1e-3
@@ -62,46 +60,6 @@ class VplResult:
     per_bounce: list = field(default_factory=list)  # VPLs deposited at hit 1, 2, ...
     rays: int = 0
     seconds: float = 0.0
-
-
-def vpl_glossy_clamp(factor):
-    """The core's `vpl_glossy_clamp` (largest material term, 1/sr; 0 = off) from the setting
-    in multiples of a white diffuse surface's 1/pi (values below 1 count as 1)."""
-    f = float(factor)
-    return 0.0 if f <= 0.0 else max(f, 1.0) / np.pi
-
-
-def _r2(n, offset):
-    """n points of the R2 low-discrepancy sequence in [0,1)^2, shifted by `offset` (2,)."""
-    i = np.arange(1, n + 1, dtype=np.float64)[:, None]
-    return np.mod(offset[None, :] + i * _R2[None, :], 1.0)
-
-
-def _frame(n):
-    """Orthonormal tangents (t, b) of unit normals n (k,3) (Duff et al. 2017)."""
-    s = np.where(n[:, 2] >= 0.0, 1.0, -1.0)
-    a = -1.0 / (s + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    t = np.column_stack([1.0 + s * n[:, 0] ** 2 * a, s * b, -s * n[:, 0]])
-    bb = np.column_stack([b, s + n[:, 1] ** 2 * a, -n[:, 1]])
-    return t, bb
-
-
-def _cosine_dirs(n, u):
-    """Cosine-weighted directions around unit normals n (k,3) from u (k,2)."""
-    r = np.sqrt(u[:, 0])
-    phi = 2.0 * math.pi * u[:, 1]
-    x, y = r * np.cos(phi), r * np.sin(phi)
-    z = np.sqrt(np.maximum(0.0, 1.0 - u[:, 0]))
-    t, b = _frame(n)
-    return t * x[:, None] + b * y[:, None] + n * z[:, None]
-
-
-def _sphere_dirs(u):
-    z = 1.0 - 2.0 * u[:, 0]
-    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
-    phi = 2.0 * math.pi * u[:, 1]
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
 def _spot_attenuation(axis, w, cos_half, smooth_inv):
@@ -143,7 +101,7 @@ def emit_photons(lights, n, seed, center, radius, eps):
     idx = np.searchsorted(cdf, (np.arange(n) + rng.random()) / n, side='right')
     idx = np.minimum(idx, len(p) - 1)
     photon_flux = flux[idx] / (n * p[idx, None])
-    u = _r2(n, rng.random(2))
+    u = r2(n, rng.random(2))
     kind = lights.kind[idx]
     pos = lights.position[idx].astype(np.float64)
     nrm = lights.normal[idx].astype(np.float64)
@@ -151,7 +109,7 @@ def emit_photons(lights, n, seed, center, radius, eps):
     dirs = np.empty((n, 3))
     om = kind == OMNI
     if om.any():
-        w = _sphere_dirs(u[om])
+        w = sphere_directions(u[om])
         dirs[om] = w
         sp = spot[idx] & om
         if sp.any():
@@ -163,52 +121,17 @@ def emit_photons(lights, n, seed, center, radius, eps):
             photon_flux[sp] *= (att[sp] / frac)[:, None]
     ori = kind == ORIENTED
     if ori.any():
-        dirs[ori] = _cosine_dirs(nrm[ori], u[ori])
+        dirs[ori] = cosine_directions(nrm[ori], u[ori])
         origins[ori] += nrm[ori] * eps  # emissive triangles sit on geometry
     dr = kind == DIRECTIONAL
     if dr.any():
         w = pos[dr] / np.linalg.norm(pos[dr], axis=1, keepdims=True)  # towards the light
-        t, b = _frame(w)
+        t, b = orthonormal_frames(w)
         r = radius * np.sqrt(u[dr, 0])
         phi = 2.0 * math.pi * u[dr, 1]
         origins[dr] = center + w * (2.0 * radius) + t * (r * np.cos(phi))[:, None] + b * (r * np.sin(phi))[:, None]
         dirs[dr] = -w
     return origins, dirs, photon_flux
-
-
-def _surface(mesh, prim, u, v, d):
-    """Hit positions, geometric and shading normals facing the incoming ray, albedo."""
-    tri = mesh.triangles[prim]
-    v0, v1, v2 = (mesh.vertices[tri[:, k]].astype(np.float64) for k in range(3))
-    uu, vv = u[:, None].astype(np.float64), v[:, None].astype(np.float64)
-    ww = 1.0 - uu - vv
-    pos = ww * v0 + uu * v1 + vv * v2
-    ng = np.cross(v1 - v0, v2 - v0)
-    ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-300)
-    cn = mesh.corner_normals[prim].astype(np.float64)
-    ns = ww * cn[:, 0] + uu * cn[:, 1] + vv * cn[:, 2]
-    nlen = np.linalg.norm(ns, axis=1, keepdims=True)
-    ns = np.where(nlen > 1e-12, ns / np.maximum(nlen, 1e-300), ng)
-    flip = np.sum(ng * d, axis=1) > 0
-    ng[flip] *= -1.0
-    ns[flip] *= -1.0
-    # A shading normal below the geometric side (strong smoothing): use the geometric one.
-    bad = np.sum(ns * ng, axis=1) <= 1e-6
-    ns[bad] = ng[bad]
-    mat = mesh.material[prim]
-    albedo = mesh.albedo[mat].astype(np.float64) if len(mesh.albedo) else np.zeros((len(prim), 3))
-    for m, info in enumerate(mesh.materials):
-        if info.albedo_texture is None:
-            continue
-        sel = mat == m
-        if not sel.any():
-            continue
-        tuv = mesh.uvs[prim[sel]].astype(np.float64)
-        uv = ww[sel] * tuv[:, 0] + uu[sel] * tuv[:, 1] + vv[sel] * tuv[:, 2]
-        base = np.clip(info.albedo_texture.sample(uv), 0.0, 1.0)
-        metallic = info.params[3] if info.kind == 1 else (1.0 if info.kind != 0 else 0.0)
-        albedo[sel] = base * (1.0 - metallic)
-    return pos, ng, ns, np.clip(albedo, 0.0, 1.0)
 
 
 def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal, extent=None):
@@ -246,7 +169,9 @@ def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal, ext
         result.rays += len(o)
         hit = prim >= 0
         prim, u, v, d, flux = prim[hit], u[hit], v[hit], d[hit], flux[hit]
-        pos, ng, ns, albedo = _surface(mesh, prim, u, v, d)
+        surf = surface.hit_surface(mesh, prim, u, v, d)
+        pos, ng, ns = surf.position, surf.geom_normal, surf.normal
+        albedo = surface.reflectance(mesh, surf)[0]
         inten = flux * albedo / math.pi
         keep = inten.max(1) > 0.0
         # VPLs sit VPL_OFFSET x diagonal above their surface. Not only so that shadow rays
@@ -268,7 +193,7 @@ def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal, ext
         # Continue: cosine-weighted around the shading normal, flux x albedo.
         alive = keep & np.isfinite(inten).all(1)
         pos, ng, ns, flux = pos[alive], ng[alive], ns[alive], (flux * albedo)[alive]
-        d = _cosine_dirs(ns, _r2(len(ns), rng.random(2)))
+        d = cosine_directions(ns, r2(len(ns), rng.random(2)))
         ok = np.sum(d * ng, axis=1) > 1e-6  # below the geometric surface: the path ends
         mag = np.abs(pos[ok]).max(1, keepdims=True) if ok.any() else np.zeros((0, 1))
         o = pos[ok] + ng[ok] * (eps + 8.0 * np.finfo(np.float32).eps * mag)

@@ -11,10 +11,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import indirect
+from . import indirect, reconstruction, surface
 from .errors import RenderError
 from .export import lights as lights_mod
+from .sampling import stratified_offsets
+from .settings import Settings
+from .stats import Counters
 from .tracer import Tracer, thread_pool
+from .wavefront import Driver
 
 #: Depth Blender writes where a ray hits nothing.
 BACKGROUND_DEPTH = 1e10
@@ -23,51 +27,6 @@ BACKGROUND_DEPTH = 1e10
 def _core():
     from .errors import core_module
     return core_module()
-
-
-@dataclass
-class Settings:
-    """What the pipeline needs from `scene.lightcuts` (plain values, no bpy)."""
-    integrator: str = "REFERENCE"
-    error_ratio: float = 0.02
-    max_cut_size: int = 1000
-    seed: int = 0
-    threads: int = 0
-    rays_per_batch: int = 1 << 20
-    #: Diffuse bounces of indirect light (instant radiosity); 0 = none, no VPLs at all.
-    indirect_bounces: int = 0
-    #: VPLs to aim for (photon paths = vpl_count / indirect_bounces).
-    vpl_count: int = 10000
-    #: VPL 1/d^2 clamp distance, scene units (see core ShadingParams::vpl_min_distance).
-    vpl_clamp_distance: float = 0.1
-    #: VPL glossy clamp, in multiples of a white diffuse surface's material term 1/pi
-    #: (core ShadingParams::vpl_max_material); values below 1 count as 1, 0 = off.
-    vpl_glossy_clamp: float = 16.0
-    #: Pixel filter: 'BOX' or 'BLACKMAN_HARRIS' (width in pixels; see `filter_weights`).
-    pixel_filter: str = "BOX"
-    filter_width: float = 1.5
-    #: Thresholds of the reconstruction cuts (`reconstruction.ReconstructionSettings`; None = defaults).
-    reconstruction: object = None
-
-
-@dataclass
-class Stats:
-    shadow_rays: int = 0
-    eye_rays: int = 0
-    trace_seconds: float = 0.0
-    core_seconds: float = 0.0
-    batches: int = 0
-    build_seconds: float = 0.0
-    tree_seconds: float = 0.0
-    tree_nodes: int = 0
-    tree_bytes_per_light: float = 0.0
-    vpls: int = 0
-    vpl_paths: int = 0
-    vpl_rays: int = 0
-    vpl_seconds: float = 0.0
-
-    def as_dict(self):
-        return dict(self.__dict__)
 
 
 @dataclass
@@ -97,37 +56,38 @@ class SceneArrays:
     warnings: list = field(default_factory=list)
 
 
-class Cancelled(Exception):
-    pass
-
-
 class Renderer:
-    """Everything built once per render: Embree scenes, core light set, scale."""
+    """Everything built once per render and shared by its tiles: the Embree scenes, the scene
+    scale, the VPLs, the core's lights, light trees and shading parameters."""
 
     def __init__(self, scene: SceneArrays, settings: Settings):
         t0 = time.perf_counter()
         self.scene = scene
         self.settings = settings
-        self.stats = Stats()
+        self.stats = Counters()
         mesh = scene.mesh
-        self.pool = thread_pool(settings.threads or None)
+        threads = settings.threads or None
+        self.pool = thread_pool(threads)
         # One thread that hands shadow-ray batches to the pool, so tracing overlaps the core.
         self._dispatch = ThreadPoolExecutor(max_workers=1, thread_name_prefix="lightcuts-dispatch")
-        threads = settings.threads or None
         self.camera_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.visible_camera, threads, self.pool)
         if mesh.casts_shadow.all():
             self.shadow_tracer = (self.camera_tracer if mesh.visible_camera.all()
                                   else Tracer(mesh.vertices, mesh.triangles, threads, self.pool))
         else:
             self.shadow_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow, threads, self.pool)
+        self.driver = Driver(self.shadow_tracer, self._dispatch, self.stats, settings.rays_per_batch)
         lx = scene.lights
         core = _core()
+        #: Threads the core and Embree use (Blender's Performance > Threads, `blender -t N`).
+        self.threads = int(core.thread_count(settings.threads))
         # Scene scale sets the ray offsets and the 1/d^2 clamp (from the robust extent of the
         # geometry: one stray vertex far away must not make them 10^6 times too large), and the
         # length of rays to infinity (from everything). VPLs lie on the geometry.
         self.diagonal, self.far, self.extent = scene_scale(mesh.vertices, mesh.triangles, lx.position[lx.kind != 2])
         self.ray_epsilon = 1e-6 * self.diagonal
         self.min_distance = 1e-5 * self.diagonal
+        self.params = settings.shading_params(core, self.min_distance, self.ray_epsilon, self.far)
         # Indirect light: VPLs traced from every emitter with the shadow scene (it needs the
         # Embree scene and the scale, and must exist before the trees). Nothing at all
         # happens without a bounce to simulate.
@@ -155,7 +115,7 @@ class Renderer:
             raise RenderError(f"{all_lights.source_name(int(m.group(1)))}: {m.group(2)}" if m else str(e)) from e
         # The light trees (one per kind and group) are built once per render and shared by every tile.
         self.tree = None
-        if settings.integrator in ("LIGHTCUTS", "RECONSTRUCTION") and self.light_count:
+        if settings.uses_tree and self.light_count:
             self.tree = core.LightTree(self.lights, seed=settings.seed, threads=settings.threads)
             self.stats.tree_seconds = self.tree.build_seconds
             self.stats.tree_nodes = self.tree.node_count
@@ -168,142 +128,51 @@ class Renderer:
 
     # -- shading points -------------------------------------------------------------------
     def shading_points(self, cam):
-        """Hit points of the eye rays: positions, viewer-facing normals, albedo."""
+        """Trace `cam`'s rays: (hit (n,) bool, t (n,), (position, shading normal, geometric
+        normal, albedo) float32 of the hits, emission seen (k, 3), the core's material arrays
+        or None)."""
         mesh = self.scene.mesh
         t0 = time.perf_counter()
         prim, u, v, t = self.camera_tracer.intersect(cam.origins, cam.directions, cam.tfar)
         self.stats.trace_seconds += time.perf_counter() - t0
         self.stats.eye_rays += len(prim)
         hit = prim >= 0
-        p = prim[hit]
-        tri = mesh.triangles[p]
-        v0, v1, v2 = (mesh.vertices[tri[:, k]].astype(np.float64) for k in range(3))
-        uu, vv = u[hit, None].astype(np.float64), v[hit, None].astype(np.float64)
-        ww = 1.0 - uu - vv
-        # Barycentric position is more accurate than o + t d far from the camera.
-        pos = ww * v0 + uu * v1 + vv * v2
-        ng = np.cross(v1 - v0, v2 - v0)
-        ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-300)
-        cn = mesh.corner_normals[p].astype(np.float64)
-        ns = ww * cn[:, 0] + uu * cn[:, 1] + vv * cn[:, 2]
-        nlen = np.linalg.norm(ns, axis=1, keepdims=True)
-        ns = np.where(nlen > 1e-12, ns / np.maximum(nlen, 1e-300), ng)
-        d = cam.directions[hit].astype(np.float64)
-        # Two-sided surfaces as in Cycles: flip both normals towards the viewer.
-        flip = np.sum(ng * d, axis=1) > 0
-        ng[flip] *= -1.0
-        ns[flip] *= -1.0
-        mat = mesh.material[p]
-        albedo = mesh.albedo[mat] if len(mesh.albedo) else np.zeros((len(p), 3), np.float32)
-        emitted = np.zeros((len(p), 3), np.float32)
-        textured = [m for m, info in enumerate(mesh.materials) if info.albedo_texture is not None or
-                    info.emission_texture is not None]
-        need_uv = bool(textured) and len(p)
-        uv = None
-        if need_uv:
-            tuv = mesh.uvs[p].astype(np.float64)
-            uv = ww * tuv[:, 0] + uu * tuv[:, 1] + vv * tuv[:, 2]
-            albedo = albedo.copy()
-        # Glossy materials: per-point kind and parameters for the core (None: all diffuse).
-        material = None
-        if len(mesh.material_kind) and mesh.material_kind.max() > 0:
-            material = (np.ascontiguousarray(-d, np.float32), mesh.material_kind[mat].copy(),
-                        mesh.material_params[mat].copy())
-        for m in textured:
-            sel = mat == m
-            if not sel.any():
-                continue
-            info = mesh.materials[m]
-            if info.albedo_texture is not None:
-                base = np.clip(info.albedo_texture.sample(uv[sel]), 0.0, 1.0)
-                if info.kind == 0:
-                    albedo[sel] = base
-                else:
-                    material[2][sel, :3] = base
-                    metallic = info.params[3] if info.kind == 1 else 1.0
-                    albedo[sel] = base * (1.0 - metallic)
-        # Emission seen directly by the camera, on the sides the material emits from.
-        if len(mesh.emission) and mesh.emission.max() > 0:
-            em = mesh.emission[mat].astype(np.float32)
-            for m in textured:
-                info = mesh.materials[m]
-                sel = mat == m
-                if info.emission_texture is not None and sel.any():
-                    em[sel] *= info.emission_texture.sample(uv[sel])
-            sides = np.array([{'FRONT': 1, 'BACK': -1}.get(i.emission_sides, 2) for i in mesh.materials])[mat]
-            # Front = the side Blender's normal points to; `flip` marks hits from that side.
-            front = np.sum(cn.sum(1) * d, axis=1) < 0
-            emitted = np.where(((sides == 2) | ((sides == 1) & front) | ((sides == -1) & ~front))[:, None], em, 0.0)
-        return hit, t, (np.ascontiguousarray(pos, np.float32), np.ascontiguousarray(ns, np.float32),
-                        np.ascontiguousarray(ng, np.float32), np.ascontiguousarray(albedo, np.float32)), \
-            emitted.astype(np.float32), material
+        d = cam.directions[hit]
+        surf = surface.hit_surface(mesh, prim[hit], u[hit], v[hit], d)
+        albedo, base = surface.reflectance(mesh, surf)
+        material = surface.material_arrays(mesh, surf, d, base)
+        f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
+        return hit, t, (f32(surf.position), f32(surf.normal), f32(surf.geom_normal), f32(albedo)), \
+            surface.emitted(mesh, surf), material
 
-    def _integrator(self, pos, ns, ng, albedo, material=None):
+    def points(self, pos, ns, ng, albedo, material=None):
+        """The core's ShadingInput of shading points (materials: `shading_points`' arrays)."""
+        extra = {} if material is None else dict(view=material[0], material_kind=material[1],
+                                                  material_params=material[2])
+        return _core().ShadingInput(pos, ns, ng, albedo, **extra)
+
+    def integrator(self, points):
+        """The core integrator of the settings for a ShadingInput (lightcuts or reference)."""
         core = _core()
-        s = self.settings
-        params = core.ShadingParams(min_distance=self.min_distance, ray_epsilon=self.ray_epsilon, far=self.far,
-                                    vpl_clamp_distance=float(s.vpl_clamp_distance),
-                                    vpl_glossy_clamp=indirect.vpl_glossy_clamp(s.vpl_glossy_clamp))
-        extra = {}
-        if material is not None:
-            extra.update(view=material[0], material_kind=material[1], material_params=material[2])
-        points = core.ShadingInput(pos, ns, ng, albedo, **extra)
-        if s.integrator == "LIGHTCUTS":
-            return core.Integrator.lightcuts(self.tree, points, params, error_ratio=s.error_ratio,
-                                             max_cut_size=s.max_cut_size, threads=s.threads)
-        return core.Integrator.reference(self.lights, points, params, threads=s.threads)
+        if self.settings.integrator == "REFERENCE":
+            return core.Integrator.reference(self.lights, points, self.params, threads=self.settings.threads)
+        return core.Integrator.lightcuts(self.tree, points, self.params, **self.settings.lightcut_args())
 
-    # -- the wavefront loop ---------------------------------------------------------------
     #: Shading points per group below which a region runs as one group (no pipelining).
     PIPELINE_MIN_POINTS = 2048
 
-    def _trace(self, batch):
-        t0 = time.perf_counter()
-        o, d, tf = batch
-        vis = ~self.shadow_tracer.occluded(o, d, tf)
-        self.stats.trace_seconds += time.perf_counter() - t0
-        return vis
-
-    def _run_wavefront(self, pos, ns, ng, albedo, material, should_stop, on_progress):
-        """Drive the core's integrators to completion with Embree visibility.
-
-        The points are split in two groups whose waves alternate: while Embree traces one
-        group's batch (on the pool, dispatched from a helper thread), the core builds the
-        other group's next batch. Both release the GIL. Each group's result depends only on
-        its own rays, so the output is the same whatever the timing."""
+    def _shade(self, pos, ns, ng, albedo, material, should_stop, on_progress):
+        """Shade points with the settings' integrator: (radiance, shadow rays, lights, cut size,
+        environment, indirect). The points are split in two groups whose waves alternate
+        (wavefront.Driver), so that the core works on one while Embree traces the other."""
         n = len(pos)
         groups = 2 if n >= 2 * self.PIPELINE_MIN_POINTS else 1
         cuts = np.linspace(0, n, groups + 1).astype(np.int64)
-        integs = [self._integrator(pos[a:b], ns[a:b], ng[a:b], albedo[a:b],
-                                   None if material is None else tuple(np.ascontiguousarray(x[a:b]) for x in material))
+        integs = [self.integrator(self.points(pos[a:b], ns[a:b], ng[a:b], albedo[a:b],
+                                              None if material is None else
+                                              tuple(np.ascontiguousarray(x[a:b]) for x in material)))
                   for a, b in zip(cuts[:-1], cuts[1:])]
-        budget = max(1, self.settings.rays_per_batch // groups)
-        inflight = {}
-
-        def launch(i):
-            t0 = time.perf_counter()
-            batch = integs[i].next_rays(budget)
-            self.stats.core_seconds += time.perf_counter() - t0
-            if batch is not None:
-                inflight[i] = (self._dispatch.submit(self._trace, batch), len(batch[2]))
-
-        for i in range(groups):
-            launch(i)
-        while inflight:
-            for i in sorted(inflight):
-                fut, k = inflight.pop(i)
-                vis = fut.result()
-                t0 = time.perf_counter()
-                integs[i].set_visibility(vis)
-                self.stats.core_seconds += time.perf_counter() - t0
-                self.stats.shadow_rays += k
-                self.stats.batches += 1
-                launch(i)
-            on_progress(float(np.mean([g.progress() for g in integs])))
-            if should_stop():
-                for fut, _ in inflight.values():
-                    fut.result()  # let Embree finish the batches in flight before unwinding
-                raise Cancelled()
+        self.driver.run(integs, should_stop, on_progress)
         parts = [g.result() + (g.environment(), g.indirect()) for g in integs]
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
 
@@ -329,7 +198,7 @@ class Renderer:
                                                                     (pos, ns, ng, albedo), material,
                                                                     should_stop, on_progress)
         elif len(pos) and self.light_count:
-            rad, sr, ln, cs, env, ind = self._run_wavefront(pos, ns, ng, albedo, material, should_stop, on_progress)
+            rad, sr, ln, cs, env, ind = self._shade(pos, ns, ng, albedo, material, should_stop, on_progress)
         if len(pos) and self.light_count:
             radiance[hit] = rad
             environment[hit] = env
@@ -388,22 +257,15 @@ class Renderer:
 
     # -- reconstruction cuts (integrator 'RECONSTRUCTION') ---------------------------------
     def _reconstruction(self, cam, npixels, spp, width, hit, t, pts, material, should_stop, on_progress):
-        """Reconstruction-cut shading (`reconstruction.shade`); counts its decisions in stats."""
-        from . import reconstruction as recon_mod
+        """Reconstruction-cut shading of a tile (`reconstruction.shade`); counts its decisions."""
         if width is None:
             width = int(round(np.sqrt(npixels)))
             if width * width != npixels:
                 raise ValueError("render(width=...) is needed for the RECONSTRUCTION integrator")
-        rs = self.settings.reconstruction or recon_mod.ReconstructionSettings()
-        (rad, sr, ln, cs, env, ind), corner_rays, dec, info = recon_mod.shade(
-            self, cam, width, spp, hit, t, pts, material, rs, should_stop, on_progress, Cancelled)
-        st = self.stats
-        for k, name in enumerate(("recon_interpolated", "recon_discarded", "recon_recursed", "recon_shadow_rayed",
-                                  "recon_own_lightcut")):
-            setattr(st, name, getattr(st, name, 0) + int(dec[:, k].sum()))
-        for k, v in info.items():
-            setattr(st, "recon_" + k, getattr(st, "recon_" + k, 0) + v)
-        st.recon_corner_rays = getattr(st, "recon_corner_rays", 0) + int(corner_rays.sum())
+        (rad, sr, ln, cs, env, ind), corner_rays, dec, counts = reconstruction.shade(
+            reconstruction.Tile(cam, width, spp, hit, t, pts, material), self.settings, self.tree, self.params,
+            self.shading_points, self.driver, should_stop, on_progress)
+        self.stats.reconstruction.add(counts)
         return rad, sr, ln, cs, env, ind, (corner_rays, dec)
 
 
@@ -457,7 +319,6 @@ def filter_weights(kind, width, spp, seed):
     than Cycles' overlap, stated in the README)."""
     if kind != 'BLACKMAN_HARRIS' or spp <= 1:
         return None
-    from .export.camera import stratified_offsets
     offs = stratified_offsets(spp, seed) - 0.5
     r = max(float(width), 1e-3) / 2.0
 

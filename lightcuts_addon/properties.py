@@ -2,6 +2,10 @@
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
+from .settings import DEFAULTS
+
+_R = DEFAULTS.reconstruction
+
 
 class LightcutsSceneSettings(bpy.types.PropertyGroup):
     integrator: EnumProperty(
@@ -15,46 +19,47 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
              "interpolates the corners' impostor lights where they agree and traces shadow rays only where they "
              "differ (Walter et al. 2005, section 5): many samples per pixel for little more than one lightcut "
              "per block"),
-            ('REFERENCE', "Reference", "Every point light at every shading point, with a shadow ray each (exact, slow)"),
+            ('REFERENCE', "Reference",
+             "Every point light at every shading point, with a shadow ray each (exact, slow)"),
         ],
-        default='LIGHTCUTS',
+        default=DEFAULTS.integrator,
     )
     error_ratio: FloatProperty(
         name="Error Ratio",
         description="Maximum error of a cluster relative to the pixel's total estimate (Weber's law; 2% in the paper)",
-        default=0.02, min=0.0, soft_max=0.2, precision=3, step=0.1, subtype='FACTOR',
+        default=DEFAULTS.error_ratio, min=0.0, soft_max=0.2, precision=3, step=0.1, subtype='FACTOR',
     )
     max_cut_size: IntProperty(
         name="Max Cut Size", description="Upper limit on clusters per shading point",
-        default=1000, min=1, soft_max=10000,
+        default=DEFAULTS.max_cut_size, min=1, soft_max=10000,
     )
     samples: IntProperty(
         name="Samples", description="Eye rays per pixel (1 = pixel centre; more = stratified, box filtered)",
-        default=1, min=1, max=4096, soft_max=64,
+        default=DEFAULTS.samples, min=1, max=4096, soft_max=64,
     )
     area_light_samples: IntProperty(
         name="Area Light Points", description="Oriented point lights per area light (stratified over its shape)",
-        default=64, min=1, max=1 << 20, soft_max=4096,
+        default=DEFAULTS.area_light_samples, min=1, max=1 << 20, soft_max=4096,
     )
     soft_light_samples: IntProperty(
         name="Soft Light Points",
         description="Points per point/spot light with a radius, and directions per sun with an angle",
-        default=16, min=1, max=1 << 16, soft_max=1024,
+        default=DEFAULTS.soft_light_samples, min=1, max=1 << 16, soft_max=1024,
     )
     emission_samples: IntProperty(
         name="Emission Points",
         description="Oriented point lights for all emissive meshes together, placed in proportion to emitted power",
-        default=1024, min=1, max=1 << 22, soft_max=65536,
+        default=DEFAULTS.emission_samples, min=1, max=1 << 22, soft_max=65536,
     )
     environment_lights: IntProperty(
         name="Environment Lights",
         description="Directional lights for the world (rounded to a power of two): median cut of its map",
-        default=256, min=1, max=1 << 16, soft_max=4096,
+        default=DEFAULTS.environment_lights, min=1, max=1 << 16, soft_max=4096,
     )
     environment_resolution: IntProperty(
         name="Environment Map Width",
         description="Width of the equirectangular map Cycles evaluates a non-constant world into",
-        default=1024, min=64, max=8192,
+        default=DEFAULTS.environment_resolution, min=64, max=8192,
     )
     use_cycles_bounces: BoolProperty(
         name="Use Cycles Light Paths",
@@ -66,24 +71,24 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         name="Indirect Bounces",
         description="Diffuse bounces of indirect light (instant radiosity: virtual point lights); "
                     "0 = direct light only, nothing traced",
-        default=0, min=0, max=64, soft_max=8,
+        default=DEFAULTS.indirect_bounces, min=0, max=64, soft_max=8,
     )
     vpl_count: IntProperty(
         name="VPLs", description="Virtual point lights to deposit for indirect light (photon paths = VPLs / bounces)",
-        default=10000, min=1, max=1 << 24, soft_max=1000000,
+        default=DEFAULTS.vpl_count, min=1, max=1 << 24, soft_max=1000000,
     )
     vpl_clamp_distance: FloatProperty(
         name="VPL Clamp Distance",
         description="The 1/d^2 of a VPL is clamped at this distance (removes spikes near VPLs and in corners, "
                     "at the cost of some short-range indirect light; smaller with more VPLs)",
-        default=0.1, min=0.0, soft_max=1.0, precision=3, subtype='DISTANCE', unit='LENGTH',
+        default=DEFAULTS.vpl_clamp_distance, min=0.0, soft_max=1.0, precision=3, subtype='DISTANCE', unit='LENGTH',
     )
     vpl_glossy_clamp: FloatProperty(
         name="VPL Glossy Clamp",
         description="On glossy surfaces the material term of a VPL is clamped at this many times a white diffuse "
                     "surface's (1/pi): a lobe narrower than the patch a VPL stands for would show the VPL itself as "
                     "a highlight. Values below 1 count as 1 (diffuse reflection is never clamped); 0 = off",
-        default=16.0, min=0.0, soft_max=100.0,
+        default=DEFAULTS.vpl_glossy_clamp, min=0.0, soft_max=100.0,
     )
     pixel_filter: EnumProperty(
         name="Pixel Filter", description="How the samples of a pixel are weighted",
@@ -91,66 +96,67 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
                ('BLACKMAN_HARRIS', "Blackman-Harris",
                 "Blender's default window of Filter Width pixels, evaluated at each sample's offset from the "
                 "pixel centre (over the pixel's own samples)")],
-        default='BOX',
+        default=DEFAULTS.pixel_filter,
     )
     filter_width: FloatProperty(
         name="Filter Width", description="Width of the Blackman-Harris window in pixels (Blender's default 1.5)",
-        default=1.5, min=0.01, soft_max=10.0, subtype='PIXEL',
+        default=DEFAULTS.filter_width, min=0.01, soft_max=10.0, subtype='PIXEL',
     )
     recon_similarity: FloatProperty(
         name="Similarity",
         description="Reconstruction cuts interpolate a cluster when its impostor intensities at the block corners "
                     "differ by less than this fraction (otherwise recurse or shoot a shadow ray)",
-        default=0.25, min=0.0, soft_max=2.0, subtype='FACTOR',
+        default=_R.similarity, min=0.0, soft_max=2.0, subtype='FACTOR',
     )
     recon_glossy_coherence: FloatProperty(
         name="Glossy Coherence",
         description="Glossy samples interpolate only clusters whose lights lie in a narrow cone (length of the "
                     "mean direction at least this); 1 = never interpolate on glossy surfaces",
-        default=0.995, min=0.0, max=1.0, subtype='FACTOR',
+        default=_R.glossy_coherence, min=0.0, max=1.0, subtype='FACTOR',
     )
     recon_normal_angle: FloatProperty(
         name="Normal Angle", description="Blocks are subdivided where normals differ by more than this (degrees)",
-        default=30.0, min=0.0, max=180.0,
+        default=_R.normal_angle, min=0.0, max=180.0,
     )
     recon_depth_ratio: FloatProperty(
         name="Depth Ratio",
         description="Blocks are subdivided where a point lies off another's tangent plane by more than this "
                     "fraction of its distance (silhouettes, steps between parallel surfaces)",
-        default=0.02, min=0.0, soft_max=1.0, subtype='FACTOR',
+        default=_R.depth_ratio, min=0.0, soft_max=1.0, subtype='FACTOR',
     )
     recon_shadow_difference: FloatProperty(
         name="Shadow Difference",
         description="Blocks are subdivided where the corners' visible fractions (shadowed over unshadowed "
                     "lightcut estimate) differ by more than this",
-        default=0.1, min=0.0, max=1.0, subtype='FACTOR',
+        default=_R.shadow_difference, min=0.0, max=1.0, subtype='FACTOR',
     )
     recon_min_corners: IntProperty(
         name="Min Corners",
         description="An eye sample is reconstructed from its block's corner samples only when at least this many "
                     "are compatible with it (same material, normal and surface); otherwise it gets its own "
                     "lightcut. 4 never extrapolates past the corners (silhouettes, creases); fewer is faster",
-        default=4, min=1, max=4,
+        default=_R.min_corners, min=1, max=4,
     )
     recon_verify_fraction: FloatProperty(
         name="Verify Fraction",
         description="An interpolated cluster carrying more than this fraction of a sample's light still gets one "
                     "shadow ray from the sample, so that a shadow thinner than a block that misses its corners "
                     "is kept (0 = every interpolated cluster, 1 = none: plain interpolation)",
-        default=0.1, min=0.0, max=1.0, subtype='FACTOR',
+        default=_R.verify_fraction, min=0.0, max=1.0, subtype='FACTOR',
     )
-    seed: IntProperty(name="Seed", description="Seed for light sampling and stratification", default=0, min=0)
+    seed: IntProperty(name="Seed", description="Seed for light sampling and stratification", default=DEFAULTS.seed,
+                      min=0)
     tile_size: IntProperty(
         name="Tile Size", description="Pixels per tile side; each finished tile appears in the image",
-        default=64, min=8, max=4096,
+        default=DEFAULTS.tile_size, min=8, max=4096,
     )
-    threads: IntProperty(name="Threads", description="Ray tracing threads (0 = all cores)", default=0, min=0, max=1024)
 
 
 class LightcutsViewLayerSettings(bpy.types.PropertyGroup):
     use_pass_direct: BoolProperty(name="Direct", description="LC Direct: light from Blender lights and emissive meshes",
                                   default=True, update=lambda self, ctx: _passes_changed(ctx))
-    use_pass_environment: BoolProperty(name="Environment", description="LC Environment: light from the world, sky and sun",
+    use_pass_environment: BoolProperty(name="Environment",
+                                       description="LC Environment: light from the world, sky and sun",
                                        default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_indirect: BoolProperty(name="Indirect", description="LC Indirect: light from virtual point lights "
                                     "(instant radiosity), every bounce",

@@ -30,23 +30,23 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .export.camera import stratified_offsets
-from .indirect import vpl_glossy_clamp
+from .sampling import stratified_offsets
+from .stats import ReconstructionCounters
 
 #: Largest block side in pixels (the paper's 4x4).
 BLOCK = 4
 
 
 @dataclass
-class ReconstructionSettings:
-    """Thresholds (README, "Reconstruction cuts", explains the defaults)."""
-    similarity: float = 0.25  # interpolate when corner impostor intensities are within 1 + this
-    glossy_coherence: float = 0.995  # glossy points interpolate impostors with |mean direction| >= this
-    normal_angle: float = 30.0  # degrees: split blocks whose normals differ more
-    depth_ratio: float = 0.02  # split blocks whose points leave each other's tangent plane by this x distance
-    shadow_difference: float = 0.1  # split blocks whose corners' visible fractions differ more
-    min_corners: int = 4  # fewer compatible corners than this: the sample gets its own lightcut
-    verify_fraction: float = 0.1  # interpolated clusters above this share of the estimate get a shadow ray
+class Tile:
+    """A tile's eye samples as the pipeline traced them."""
+    cam: object  # export.camera.CameraExport of the tile (samples of a pixel contiguous)
+    width: int  # pixels per row
+    spp: int
+    hit: np.ndarray  # (n,) bool per eye sample
+    t: np.ndarray  # (n,) hit distance
+    pts: tuple  # (position, shading normal, geometric normal, albedo) of the hits, float32
+    material: tuple  # the core's material arrays of the hits, or None (all diffuse)
 
 
 def _core():
@@ -140,47 +140,21 @@ def _compatible(a, ia, b, ib, cos_thr, depth_ratio):
     return ok
 
 
-def drive(renderer, integs, should_stop, on_progress, cancelled):
-    """Run wavefront integrators to completion with Embree visibility, two at a time
-    alternating (one traced while the core builds the other's next batch)."""
-    budget = max(1, renderer.settings.rays_per_batch // max(1, min(2, len(integs))))
-    inflight = {}
-
-    def launch(i):
-        import time
-        t0 = time.perf_counter()
-        batch = integs[i].next_rays(budget)
-        renderer.stats.core_seconds += time.perf_counter() - t0
-        if batch is not None:
-            inflight[i] = (renderer._dispatch.submit(renderer._trace, batch), len(batch[2]))
-
-    for i in range(len(integs)):
-        launch(i)
-    while inflight:
-        for i in sorted(inflight):
-            fut, k = inflight.pop(i)
-            integs[i].set_visibility(fut.result())
-            renderer.stats.shadow_rays += k
-            renderer.stats.batches += 1
-            launch(i)
-        on_progress(float(np.mean([g.progress() for g in integs])))
-        if should_stop():
-            for fut, _ in inflight.values():
-                fut.result()
-            raise cancelled()
-
-
-def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_progress, cancelled):
+def shade(tile, settings, tree, params, shade_points, driver, should_stop, on_progress):
     """Reconstruction-cut shading of every hit sample of a tile.
 
-    Returns (radiance, shadow_rays, lights, cut_size, environment, indirect) for the hit samples (as
-    `Renderer._run_wavefront`), corner shadow rays per pixel (npixels,), and per hit sample
-    the decision counts (interpolated, discarded, recursed, shadow-rayed, own lightcut)."""
+    Collaborators: the light `tree` and core ShadingParams `params`, `shade_points(rays)` (the
+    pipeline's eye-ray tracing and surface interaction, for corner rays) and `driver` (the
+    wavefront driver). Returns (radiance, shadow_rays, lights, cut_size, environment, indirect)
+    for the hit samples (as the pipeline's lightcut shading), corner shadow rays per pixel
+    (npixels,), per hit sample the decision counts (interpolated, discarded, recursed,
+    shadow-rayed, own lightcut), and the tile's ReconstructionCounters."""
     core = _core()
-    s = renderer.settings
+    s, rs = settings, settings.reconstruction
+    cam, hit, t, pts, material, spp = tile.cam, tile.hit, tile.t, tile.pts, tile.material, tile.spp
     n = len(hit)
     npix = n // spp
-    w = int(width)
+    w = int(tile.width)
     h = npix // w
     offs = stratified_offsets(spp, s.seed)
     pix = np.repeat(np.arange(npix), spp)
@@ -190,9 +164,6 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
     eye = _Points(n, hit, t, pts, material, sig)
     model = _fit_camera(cam, sx, sy)
     cos_thr = float(np.cos(np.radians(rs.normal_angle)))
-    params = core.ShadingParams(min_distance=renderer.min_distance, ray_epsilon=renderer.ray_epsilon, far=renderer.far,
-                                vpl_clamp_distance=float(s.vpl_clamp_distance),
-                                vpl_glossy_clamp=vpl_glossy_clamp(s.vpl_glossy_clamp))
 
     # Corner registry on the (w+1) x (h+1) grid of pixel corners.
     gw = w + 1
@@ -210,7 +181,7 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
             base = sum(len(x) for x in c_hit)
             corner_slot[new] = base + np.arange(len(new))
             ccam = _corner_rays(model, (new % gw).astype(np.float64), (new // gw).astype(np.float64))
-            chit, ct, cp, _em, cm = renderer.shading_points(ccam)
+            chit, ct, cp, _em, cm = shade_points(ccam)
             c_hit.append(chit)
             c_pts.append((new, chit, ct, cp, cm))
         return keys
@@ -226,12 +197,14 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
         mat = None
         if material is not None:
             mat = (tuple(np.concatenate([x[j] for x in mats]) for j in range(3)) if mats else
-                   (np.zeros((0, 3), np.float32), np.zeros(0, np.uint8), np.zeros((0, material[2].shape[1]), np.float32)))
+                   (np.zeros((0, 3), np.float32), np.zeros(0, np.uint8),
+                    np.zeros((0, material[2].shape[1]), np.float32)))
         return allk, m, hitv, tv, p, mat
 
     # Blocks: (x, y, bw, bh) in tile pixels.
     bx, by = np.meshgrid(np.arange(0, w, BLOCK), np.arange(0, h, BLOCK))
-    blocks = np.column_stack([bx.ravel(), by.ravel(), np.minimum(BLOCK, w - bx.ravel()), np.minimum(BLOCK, h - by.ravel())])
+    blocks = np.column_stack([bx.ravel(), by.ravel(), np.minimum(BLOCK, w - bx.ravel()),
+                              np.minimum(BLOCK, h - by.ravel())])
     final = []
     size = BLOCK
     while len(blocks):
@@ -270,9 +243,8 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
         if len(need):
             (pp, mm) = cdata.arrays(need)
             extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
-            cc = core.CornerCuts(renderer.tree, core.ShadingInput(*pp, **extra), params, error_ratio=s.error_ratio,
-                                 max_cut_size=s.max_cut_size, threads=s.threads)
-            drive(renderer, [cc], should_stop, lambda f: None, cancelled)
+            cc = core.CornerCuts(tree, core.ShadingInput(*pp, **extra), params, **s.lightcut_args())
+            driver.run([cc], should_stop)
             base = sum(len(c.visible_fraction()) for c in corner_sets)
             corner_sets.append(cc)
             c_cut[need] = base + np.arange(len(need))
@@ -328,22 +300,19 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
     if linked.any():
         (pp, mm) = eye.arrays(linked)
         extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
-        rc = core.ReconstructionCuts(renderer.tree, corner_sets, core.ShadingInput(*pp, **extra),
+        rc = core.ReconstructionCuts(tree, corner_sets, core.ShadingInput(*pp, **extra),
                                      np.ascontiguousarray(gidx[linked]), np.ascontiguousarray(wts[linked]), params,
-                                     error_ratio=s.error_ratio, similarity=rs.similarity,
-                                     glossy_coherence=rs.glossy_coherence, verify_fraction=rs.verify_fraction,
-                                     max_cut_size=s.max_cut_size, threads=s.threads)
+                                     similarity=rs.similarity, glossy_coherence=rs.glossy_coherence,
+                                     verify_fraction=rs.verify_fraction, **s.lightcut_args())
         integs.append(rc)
         parts.append(linked)
     if own.any():
         (pp, mm) = eye.arrays(own)
         extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
-        integs.append(core.Integrator.lightcuts(renderer.tree, core.ShadingInput(*pp, **extra), params,
-                                                error_ratio=s.error_ratio, max_cut_size=s.max_cut_size,
-                                                threads=s.threads))
+        integs.append(core.Integrator.lightcuts(tree, core.ShadingInput(*pp, **extra), params, **s.lightcut_args()))
         parts.append(own)
     if integs:
-        drive(renderer, integs, should_stop, on_progress, cancelled)
+        driver.run(integs, should_stop, on_progress)
     rad = np.zeros((n, 3), np.float32)
     env = np.zeros((n, 3), np.float32)
     ind = np.zeros((n, 3), np.float32)
@@ -358,6 +327,7 @@ def shade(renderer, cam, width, spp, hit, t, pts, material, rs, should_stop, on_
             dec[sel, :4] = g.decisions()
         else:
             dec[sel, 4] = 1.0
-    info = dict(corners=int(sum(len(c.visible_fraction()) for c in corner_sets)),
-                blocks=len(final), own_lightcut_samples=int(own.sum()))
-    return (rad[hit], sr[hit], ln[hit], cs[hit], env[hit], ind[hit]), corner_rays_px, dec[hit], info
+    counts = ReconstructionCounters(
+        *(int(dec[hit, k].sum()) for k in range(5)), corners=int(sum(len(c.visible_fraction()) for c in corner_sets)),
+        blocks=len(final), corner_rays=int(corner_rays_px.sum()))
+    return (rad[hit], sr[hit], ln[hit], cs[hit], env[hit], ind[hit]), corner_rays_px, dec[hit], counts

@@ -73,7 +73,6 @@ class RENDER_PT_lightcuts(LightcutsPanel, bpy.types.Panel):
         layout.prop(s, "seed")
         col = layout.column(heading="Performance")
         col.prop(s, "tile_size")
-        col.prop(s, "threads")
         layout.operator("lightcuts.compare_cycles", icon='IMAGE_REFERENCE')
 
 

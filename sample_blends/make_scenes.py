@@ -15,7 +15,6 @@ import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "tools"))
 import blender_env  # noqa: E402  (sets up bpy with a private user dir)
-
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -149,7 +148,8 @@ def many_lights(n_point=8000, n_spot=2000):
     for i in range(-4, 5):
         for j in range(-4, 5):
             h = float(rng.uniform(0.5, 3.0))
-            box(f"Block_{i}_{j}", (1.4, 1.4, h), walls[(i + j) % 4], (i * 2.4, j * 2.4, h / 2), float(rng.uniform(-0.2, 0.2)))
+            box(f"Block_{i}_{j}", (1.4, 1.4, h), walls[(i + j) % 4], (i * 2.4, j * 2.4, h / 2),
+                float(rng.uniform(-0.2, 0.2)))
     # Lights scattered in the streets, above the ground.
     for k in range(n_point + n_spot):
         x, y = rng.uniform(-11, 11, 2)

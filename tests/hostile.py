@@ -7,10 +7,9 @@ ENGINE is LIGHTCUTS, REFERENCE, RECONSTRUCTION or CYCLES (direct light, 64 sampl
 `samples=N`). Writes OUT_DIR/result.json (`status`: 'ok' | 'error' (the render raised, with
 the message Blender reported) | 'no-file', the engine's stats, the report lines printed) and,
 when a frame was written, OUT_DIR/render.exr. KEY=VALUE pairs set `scene.lightcuts` options
-(`threads=1`), `frame=N` or `samples=N`.
+`threads=N` sets Blender's Performance > Threads; `frame=N` or `samples=N`.
 """
 import json
-import math
 import pathlib
 import sys
 
@@ -19,7 +18,6 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
 import blender_env  # noqa: E402  (before bpy)
 import bpy  # noqa: E402
-
 import scenes  # noqa: E402
 from scenes import add_box, add_camera, add_light, add_mesh, add_plane, diffuse_material  # noqa: E402
 
@@ -428,6 +426,8 @@ def run(case, engine, out_dir, options):
     else:
         sc.render.engine = 'LIGHTCUTS'
         sc.lightcuts.integrator = engine
+        if "threads" in options:
+            scenes.set_threads(sc, int(options.pop("threads")))
         for k, v in options.items():
             cur = getattr(sc.lightcuts, k)
             setattr(sc.lightcuts, k, type(cur)(v))

@@ -2,13 +2,11 @@
 
 Images are returned as numpy arrays read back from the EXR files Blender writes,
 top row first, linear scene-referred values (never through a view transform)."""
-import math
 import pathlib
 import tempfile
 
-import bpy
-import numpy as np
 import blender_env
+import bpy
 from exr_io import read_exr  # noqa: F401  (re-exported for the tests)
 
 
@@ -103,9 +101,18 @@ def render_to_exr(scene, path=None):
     return read_exr(path)
 
 
+def set_threads(scene, threads):
+    """Blender's Performance > Threads (what the engine uses): 0 = Auto (all cores)."""
+    scene.render.threads_mode = 'AUTO' if not threads else 'FIXED'
+    if threads:
+        scene.render.threads = int(threads)
+
+
 def render_lightcuts(scene, integrator='REFERENCE', **settings):
     scene.render.engine = 'LIGHTCUTS'
     scene.lightcuts.integrator = integrator
+    if "threads" in settings:
+        set_threads(scene, settings.pop("threads"))
     for k, v in settings.items():
         setattr(scene.lightcuts, k, v)
     return render_to_exr(scene)

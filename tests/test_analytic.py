@@ -3,7 +3,6 @@ down at a diffuse plane, so every pixel centre is a known point of the plane."""
 import math
 
 import numpy as np
-
 import scenes as S
 
 ALBEDO = 0.6

@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 import pytest
-
 import scenes as S
 
 CASES = {
@@ -64,8 +63,8 @@ def test_light_type_matches_cycles(empty_scene, name):
 
 
 def test_cornell_box_direct_light_matches_cycles(addon):
-    import bpy
     import blender_env
+    import bpy
     bpy.ops.wm.open_mainfile(filepath=str(blender_env.ROOT / "sample_blends" / "cornell_box.blend"))
     blender_env.install_extension()
     sc = bpy.context.scene

@@ -5,7 +5,6 @@ import math
 import bpy
 import numpy as np
 import pytest
-
 import scenes as S
 
 
@@ -244,3 +243,23 @@ def test_tiles_shrink_so_that_samples_in_flight_stay_bounded(addon):
         assert side >= 1 and (side * side * spp <= eng.MAX_SAMPLES_PER_TILE or side == 1), (spp, side)
     tiles = list(eng._tiles((0, 0, 100, 70), eng.tile_side(64, 1024)))
     assert sum(w * h for _, _, w, h in tiles) == 100 * 70
+
+
+def test_threads_from_blender_and_stats_in_the_exr_metadata(empty_scene, addon):
+    """Performance > Threads (which `blender -t N` sets) is what the core and Embree use, and
+    the render's statistics are in the EXR header ("lightcuts.stats"), for farms and scripts."""
+    import glob
+    import json
+    import os
+
+    import OpenEXR
+    sc = lit_plane((16, 12))
+    for threads, want in ((1, 1), (0, os.cpu_count())):
+        S.set_threads(sc, threads)
+        S.render_lightcuts(sc, 'LIGHTCUTS')
+        assert addon.engine.LAST_STATS["threads"] == want
+        exr = sorted(glob.glob(os.path.join(os.path.dirname(sc.render.filepath), "*.exr")),
+                     key=os.path.getmtime)[-1]
+        with OpenEXR.File(exr) as f:
+            meta = json.loads(f.header()["lightcuts.stats"])
+        assert meta["threads"] == want and meta["shadow_rays"] == addon.engine.LAST_STATS["shadow_rays"]

@@ -1,10 +1,8 @@
 """Export from the evaluated depsgraph: modifiers, instances, visibility; robust shadow rays."""
-import math
 
 import bpy
 import numpy as np
 import pytest
-
 import scenes as S
 
 

@@ -12,7 +12,6 @@ import math
 import bpy
 import numpy as np
 import pytest
-
 import scenes
 
 RES = 40

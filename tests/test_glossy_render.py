@@ -9,7 +9,6 @@ import pathlib
 import bpy
 import numpy as np
 import pytest
-
 import scenes as S
 
 WORLDS = pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world"

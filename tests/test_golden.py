@@ -15,7 +15,6 @@ import pathlib
 
 import numpy as np
 import pytest
-
 import scenes
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

@@ -9,7 +9,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from exr_io import read_exr
 
 HOSTILE = pathlib.Path(__file__).resolve().parent / "hostile.py"

@@ -10,7 +10,6 @@ import pathlib
 import bpy
 import numpy as np
 import pytest
-
 import scenes as S
 
 WORLDS = pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world"
@@ -46,7 +45,7 @@ def emission_material(name, rgb, strength):
 
 def test_emissive_panel_over_a_plane(empty_scene, addon):
     sc = S.plane_scene((48, 36))
-    panel = S.add_mesh("Panel", [(-0.4, -0.3, 1.5), (0.4, -0.3, 1.5), (0.4, 0.3, 1.5), (-0.4, 0.3, 1.5)],
+    S.add_mesh("Panel", [(-0.4, -0.3, 1.5), (0.4, -0.3, 1.5), (0.4, 0.3, 1.5), (-0.4, 0.3, 1.5)],
                        [(0, 3, 2, 1)], emission_material("Glow", (1.0, 0.8, 0.6), 20.0))
     ours, ref = compare(sc, 512, 0.03, 0.06, emission_samples=4096)
     st = addon.engine.LAST_STATS

@@ -18,7 +18,6 @@ import pathlib
 import bpy
 import numpy as np
 import pytest
-
 import scenes as S
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -234,11 +233,13 @@ def test_vpl_glossy_clamp_removes_vpl_highlights_and_leaves_diffuse_alone(addon)
 
 def test_vpl_glossy_clamp_setting_is_validated(addon):
     import importlib
+
     import lightcuts_core as core
-    indirect = importlib.import_module(addon.__name__ + ".indirect")
-    assert indirect.vpl_glossy_clamp(0.0) == 0.0
-    assert indirect.vpl_glossy_clamp(0.5) == pytest.approx(1 / np.pi)  # never below diffuse
-    assert indirect.vpl_glossy_clamp(16.0) == pytest.approx(16 / np.pi)
+    Settings = importlib.import_module(addon.__name__ + ".settings").Settings
+    clamp = lambda f: Settings(vpl_glossy_clamp=f).vpl_glossy_clamp_term()  # noqa: E731
+    assert clamp(0.0) == 0.0
+    assert clamp(0.5) == pytest.approx(1 / np.pi)  # never below diffuse
+    assert clamp(16.0) == pytest.approx(16 / np.pi)
     lights = core.Lights(np.uint8([0]), np.float32([[0, 0, 1]]), np.float32([[0, 0, -1]]), np.ones((1, 3), np.float32),
                          np.float32([-2.0]), np.float32([1.0]), np.bool_([True]))
     p = np.zeros((1, 3), np.float32)

@@ -10,13 +10,11 @@ Stated bounds (the README's results section has the measured values):
   because a cluster's representative is shared by every pixel. Halving the ratio shrinks them;
 - in flat regions the difference between neighbouring pixels changes by less than 2% of the
   pixel value where the reference changes smoothly (no banding where the cut changes)."""
-import math
 
+import blender_env
 import bpy
 import numpy as np
 import pytest
-
-import blender_env
 import scenes as S
 
 P99_BOUND, MEAN_BOUND = 0.02, 0.005

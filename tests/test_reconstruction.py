@@ -20,7 +20,6 @@ Stated tolerances (measured values in the README, "Reconstruction cuts"):
   four corners no pixel is 10% too bright or 30% too dark."""
 import numpy as np
 import pytest
-
 import scenes as S
 from test_lightcuts import open_sample, rel_error
 

@@ -177,7 +177,8 @@ def main(argv):
     ap.add_argument("--bpy", action="append", default=[], help="NAME=PYTHON of a venv with bpy")
     ap.add_argument("--binary", action="append", default=[], help="NAME=WRAPPER (`WRAPPER run` = blender)")
     ap.add_argument("--out", type=pathlib.Path, default=ROOT / "out" / "compat")
-    ap.add_argument("--cache", type=pathlib.Path, default=pathlib.Path(os.environ.get("LC_CACHE", "/var/cache/lightcuts")))
+    ap.add_argument("--cache", type=pathlib.Path,
+                    default=pathlib.Path(os.environ.get("LC_CACHE", "/var/cache/lightcuts")))
     ap.add_argument("--zip", type=pathlib.Path)
     ap.add_argument("--only", action="append", help="run only these targets (and the primary)")
     a = ap.parse_args(argv)

@@ -11,7 +11,6 @@ import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import blender_env  # noqa: E402
-
 import bpy  # noqa: E402
 
 

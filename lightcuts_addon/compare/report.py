@@ -149,7 +149,8 @@ def markdown_report(rep):
         L += [f"Equal time: Lightcuts took {lc['wall_seconds']:.2f} s; Cycles with {eq['samples']} samples took "
               f"{eq['wall_seconds']:.2f} s ({eq['renders_to_match']} render(s) to match; fit "
               f"{eq['cycles_seconds_fit']['constant']:.2f} s + {eq['cycles_seconds_fit']['per_sample'] * 1000:.1f} ms"
-              f"/sample). {eq['note']}".rstrip() + f" Closer to the reference: {_closer(lc['metrics'], eq['metrics'])}.",
+              f"/sample). {eq['note']}".rstrip()
+              + f" Closer to the reference: {_closer(lc['metrics'], eq['metrics'])}.",
               ""]
     L += ["## Images", "", "| Cycles reference | Lightcuts | " + ("Cycles equal time |" if eq else ""),
           "|---|---|" + ("---|" if eq else ""),

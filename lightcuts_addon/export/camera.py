@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..sampling import stratified_offsets
+
 
 @dataclass
 class CameraExport:
@@ -32,22 +34,6 @@ def render_region(scene, size_x, size_y):
         if x1 > x0 and y1 > y0:
             return x0, y0, x1 - x0, y1 - y0
     return 0, 0, size_x, size_y
-
-
-def stratified_offsets(spp, seed):
-    """`spp` sub-pixel positions in [0,1)^2: jittered strata of a sqrt grid, deterministic.
-
-    spp == 1 gives the pixel centre (point sampling, comparable with Cycles at
-    filter_width ~ 0)."""
-    if spp <= 1:
-        return np.array([[0.5, 0.5]])
-    nx = int(np.ceil(np.sqrt(spp)))
-    ny = int(np.ceil(spp / nx))
-    rng = np.random.default_rng(seed)
-    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))
-    cells = np.stack([ix.ravel(), iy.ravel()], 1)[:spp]
-    jitter = rng.random((spp, 2))
-    return (cells + jitter) / np.array([nx, ny])
 
 
 def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from ..surface import emission_sides, emission_textured
 from .lights import NO_SPOT_COS, NO_SPOT_SMOOTH, ORIENTED, LightExport
 
 
@@ -28,17 +29,8 @@ def oriented_geometric_normals(mesh, tri_index):
 
 def triangle_emission(mesh, tri_index, uv=None):
     """Emitted radiance per triangle (at `uv` (n,2) when given, else at the centroid UV)."""
-    mats = mesh.material[tri_index]
-    em = mesh.emission[mats].astype(np.float64)
-    for m, info in enumerate(mesh.materials):
-        if info.emission_texture is None:
-            continue
-        sel = mats == m
-        if not sel.any():
-            continue
-        where = uv[sel] if uv is not None else mesh.uvs[tri_index[sel]].mean(1)
-        em[sel] *= info.emission_texture.sample(where)
-    return em
+    where = uv if uv is not None else mesh.uvs[tri_index].mean(1)
+    return emission_textured(mesh, mesh.material[tri_index], where)
 
 
 def emissive_lights(mesh, n_points, seed=0):
@@ -49,8 +41,7 @@ def emissive_lights(mesh, n_points, seed=0):
     cand = np.flatnonzero(emits_mat[mesh.material] & mesh.lights_diffuse)
     if len(cand) == 0:
         return LightExport.empty()
-    sides = np.array([{'FRONT': 1, 'BACK': -1}.get(m.emission_sides, 2) for m in mesh.materials])
-    tri_sides = sides[mesh.material[cand]]
+    tri_sides = emission_sides(mesh)[mesh.material[cand]]
     ng, area, (v0, v1, v2) = oriented_geometric_normals(mesh, cand)
     em = triangle_emission(mesh, cand)
     n_side = np.where(tri_sides == 2, 2, 1)

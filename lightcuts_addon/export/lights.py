@@ -10,9 +10,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import compat
+from ..sampling import concentric_disk, cone_directions, fibonacci_sphere, stratified_square
 
 OMNI, ORIENTED, DIRECTIONAL = 0, 1, 2
 NO_SPOT_COS, NO_SPOT_SMOOTH = -2.0, 1.0
+
+#: Largest intensity (W/sr), irradiance (W/m^2) or radiance a light may carry: beyond it the
+#: products of the shading (1/d^2 at the clamp distance, glossy lobes, sums over lights) can
+#: overflow float32. A 1e20 W point light is 8e18 W/sr; larger values are saturated, said so.
+MAX_INTENSITY = 1e25
 
 
 @dataclass
@@ -133,61 +139,6 @@ def light_color(light):
     return rgb * (2.0 ** compat.light_exposure(light))
 
 
-def fibonacci_sphere(n):
-    """n well-spread unit vectors (deterministic)."""
-    i = np.arange(n) + 0.5
-    z = 1.0 - 2.0 * i / n
-    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
-    phi = i * math.pi * (3.0 - math.sqrt(5.0))
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
-
-
-def stratified_square(n, rng):
-    """n jittered samples in [0,1)^2 on a near-square grid of strata."""
-    nx = max(1, int(round(math.sqrt(n))))
-    ny = int(math.ceil(n / nx))
-    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))
-    cells = np.column_stack([ix.ravel(), iy.ravel()])[:n]
-    return (cells + rng.random((n, 2))) / np.array([nx, ny])
-
-
-def concentric_disk(uv):
-    """Shirley-Chiu concentric map of [0,1)^2 to the unit disk: keeps strata compact."""
-    a = 2.0 * uv - 1.0
-    x, y = a[:, 0], a[:, 1]
-    r = np.where(np.abs(x) > np.abs(y), x, y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        theta = np.where(np.abs(x) > np.abs(y), (math.pi / 4) * (y / x), math.pi / 2 - (math.pi / 4) * (x / y))
-    theta = np.nan_to_num(theta)
-    return np.column_stack([r * np.cos(theta), r * np.sin(theta)])
-
-
-def cone_directions(axis, half_angle, n, rng):
-    """n stratified directions uniform in solid angle in a cone around unit `axis`."""
-    uv = stratified_square(n, rng)
-    cos_t = 1.0 - uv[:, 0] * (1.0 - math.cos(half_angle))
-    sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
-    phi = 2.0 * math.pi * uv[:, 1]
-    t, b = orthonormal_basis(axis)
-    d = (np.outer(sin_t * np.cos(phi), t) + np.outer(sin_t * np.sin(phi), b) + np.outer(cos_t, axis))
-    return d / np.linalg.norm(d, axis=1, keepdims=True)
-
-
-def orthonormal_basis(n):
-    """Two unit vectors completing unit `n` (Duff et al. 2017; no branch on n == +-Z)."""
-    s = math.copysign(1.0, n[2])
-    a = -1.0 / (s + n[2])
-    b = n[0] * n[1] * a
-    return (np.array([1.0 + s * n[0] * n[0] * a, s * b, -s * n[0]]),
-            np.array([b, s + n[1] * n[1] * a, -n[1]]))
-
-
-#: Largest intensity (W/sr), irradiance (W/m^2) or radiance a light may carry: beyond it the
-#: products of the shading (1/d^2 at the clamp distance, glossy lobes, sums over lights) can
-#: overflow float32. A 1e20 W point light is 8e18 W/sr; larger values are saturated, said so.
-MAX_INTENSITY = 1e25
-
-
 def _light_problem(obj, light, m):
     """Why a light gives no light or cannot be rendered: (skip reason or None). Raises
     RenderError for what Lightcuts cannot render at all; everything Cycles renders as no
@@ -272,7 +223,8 @@ def export_lights(depsgraph, settings, seed=0):
                 smooth = 1.0 / ((1.0 - cos_half) * blend) if blend > 0 and cos_half < 1 else math.inf
                 b.add(OMNI, pts, axis, intensity / n, cos_half, smooth, shadow, f"light '{obj.name}'")
             else:
-                b.add(OMNI, pts, (0.0, 0.0, -1.0), intensity / n, NO_SPOT_COS, NO_SPOT_SMOOTH, shadow, f"light '{obj.name}'")
+                b.add(OMNI, pts, (0.0, 0.0, -1.0), intensity / n, NO_SPOT_COS, NO_SPOT_SMOOTH, shadow,
+                      f"light '{obj.name}'")
             b.count(light.type, n)
         elif light.type == 'AREA':
             sx = light.size

@@ -137,7 +137,8 @@ def material_info(mat):
             info.warnings.append(f"material '{mat.name}': linked Emission Strength is not supported, using its value")
         st = _emission_strength(mat, strength, info)
         if st > 0.0:
-            col, info.emission_texture = _colour_input(mat, compat.node_input(node, 'Emission Color'), info, "Emission Color")
+            col, info.emission_texture = _colour_input(mat, compat.node_input(node, 'Emission Color'), info,
+                                                       "Emission Color")
             info.emission = _saturate(mat, tuple(c * st for c in col), info)
     elif kind == 'ShaderNodeBsdfDiffuse':
         info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")

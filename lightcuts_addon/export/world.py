@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import compat
-from .lights import DIRECTIONAL, NO_SPOT_COS, NO_SPOT_SMOOTH, LightExport, fibonacci_sphere
+from ..sampling import fibonacci_sphere
+from .lights import DIRECTIONAL, NO_SPOT_COS, NO_SPOT_SMOOTH, LightExport
 
 
 @dataclass
@@ -84,8 +85,8 @@ def _node_fingerprint(ntree):
             if dv is not None:
                 inputs[s.identifier] = [float(x) for x in dv] if hasattr(dv, "__len__") else float(dv)
         nodes.append([node.name, node.bl_idname, props, inputs])
-    links = sorted([l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier]
-                   for l in ntree.links)
+    links = sorted([k.from_node.name, k.from_socket.identifier, k.to_node.name, k.to_socket.identifier]
+                   for k in ntree.links)
     return [nodes, links]
 
 

@@ -1,0 +1,106 @@
+"""The render settings, once: what `scene.lightcuts` (and Blender's own settings the engine
+honours) mean for a render, as one frozen object with no bpy inside.
+
+`Settings.from_scene(scene)` is the only place that reads the scene's settings; every default
+is written here once (`properties.py` takes its defaults from `DEFAULTS`); the core's keyword
+arguments come from here too (`lightcut_args`, `shading_params`)."""
+import math
+from dataclasses import dataclass, field, fields, replace
+
+
+@dataclass(frozen=True)
+class ReconstructionSettings:
+    """Thresholds of the reconstruction cuts (README, "Reconstruction cuts", explains the defaults)."""
+    similarity: float = 0.25  # interpolate when corner impostor intensities are within 1 + this
+    glossy_coherence: float = 0.995  # glossy points interpolate impostors with |mean direction| >= this
+    normal_angle: float = 30.0  # degrees: split blocks whose normals differ more
+    depth_ratio: float = 0.02  # split blocks whose points leave each other's tangent plane by this x distance
+    shadow_difference: float = 0.1  # split blocks whose corners' visible fractions differ more
+    min_corners: int = 4  # fewer compatible corners than this: the sample gets its own lightcut
+    verify_fraction: float = 0.1  # interpolated clusters above this share of the estimate get a shadow ray
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a render's pipeline needs from the scene (plain values)."""
+    integrator: str = "LIGHTCUTS"  # 'LIGHTCUTS' | 'RECONSTRUCTION' | 'REFERENCE'
+    #: A cluster's error bound must stay below this fraction of the point's estimate (Weber's law, 2%).
+    error_ratio: float = 0.02
+    max_cut_size: int = 1000
+    samples: int = 1  # eye rays per pixel
+    area_light_samples: int = 64  # oriented point lights per area light
+    soft_light_samples: int = 16  # points per point/spot light with a radius, directions per sun with an angle
+    emission_samples: int = 1024  # oriented point lights for all emissive meshes together
+    environment_lights: int = 256  # directional lights of a non-black world (a power of two)
+    environment_resolution: int = 1024  # width of the map Cycles evaluates a non-constant world into
+    #: Diffuse bounces of indirect light (instant radiosity); 0 = none, no VPLs at all.
+    indirect_bounces: int = 0
+    #: Where `indirect_bounces` came from ("engine setting" or "Cycles light paths").
+    bounce_source: str = "engine setting"
+    vpl_count: int = 10000  # VPLs to aim for (photon paths = vpl_count / indirect_bounces)
+    #: VPL 1/d^2 clamp distance, scene units (core ShadingParams::vpl_min_distance).
+    vpl_clamp_distance: float = 0.1
+    #: VPL glossy clamp, in multiples of a white diffuse surface's material term 1/pi; values
+    #: below 1 count as 1, 0 = off (core ShadingParams::vpl_max_material).
+    vpl_glossy_clamp: float = 16.0
+    pixel_filter: str = "BOX"  # 'BOX' | 'BLACKMAN_HARRIS'
+    filter_width: float = 1.5  # pixels (Blackman-Harris)
+    reconstruction: ReconstructionSettings = field(default_factory=ReconstructionSettings)
+    seed: int = 0
+    tile_size: int = 64
+    #: Threads for Embree and the core; 0 = all cores. From Blender's Performance > Threads
+    #: (which `blender -t N` sets), as Cycles does.
+    threads: int = 0
+    film_transparent: bool = False
+    rays_per_batch: int = 1 << 20  # shadow rays handed to Embree at once
+
+    @staticmethod
+    def from_scene(scene):
+        """The settings of `scene` (its `scene.lightcuts`, Cycles' light paths when asked,
+        Film > Transparent and Performance > Threads)."""
+        s = scene.lightcuts
+        bounces, source = int(s.indirect_bounces), "engine setting"
+        cy = getattr(scene, "cycles", None)
+        if s.use_cycles_bounces and cy is not None and hasattr(cy, "diffuse_bounces"):
+            bounces, source = max(0, min(int(cy.max_bounces), int(cy.diffuse_bounces))), "Cycles light paths"
+        # `render.threads` is the effective count: the fixed number, or in Auto the machine's (or
+        # `blender -t N`'s) count.
+        threads = max(1, int(scene.render.threads))
+        recon = ReconstructionSettings(**{f.name: getattr(s, "recon_" + f.name)
+                                          for f in fields(ReconstructionSettings)})
+        copied = {f.name: getattr(s, f.name) for f in fields(Settings)
+                  if f.name not in {"indirect_bounces", "bounce_source", "reconstruction", "threads",
+                                    "film_transparent", "rays_per_batch"}}
+        return Settings(**copied, indirect_bounces=bounces, bounce_source=source, reconstruction=recon,
+                        threads=threads, film_transparent=bool(scene.render.film_transparent))
+
+    def with_(self, **changes):
+        return replace(self, **changes)
+
+    @property
+    def spp(self):
+        return max(1, int(self.samples))
+
+    @property
+    def uses_tree(self):
+        return self.integrator in ("LIGHTCUTS", "RECONSTRUCTION")
+
+    def lightcut_args(self):
+        """Keyword arguments of the core's lightcut-based integrators."""
+        return dict(error_ratio=float(self.error_ratio), max_cut_size=int(self.max_cut_size), threads=self.threads)
+
+    def vpl_glossy_clamp_term(self):
+        """The core's `vpl_glossy_clamp` (largest material term, 1/sr; 0 = off) from the setting
+        in multiples of a white diffuse surface's 1/pi (values below 1 count as 1)."""
+        f = float(self.vpl_glossy_clamp)
+        return 0.0 if f <= 0.0 else max(f, 1.0) / math.pi
+
+    def shading_params(self, core, min_distance, ray_epsilon, far):
+        """The core's ShadingParams for a scene of this scale."""
+        return core.ShadingParams(min_distance=min_distance, ray_epsilon=ray_epsilon, far=far,
+                                  vpl_clamp_distance=float(self.vpl_clamp_distance),
+                                  vpl_glossy_clamp=self.vpl_glossy_clamp_term())
+
+
+#: The defaults, for properties.py and everything else that needs one.
+DEFAULTS = Settings()
