@@ -27,7 +27,7 @@ use crate::lights::{LightKind, LightSet};
 use crate::shading::{
     estimate, shadow_ray, unshadowed_term, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay,
 };
-use crate::vec3::Rgb;
+use crate::vec3::{rgb_scale, Rgb};
 use crate::wavefront::{check_answer, Component, Estimate, Integrator, Parts, RayBatch};
 
 /// Shading points whose cuts are being refined at once: bounds the memory of the
@@ -150,7 +150,8 @@ struct Pending {
     /// The node's intensity and component, for the same reason.
     intensity: Rgb,
     comp: Component,
-    vis: bool,
+    /// Transmittance of its shadow ray (1 = unoccluded).
+    vis: f32,
     /// Unshadowed `M G` of the representative (per channel).
     s: Rgb,
     ray: ShadowRay,
@@ -481,7 +482,7 @@ impl PointState {
             bound,
             intensity: n.intensity,
             comp: t.comp,
-            vis: false,
+            vis: 0.0,
             s,
             ray: shadow_ray(sp, term.w, term.dist, prm),
         });
@@ -508,7 +509,7 @@ impl PointState {
                         p.node,
                         &p.intensity,
                         p.comp,
-                        if p.vis { p.s } else { [0.0; 3] },
+                        if p.vis == 1.0 { p.s } else { rgb_scale(p.s, p.vis.max(0.0)) },
                         p.bound,
                     );
                 }
@@ -639,7 +640,7 @@ pub struct LightcutIntegrator {
     in_flight_rays: usize,
     /// The answers to the last batch, applied to its points (`InFlight`, at `batch_at`) at
     /// the start of the next wave, inside its parallel loop: no parallel region of its own.
-    answers: Vec<bool>,
+    answers: Vec<f32>,
     /// Round-robin start of ray collection, so no point waits behind others forever.
     rr: usize,
     estimate: Estimate,
@@ -887,11 +888,11 @@ impl Integrator for LightcutIntegrator {
         }
     }
 
-    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        check_answer(unoccluded.len(), self.in_flight_rays)?;
+    fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String> {
+        check_answer(transmittance.len(), self.in_flight_rays)?;
         // Every point in flight is in this batch, at its `batch_at`; `next_rays` applies them.
         self.answers.clear();
-        self.answers.extend_from_slice(unoccluded);
+        self.answers.extend_from_slice(transmittance);
         self.in_flight.clear();
         self.in_flight_rays = 0;
         Ok(())

@@ -318,8 +318,8 @@ impl Integrator for CornerIntegrator {
         b
     }
 
-    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        self.inner.set_visibility(unoccluded)
+    fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String> {
+        self.inner.set_visibility(transmittance)
     }
 
     fn progress(&self) -> f64 {
@@ -544,11 +544,11 @@ impl ReconstructionIntegrator {
         work
     }
 
-    fn finalize(&mut self, w: &EyeWork, vis: &[bool]) {
+    fn finalize(&mut self, w: &EyeWork, transmittance: &[f32]) {
         let mut sum = w.base;
-        for (r, &v) in w.rays.iter().zip(vis) {
-            if v {
-                sum.add_f32(r.1, r.0);
+        for (r, &t) in w.rays.iter().zip(transmittance) {
+            if t > 0.0 {
+                sum.add_f32(r.1, if t == 1.0 { r.0 } else { crate::vec3::rgb_scale(r.0, t) });
             }
         }
         let i = w.index as usize;
@@ -599,14 +599,14 @@ impl Integrator for ReconstructionIntegrator {
         }
     }
 
-    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        check_answer(unoccluded.len(), self.in_flight_rays)?;
+    fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String> {
+        check_answer(transmittance.len(), self.in_flight_rays)?;
         let mut at = 0;
         let slots = std::mem::take(&mut self.in_flight);
         for slot in slots {
             let w = std::mem::replace(&mut self.chunk[slot as usize], EyeWork::new(0));
             let k = w.rays.len();
-            self.finalize(&w, &unoccluded[at..at + k]);
+            self.finalize(&w, &transmittance[at..at + k]);
             at += k;
         }
         self.in_flight_rays = 0;

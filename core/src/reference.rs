@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use crate::brdf::Bsdf;
 use crate::lights::LightSet;
 use crate::shading::{sample_light_bsdf, GroupParams, Receivers, ShadingParams, GROUP_DIRECT};
-use crate::vec3::{rgb_add, Rgb};
+use crate::vec3::{rgb_add, rgb_scale, Rgb};
 use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, RayBatch};
 
 pub struct ReferenceIntegrator {
@@ -147,12 +147,12 @@ impl Integrator for ReferenceIntegrator {
         Some(batch)
     }
 
-    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String> {
-        check_answer(unoccluded.len(), self.pending.len())?;
+    fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String> {
+        check_answer(transmittance.len(), self.pending.len())?;
         let pending = std::mem::take(&mut self.pending);
-        for (&(p, v, comp), &vis) in pending.iter().zip(unoccluded) {
-            if vis {
-                self.accumulate(p, v, comp);
+        for (&(p, v, comp), &t) in pending.iter().zip(transmittance) {
+            if t > 0.0 {
+                self.accumulate(p, if t == 1.0 { v } else { rgb_scale(v, t) }, comp);
             }
         }
         Ok(())
@@ -219,6 +219,30 @@ mod tests {
                 for c in 0..3 {
                     assert!((got[c] - want[c]).abs() <= 1e-5 * want[c].abs().max(1e-3), "batch {batch}");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn transmittance_scales_the_shadowed_part() {
+        // Every shadow ray seen through an occluder of transmittance 0.25: lights that cast
+        // shadows count a quarter, lights that do not count fully (they trace no ray).
+        let (lights, pts) = scene(50, 9);
+        let p = ShadingParams::default();
+        let mut open = ReferenceIntegrator::new(lights.clone(), pts.clone(), p);
+        run_with(&mut open, 64, |b| vec![true; b.len()]);
+        let mut blocked = ReferenceIntegrator::new(lights.clone(), pts.clone(), p);
+        run_with(&mut blocked, 64, |b| vec![false; b.len()]);
+        let mut quarter = ReferenceIntegrator::new(lights.clone(), pts.clone(), p);
+        while let Some(b) = quarter.next_rays(64) {
+            quarter.set_visibility(&vec![0.25; b.len()]).unwrap();
+        }
+        for j in 0..pts.len() {
+            for c in 0..3 {
+                let (o, z) = (open.estimate().radiance[j][c], blocked.estimate().radiance[j][c]);
+                let want = z + 0.25 * (o - z);
+                let got = quarter.estimate().radiance[j][c];
+                assert!((got - want).abs() <= 1e-5 * want.abs().max(1e-3), "point {j}: {got} vs {want}");
             }
         }
     }
@@ -392,6 +416,6 @@ mod tests {
         let (lights, pts) = scene(10, 3);
         let mut integ = ReferenceIntegrator::new(lights, pts, ShadingParams::default());
         let b = integ.next_rays(100).unwrap();
-        assert!(integ.set_visibility(&vec![true; b.len() + 1]).is_err());
+        assert!(integ.set_visibility(&vec![1.0; b.len() + 1]).is_err());
     }
 }

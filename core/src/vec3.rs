@@ -165,6 +165,11 @@ impl From<Vec3> for DVec3 {
 pub type Rgb = [f32; 3];
 
 #[inline]
+pub fn rgb_scale(c: Rgb, s: f32) -> Rgb {
+    [c[0] * s, c[1] * s, c[2] * s]
+}
+
+#[inline]
 pub fn rgb_mul(a: Rgb, b: Rgb) -> Rgb {
     [a[0] * b[0], a[1] * b[1], a[2] * b[2]]
 }

@@ -179,8 +179,10 @@ pub trait Integrator {
     /// The next batch of at most about `max_rays` rays, or `None` when every shading
     /// point is finished. A batch may be empty only when it is also the last call.
     fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch>;
-    /// Visibility for the batch last handed out: `true` = unoccluded.
-    fn set_visibility(&mut self, unoccluded: &[bool]) -> Result<(), String>;
+    /// Visibility for the batch last handed out, one transmittance per ray: 1 = unoccluded,
+    /// 0 = blocked, in between = seen through transparent occluders (the product of their
+    /// transmittance: Cycles' transparent shadows). A light's term is scaled by it.
+    fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String>;
     /// Fraction of the work done, in [0, 1]; by default the points finished (`Estimate::store`).
     fn progress(&self) -> f64 {
         self.estimate().finished_fraction()
@@ -188,10 +190,15 @@ pub trait Integrator {
     fn estimate(&self) -> &Estimate;
 }
 
+/// Transmittances of opaque visibility flags (true = unoccluded).
+pub fn opaque(unoccluded: &[bool]) -> Vec<f32> {
+    unoccluded.iter().map(|&v| if v { 1.0 } else { 0.0 }).collect()
+}
+
 /// Drives an integrator to completion with a visibility oracle (tests, benches, examples).
 pub fn run_with<I: Integrator, F: FnMut(&RayBatch) -> Vec<bool>>(integ: &mut I, max_rays: usize, mut vis: F) {
     while let Some(batch) = integ.next_rays(max_rays) {
-        let v = vis(&batch);
+        let v = opaque(&vis(&batch));
         integ.set_visibility(&v).expect("visibility length");
     }
 }

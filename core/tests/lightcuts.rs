@@ -159,14 +159,14 @@ fn batches_respect_max_rays_and_waves() {
         // A single point's first wave (three roots) may exceed a tiny max_rays.
         assert!(b.len() <= 40 && !b.is_empty());
         waves += 1;
-        integ.set_visibility(&vec![true; b.len()]).unwrap();
+        integ.set_visibility(&vec![1.0; b.len()]).unwrap();
     }
     assert!(waves > 1);
     let b = {
         let ls = Arc::new(scene(50, 1));
         let mut i = LightcutIntegrator::with_tree_built(ls, points(3, 1), ShadingParams::default(), 0.02, 10, 1);
         let b = i.next_rays(100).unwrap();
-        assert!(i.set_visibility(&vec![true; b.len() + 1]).is_err(), "wrong length is an error");
+        assert!(i.set_visibility(&vec![1.0; b.len() + 1]).is_err(), "wrong length is an error");
         b.len()
     };
     let per_point = lightcuts_core::cut::DEFAULT_RAYS_PER_WAVE.max(3);

@@ -116,9 +116,20 @@ impl Integrator {
         Ok(Some((o, d, t)))
     }
 
-    /// One flag per ray of the last batch: True = unoccluded.
-    fn set_visibility(&mut self, py: Python<'_>, unoccluded: PyReadonlyArray1<bool>) -> PyResult<()> {
-        let v = unoccluded.as_slice()?.to_vec();
+    /// One answer per ray of the last batch: a bool array (True = unoccluded) or a float32
+    /// array of transmittances (1 = unoccluded, 0 = blocked, between: transparent shadows).
+    fn set_visibility(&mut self, py: Python<'_>, visibility: &Bound<'_, PyAny>) -> PyResult<()> {
+        let v: Vec<f32> = if let Ok(b) = visibility.extract::<PyReadonlyArray1<bool>>() {
+            b.as_slice()?.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect()
+        } else if let Ok(t) = visibility.extract::<PyReadonlyArray1<f32>>() {
+            let t = t.as_slice()?.to_vec();
+            if let Some(i) = t.iter().position(|x| !(*x >= 0.0 && *x <= 1.0)) {
+                return Err(PyValueError::new_err(format!("transmittance of ray {i} must be in [0, 1], got {}", t[i])));
+            }
+            t
+        } else {
+            return Err(PyValueError::new_err("visibility must be a 1-d bool or float32 array"));
+        };
         let (inner, pool) = (&mut self.inner, &self.pool);
         py.detach(|| pool.install(|| inner.set_visibility(&v))).map_err(PyValueError::new_err)?;
         self.in_flight = 0;
