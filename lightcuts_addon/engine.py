@@ -175,6 +175,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
         renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
                                         film_transparent=settings.film_transparent), settings)
+        self._report_all('WARNING', renderer.warnings)
+        warnings += renderer.warnings
         simulated = simulation_report(lights, world, renderer, wanted, settings)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
         spp = settings.spp

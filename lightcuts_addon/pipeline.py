@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import indirect, reconstruction, surface
+from . import contact, indirect, reconstruction, surface
 from .errors import RenderError
 from .export import lights as lights_mod
 from .sampling import stratified_offsets
@@ -65,6 +65,8 @@ class Renderer:
         self.scene = scene
         self.settings = settings
         self.stats = Counters()
+        #: Warnings found while building (the engine reports them with the export's).
+        self.warnings = []
         mesh = scene.mesh
         threads = settings.threads or None
         self.pool = thread_pool(threads)
@@ -105,6 +107,9 @@ class Renderer:
                 group = np.concatenate([np.zeros(len(lx), np.uint8), np.ones(len(self.vpls.lights), np.uint8)])
         self.light_count = len(all_lights)
         kw = {} if group is None else {"group": group}
+        touching = self._touching(lx)
+        if touching is not None:
+            kw["touching"] = np.concatenate([touching, np.zeros(len(all_lights) - len(lx), bool)])
         try:
             self.lights = core.Lights(all_lights.kind, all_lights.position, all_lights.normal, all_lights.intensity,
                                       all_lights.spot_cos_half, all_lights.spot_smooth_inv, all_lights.cast_shadow,
@@ -121,6 +126,34 @@ class Renderer:
             self.stats.tree_nodes = self.tree.node_count
             self.stats.tree_bytes_per_light = self.tree.bytes_per_light
         self.stats.build_seconds = time.perf_counter() - t0
+
+    def _touching(self, lx):
+        """Which Blender light points lie on geometry that is not their own (contact.py), with
+        one warning per light naming what it touches; None when none does."""
+        cand = np.flatnonzero(lx.contact) if lx.contact is not None else np.zeros(0, np.int64)
+        if not len(cand) or not self.scene.mesh.triangle_count:
+            return None
+        hit, prim = contact.touching_geometry(self.shadow_tracer, lx.position[cand], self.min_distance)
+        if not hit.any():
+            return None
+        mesh = self.scene.mesh
+        named = {}
+        for i, p in zip(cand[hit], prim[hit]):
+            src = lx.source_name(int(i))
+            if src not in named and mesh.object_index is not None:
+                named[src] = mesh.object_names[int(mesh.object_index[p])]
+            named.setdefault(src, "a mesh")
+            named[src + "#count"] = named.get(src + "#count", 0) + 1
+        for src, obj in named.items():
+            if src.endswith("#count"):
+                continue
+            k = named[src + "#count"]
+            self.warnings.append(f"{src} touches object '{obj}' ({k} of its point(s) lie on it): its shadow rays meet "
+                                 f"the object at the light, so the object blocks it, as in Cycles; move the light off "
+                                 f"the surface for it to shine")
+        out = np.zeros(len(lx), bool)
+        out[cand[hit]] = True
+        return out
 
     def close(self):
         self._dispatch.shutdown(wait=True)

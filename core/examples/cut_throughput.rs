@@ -33,6 +33,7 @@ fn main() {
             intensity: [uniform(&mut st), uniform(&mut st), uniform(&mut st)],
             spot: Spot::NONE,
             cast_shadow: true,
+            touching: false,
         })
         .collect();
     let ls = Arc::new(LightSet { lights });

@@ -114,6 +114,7 @@ fn main() {
             intensity: [r.range(0.5, 1.5) as f32; 3],
             spot: Spot::NONE,
             cast_shadow: true,
+            touching: false,
         });
     }
     let lights = Arc::new(LightSet { lights });

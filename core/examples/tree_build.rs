@@ -92,7 +92,7 @@ fn lights(n: usize, seed: u64) -> LightSet {
             if kind == LightKind::Omni && i % 3 == 0 { Spot { cos_half: 0.7, smooth_inv: 5.0 } } else { Spot::NONE };
         let s = 0.1 + r.next();
         let intensity = if kind == LightKind::Directional { [s * 0.01; 3] } else { [s, s * 0.8, s * 0.6] };
-        v.push(PointLight { kind, position, normal, intensity, spot, cast_shadow: true });
+        v.push(PointLight { kind, position, normal, intensity, spot, cast_shadow: true, touching: false });
     }
     LightSet { lights: v }
 }

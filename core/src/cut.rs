@@ -484,7 +484,7 @@ impl PointState {
             comp: t.comp,
             vis: 0.0,
             s,
-            ray: shadow_ray(sp, term.w, term.dist, prm),
+            ray: shadow_ray(sp, term.w, term.dist, prm, light.touching),
         });
         true
     }

@@ -72,6 +72,11 @@ pub struct PointLight {
     pub spot: Spot,
     /// Blender's per-light "Cast Shadow": false means visibility is 1 without a ray.
     pub cast_shadow: bool,
+    /// The light lies on geometry that is not its own (a point light on a mesh vertex, an
+    /// area light in the plane of a ceiling). Cycles' shadow rays end exactly at the light
+    /// and mostly meet that geometry there; its shadow rays then reach just past the light
+    /// (`shading::shadow_ray`), so that the geometry it touches blocks it, as in Cycles.
+    pub touching: bool,
 }
 
 /// All point lights of a render, indexed by a `u32`.

@@ -512,7 +512,8 @@ impl ReconstructionIntegrator {
                             (Vec3::ZERO, 0.0)
                         };
                         if w != Vec3::ZERO && point_like(&imps[..nc], w) {
-                            work.rays.push((v.map(|x| x as f32), part, shadow_ray(sp, w, dist, prm)));
+                            let touching = self.lights.lights[n.rep as usize].touching;
+                            work.rays.push((v.map(|x| x as f32), part, shadow_ray(sp, w, dist, prm, touching)));
                         } else {
                             work.base.add(part, v);
                         }
@@ -533,7 +534,8 @@ impl ReconstructionIntegrator {
                 if !self.lights.lights[n.rep as usize].cast_shadow {
                     work.base.add_f32(part, est);
                 } else {
-                    work.rays.push((est, part, shadow_ray(sp, t.w, t.dist, prm)));
+                    let touching = self.lights.lights[n.rep as usize].touching;
+                    work.rays.push((est, part, shadow_ray(sp, t.w, t.dist, prm, touching)));
                 }
             } else {
                 work.counts[RECURSED] += 1;

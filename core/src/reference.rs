@@ -194,6 +194,7 @@ mod tests {
                 intensity: [1.0 + (i % 5) as f32, 2.0, 0.5],
                 spot: Spot::NONE,
                 cast_shadow: i % 7 != 0,
+                touching: false,
             });
         }
         let pts = (0..np)

@@ -290,20 +290,24 @@ pub fn sample_light_bsdf(
     if value[0] <= 0.0 && value[1] <= 0.0 && value[2] <= 0.0 {
         return None;
     }
-    Some(LightSample { value, ray: shadow_ray(sp, t.w, t.dist, params) })
+    Some(LightSample { value, ray: shadow_ray(sp, t.w, t.dist, params, light.touching) })
 }
 
 /// The shadow ray towards a light in direction `w` at distance `dist` (infinite for
 /// directional lights). Shared with the lightcut integrator so that both integrators
 /// trace exactly the same ray for the same light.
 #[inline]
-pub fn shadow_ray(sp: &ShadingPoint, w: Vec3, dist: f32, params: &ShadingParams) -> ShadowRay {
+pub fn shadow_ray(sp: &ShadingPoint, w: Vec3, dist: f32, params: &ShadingParams, touching: bool) -> ShadowRay {
     let (origin, eps) = offset_origin(sp, w, params);
-    let tfar = if dist.is_finite() {
+    let tfar = if !dist.is_finite() {
+        params.far
+    } else if touching {
+        // Reach just past a light that lies on other geometry, so that the geometry blocks it
+        // (`PointLight::touching`).
+        dist * (1.0 + 1e-5) + 2.0 * eps
+    } else {
         // Stop short of the light so that its own emitter geometry never occludes it.
         (dist * (1.0 - 1e-5) - 2.0 * eps).max(0.0)
-    } else {
-        params.far
     };
     ShadowRay { origin, direction: w, tfar }
 }
@@ -346,6 +350,7 @@ mod tests {
             intensity: [i, i, i],
             spot: Spot::NONE,
             cast_shadow: true,
+            touching: false,
         };
         let s = sample_light(&light, &plane_point(), &ShadingParams::default()).unwrap();
         let r2 = h * h + x * x;
@@ -365,6 +370,7 @@ mod tests {
             intensity: [3.0; 3],
             spot: Spot::NONE,
             cast_shadow: true,
+            touching: false,
         };
         let s = sample_light(&light, &plane_point(), &ShadingParams::default()).unwrap();
         let expect = 0.5 / std::f32::consts::PI * 3.0 * a.cos();
@@ -380,12 +386,28 @@ mod tests {
             intensity: [1.0; 3],
             spot: Spot::NONE,
             cast_shadow: true,
+            touching: false,
         };
         assert!(sample_light(&light, &plane_point(), &ShadingParams::default()).is_none());
         light.position = Vec3::new(3.0, 0.0, 1.0);
         light.normal = Vec3::new(0.0, 0.0, -1.0);
         light.spot = Spot { cos_half: (0.3f32).cos(), smooth_inv: f32::INFINITY };
         assert!(sample_light(&light, &plane_point(), &ShadingParams::default()).is_none());
+    }
+
+    #[test]
+    fn shadow_rays_stop_short_of_a_light_and_reach_past_one_that_touches_geometry() {
+        let sp = plane_point();
+        let p = ShadingParams::default();
+        let w = Vec3::new(0.0, 0.0, 1.0);
+        let free = shadow_ray(&sp, w, 2.0, &p, false);
+        let touching = shadow_ray(&sp, w, 2.0, &p, true);
+        // The origin sits eps above the point; the light is 2 - eps away along the ray.
+        assert!(free.origin.z + free.tfar < 2.0, "stops short: its own emitter never occludes it");
+        assert!(touching.origin.z + touching.tfar > 2.0, "reaches past: geometry at the light blocks it");
+        assert!(touching.origin.z + touching.tfar < 2.0 + 1e-3, "but only just");
+        let sun = shadow_ray(&sp, w, f32::INFINITY, &p, true);
+        assert_eq!(sun.tfar, p.far);
     }
 
     #[test]
@@ -397,6 +419,7 @@ mod tests {
             intensity: [1e20; 3],
             spot: Spot::NONE,
             cast_shadow: true,
+            touching: false,
         };
         // Coincident: direction falls back to -normal, i.e. straight up the surface normal.
         let s = sample_light(&light, &plane_point(), &ShadingParams::default()).unwrap();

@@ -65,7 +65,15 @@ fn case(r: &mut Rng, kind: LightKind, spots: bool) -> Case {
         } else {
             Spot::NONE
         };
-        lights.push(PointLight { kind, position, normal, intensity: [1.0; 3], spot, cast_shadow: true });
+        lights.push(PointLight {
+            kind,
+            position,
+            normal,
+            intensity: [1.0; 3],
+            spot,
+            cast_shadow: true,
+            touching: false,
+        });
     }
     let leaf_cone = |l: &PointLight| match kind {
         LightKind::Oriented => Cone::direction(l.normal),

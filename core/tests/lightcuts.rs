@@ -248,6 +248,7 @@ fn representatives_follow_intensity_and_black_pairs_pick_left() {
         intensity: [i; 3],
         spot: Spot::NONE,
         cast_shadow: true,
+        touching: false,
     };
     // Two black lights: the left child, never 0/0.
     let ls = LightSet { lights: vec![mk(0.0, 0.0), mk(1.0, 0.0)] };
@@ -304,7 +305,15 @@ fn degenerate_scenes_are_finite_and_match_the_reference() {
             _ => p(1.0, 1.0, 1.0),           // co-located cluster
         };
         let spot = if k % 5 == 0 { Spot { cos_half: 0.5, smooth_inv: f32::INFINITY } } else { Spot::NONE };
-        lights.push(PointLight { kind, position, normal, intensity: [i, i * 0.5, 0.0], spot, cast_shadow: k % 7 != 0 });
+        lights.push(PointLight {
+            kind,
+            position,
+            normal,
+            intensity: [i, i * 0.5, 0.0],
+            spot,
+            cast_shadow: k % 7 != 0,
+            touching: false,
+        });
     }
     let ls = Arc::new(LightSet { lights });
     let pts: Vec<ShadingPoint> = [z, -z, Vec3::new(0.0, 1.0, 0.0), Vec3::new(1.0, 1.0, 1.0).normalized()]
@@ -416,7 +425,7 @@ fn plain_lightcut(
         if !l.cast_shadow || est(node, s).iter().all(|&v| v <= 0.0) || s <= 0.0 {
             return insert(st, node, s);
         }
-        st.pending.push((node, s, shadow_ray(sp, w, dist, &prm)));
+        st.pending.push((node, s, shadow_ray(sp, w, dist, &prm, l.touching)));
     };
     let mut st = S { heap: BinaryHeap::new(), done: [0.0; 3], total: 0.0, cut: 0, evals: 0, pending: Vec::new() };
     let mut rays = 0;

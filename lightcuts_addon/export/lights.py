@@ -34,6 +34,9 @@ class LightExport:
     warnings: list = field(default_factory=list)
     source: np.ndarray = None  # (n,) int32 into source_names: which Blender datum each point comes from
     source_names: list = field(default_factory=list)  # "light 'Sun'", "material 'Glow'", "world 'World'", ...
+    #: (n,) bool: the point is a Blender light's and may lie on geometry that is not its own
+    #: (contact.py); None = none of them (emissive meshes lie on their own triangles).
+    contact: np.ndarray = None
 
     def __len__(self):
         return len(self.kind)
@@ -73,9 +76,10 @@ def concatenate(parts):
         pn = p.source_names or ["light"]
         src.append(ps.astype(np.int32) + len(names))
         names += pn
+    contact = np.concatenate([p.contact if p.contact is not None else np.zeros(len(p), bool) for p in parts])
     return LightExport(cat("kind"), cat("position"), cat("normal"), intensity, cat("spot_cos_half"),
                        cat("spot_smooth_inv"), cat("cast_shadow"), counts, warnings,
-                       np.concatenate(src) if src else np.zeros(0, np.int32), names)
+                       np.concatenate(src) if src else np.zeros(0, np.int32), names, contact)
 
 
 class _Builder:
@@ -128,6 +132,8 @@ class _Builder:
             warnings=self.warnings,
             source=np.concatenate(c["source"]),
             source_names=self.names,
+            # Blender lights are not geometry: any of them may lie on a mesh (directional ones cannot).
+            contact=np.concatenate(c["kind"]) != DIRECTIONAL,
         )
 
 

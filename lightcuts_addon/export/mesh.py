@@ -26,6 +26,8 @@ class MeshExport:
     visible_camera: np.ndarray  # (T,) bool
     casts_shadow: np.ndarray  # (T,) bool
     lights_diffuse: np.ndarray  # (T,) bool: the object's emission lights diffuse surfaces
+    object_index: np.ndarray = None  # (T,) int32 into object_names: the object of each triangle
+    object_names: list = field(default_factory=list)
     materials: list = field(default_factory=list)  # materials.MaterialInfo per material
     material_names: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
@@ -260,9 +262,10 @@ def export_meshes(depsgraph):
         slot_to_global = np.array([table.index(s) for s in slots], np.int32)
         gmat = slot_to_global[np.clip(mat_idx, 0, len(slots) - 1)]
         parts.append((wverts, tris + offset, wn.reshape(-1, 3, 3).astype(np.float32), uvs, gmat, vis_cam, vis_shadow,
-                      bool(obj.visible_diffuse)))
+                      bool(obj.visible_diffuse), obj.name))
         offset += len(wverts)
     warnings = sorted(set(table.warnings)) + list(dict.fromkeys(warnings))  # once per object, not per instance
+    names = {}
     if not parts:
         z3 = np.zeros((0, 3), np.float32)
         return MeshExport(z3, np.zeros((0, 3), np.int32), np.zeros((0, 3, 3), np.float32),
@@ -287,6 +290,9 @@ def export_meshes(depsgraph):
         material_names=table.names,
         warnings=warnings,
         objects=objects,
+        object_index=np.concatenate([np.full(len(p[1]), names.setdefault(p[8], len(names)), np.int32)
+                                     for p in parts]),
+        object_names=list(names),
     )
 
 

@@ -31,15 +31,25 @@ impl Lights {
     /// spot_smooth_inv: Cycles' spot cone (-2 and 1 for no cone); cast_shadow: bool.
     /// group (keyword, optional): (n,) uint8, 0 direct, 1 indirect (VPLs: own trees, the
     /// `vpl_clamp_distance` of the integrators, the `indirect()` part of the result).
+    /// touching (keyword, optional): (n,) bool, the light lies on geometry that is not its own:
+    /// its shadow rays reach just past it, so that the geometry blocks it as in Cycles.
     #[new]
-    #[pyo3(signature = (kind, position, normal, intensity, spot_cos_half, spot_smooth_inv, cast_shadow, *, group=None))]
+    #[pyo3(signature = (kind, position, normal, intensity, spot_cos_half, spot_smooth_inv, cast_shadow, *, group=None, touching=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         kind: PyReadonlyArray1<u8>, position: PyReadonlyArray2<f32>, normal: PyReadonlyArray2<f32>,
         intensity: PyReadonlyArray2<f32>, spot_cos_half: PyReadonlyArray1<f32>, spot_smooth_inv: PyReadonlyArray1<f32>,
         cast_shadow: PyReadonlyArray1<bool>, group: Option<PyReadonlyArray1<u8>>,
+        touching: Option<PyReadonlyArray1<bool>>,
     ) -> PyResult<Self> {
         let n = kind.len();
+        let touch: Vec<bool> = match touching {
+            None => Vec::new(),
+            Some(t) => {
+                check_len("touching", &t, n)?;
+                t.as_slice()?.to_vec()
+            }
+        };
         let groups = match group {
             None => Vec::new(),
             Some(g) => {
@@ -107,6 +117,7 @@ impl Lights {
                 intensity: it.to_array(),
                 spot: Spot { cos_half: sc[i], smooth_inv: ss[i] },
                 cast_shadow: cs[i],
+                touching: !touch.is_empty() && touch[i],
             });
         }
         Ok(Lights { inner: Arc::new(LightSet { lights }), groups: Arc::new(groups) })

@@ -102,7 +102,7 @@ pub fn scene(n: usize, seed: u64) -> LightSet {
         let scale = if kind == LightKind::Directional { 0.05 } else { 1.0 };
         let intensity =
             [s * scale, (s * r.range(0.3, 1.0) as f32) * scale, if i % 11 == 0 { 0.0 } else { s * 0.5 * scale }];
-        v.push(PointLight { kind, position, normal, intensity, spot, cast_shadow: !r.chance(0.1) });
+        v.push(PointLight { kind, position, normal, intensity, spot, cast_shadow: !r.chance(0.1), touching: false });
     }
     LightSet { lights: v }
 }
