@@ -1,9 +1,7 @@
 """Lights touching geometry (issue 12): render what Cycles renders and say so once, naming
 the light and the object it touches; a light just off the surface is not affected."""
 import bpy
-import numpy as np
 import pytest
-
 import scenes as S
 
 
