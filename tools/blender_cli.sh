@@ -30,10 +30,13 @@ setup() {
 }
 
 # Run a command in the chroot in a private mount namespace: the mounts vanish with the process.
+# `run` and `sh` exec into unshare, whose --kill-child takes Blender down with it: a farm Worker
+# that aborts a task (or is killed) kills the process it started, and the render stops.
+EXEC=
 in_chroot() {
   local binds=("$HERE")
   case "$CACHE" in "$HERE"/*) ;; *) binds+=("$CACHE");; esac
-  unshare --mount --fork /bin/sh -s -- "$ROOT" "${binds[@]}" -- "$@" <<'SH'
+  $EXEC unshare --mount --fork --kill-child /bin/sh -s -- "$ROOT" "${binds[@]}" -- "$@" <<'SH'
 set -e
 root=$1; shift
 mount --make-rprivate /
@@ -55,7 +58,7 @@ SH
 cmd=${1:-setup}; shift || true
 case "$cmd" in
   setup) setup ;;
-  run) [ -f "$ROOT/.lightcuts-ready" ] || setup; in_chroot blender "$@" ;;
-  sh) [ -f "$ROOT/.lightcuts-ready" ] || setup; in_chroot sh -c "$*" ;;
+  run) [ -f "$ROOT/.lightcuts-ready" ] || setup; EXEC=exec; in_chroot blender "$@" ;;
+  sh) [ -f "$ROOT/.lightcuts-ready" ] || setup; EXEC=exec; in_chroot sh -c "$*" ;;
   *) echo "usage: $0 setup | run ARGS... | sh CMD" >&2; exit 2 ;;
 esac
