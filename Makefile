@@ -15,7 +15,7 @@ BLENDS     := $(SCENES:%=sample_blends/%.blend)
 SCENE      ?= sample_blends/cornell_box.blend
 
 .PHONY: all venv core extension scenes render compare compare-all test test-rust test-python lint golden bench clean \
-	blender-cli compat-venvs test-compat
+	blender-cli compat-venvs test-compat flamenco test-farm
 
 all: extension
 
@@ -132,3 +132,15 @@ test-compat: $(ZIP) compat-venvs blender-cli
 	  --bpy $(BPY_OLD)=$(LC_CACHE)/venv-bpy-$(BPY_OLD)/bin/python \
 	  --bpy $(BPY_NEW)=$(LC_CACHE)/venv-bpy-$(BPY_NEW)/bin/python \
 	  --binary trixie=tools/blender_cli.sh --out out/compat
+
+# ---------------------------------------------------------------------------------------------
+# A render farm on this machine (README "Render farms"): Flamenco 3.9 Manager and Workers built
+# from the shared source (Go; modules from the Go module proxy; ~2 min, cached under LC_CACHE),
+# the Workers' Blender is the trixie binary of blender-cli. Frames, tiled still, a failing frame,
+# a -t 1 Worker and a killed Worker, each image checked bit for bit (out/farm/report.md).
+FLAMENCO_SRC ?= /work/shared/vendor/flamenco/flamenco-src.tar.gz
+flamenco:
+	LC_CACHE=$(LC_CACHE) farm/build_flamenco.sh $(FLAMENCO_SRC)
+
+test-farm: $(ZIP) blender-cli flamenco
+	LC_CACHE=$(LC_CACHE) $(PY) farm/test_farm.py --cache $(LC_CACHE) --out out/farm
