@@ -7,7 +7,8 @@ runs sample_blends/make_scenes.py's `animated` and `cornell_box` and saves, in D
 - animated.blend    frames 1-10, LIGHTCUTS, 96x64 (the frames jobs);
 - heavy.blend       the same animation at 288x192 and 49 samples per pixel (~4.5 s): a task that lasts
                     long enough to kill its Worker in the middle of the render;
-- still.blend       cornell_box, RECONSTRUCTION at 5 samples, 192x192, 32-pixel engine tiles (the tiled still);
+- still.blend       cornell_box, RECONSTRUCTION at 20 samples, 192x192 (the tiled still): the engine's
+                    tiles shrink from tile_size 64 to 57 pixels at 20 samples, the farm tiles follow;
 - nocam.blend       animated without a camera (Blender itself refuses to render);
 - pano.blend        animated with a panoramic camera (Lightcuts refuses: perspective or orthographic only).
 
@@ -55,8 +56,7 @@ def main(argv):
     sc = make_scenes.cornell_box()
     sc.render.resolution_percentage = 75
     sc.lightcuts.integrator = 'RECONSTRUCTION'
-    sc.lightcuts.samples = 5
-    sc.lightcuts.tile_size = 32
+    sc.lightcuts.samples = 20
     info["still"] = save(sc, out / "still.blend")
     print("FARM_SCENES " + json.dumps(info), flush=True)
 

@@ -197,7 +197,8 @@ def compare(a_path, b_path):
         if x.shape != y.shape:
             diffs[name] = f"shape {x.shape} vs {y.shape}"
         elif not np.array_equal(x.view(np.uint32), y.view(np.uint32)):
-            diffs[name] = f"{int(np.any(x != y, axis=-1).sum())} pixels differ, max |d| {float(np.nanmax(np.abs(x - y))):.3g}"
+            n = int(np.any(x != y, axis=-1).sum())
+            diffs[name] = f"{n} pixels differ, max |d| {float(np.nanmax(np.abs(x - y))):.3g}"
     missing = [p for p in LC_PASSES if p not in a]
     return dict(identical=not diffs and not missing, passes=sorted(a), missing_passes=missing, diffs=diffs,
                 shape=list(a["Combined"].shape[:2]))
@@ -386,10 +387,13 @@ class Farm:
         ref = self.out / "local"
         t0 = time.perf_counter()
         self.ref = {}
+        self.results["local"] = {}
         for key, frames in (("animated", FRAMES), ("heavy", FAULT_FRAMES), ("still", "1-1")):
             a, b = frames.split("-")
+            t1 = time.perf_counter()
             blender(["-b", self.scenes[key]["path"], "-o", ref / f"{key}_######", "-F", "OPEN_EXR_MULTILAYER",
                      "-s", a, "-e", b, "-a"], self.users / "local", self.setup_log)
+            self.results["local"][key] = dict(frames=frames, seconds=round(time.perf_counter() - t1, 1))
             for f in frame_list(frames):
                 self.ref[(key, f)] = ref / f"{key}_{f:06d}.exr"
                 if not self.ref[(key, f)].exists():
@@ -452,7 +456,7 @@ variables:
                 break
             except (urllib.error.URLError, ConnectionError, RuntimeError):
                 if self.procs.procs["manager"].poll() is not None or time.monotonic() > t_end:
-                    raise RuntimeError(f"the Manager did not start, see {self.manager_log}")
+                    raise RuntimeError(f"the Manager did not start, see {self.manager_log}") from None
                 time.sleep(0.3)
         self.results["manager"] = dict(version=ver.get("version"), port=self.port, shared_storage=str(self.shared),
                                        config=cfg)
@@ -502,7 +506,8 @@ variables:
         sc = self.scenes["still"]
         out_dir = self.shared / "renders" / "tiles"
         body = dict(name="tiles", type="lightcuts-tiles", priority=50, submitter_platform="linux", settings=dict(
-            frame=1, tiles_x=2, tiles_y=2, tile_size=sc["tile_size"], resolution_x=sc["resolution"][0],
+            frame=1, tiles_x=2, tiles_y=2, tile_size=sc["tile_size"], samples=sc["samples"],
+            resolution_x=sc["resolution"][0],
             resolution_y=sc["resolution"][1], render_output_path=str(out_dir / "still"), blendfile=sc["path"],
             scene=sc["scene"]))
         job = JobRun(self.mgr, body, wake=["worker-a", "worker-b"])
@@ -527,8 +532,9 @@ variables:
         self.results["jobs"]["tiles"] = s
 
     def failing_jobs(self):
-        expect = {"nocam": "Error: Cannot render, no camera",
-                  "pano": "Error: Lightcuts: the active camera must be a Perspective or Orthographic camera"}
+        # Blender refuses a scene without camera itself; the engine refuses a panoramic camera.
+        expect = {"nocam": r"Error: Cannot render, no camera",
+                  "pano": r"Error: Lightcuts: the active camera .*must be a Perspective or Orthographic camera"}
         for key, message in expect.items():
             sc = self.scenes[key]
             out_dir = self.shared / "renders" / f"failing-{key}"
@@ -543,10 +549,12 @@ variables:
             s["exit_codes"] = sorted(set(re.findall(r"exited abnormally with code (-?\d+)", text)))
             s["attempts"] = len(rec["workers"])
             s["files_written"] = sorted(p.name for p in out_dir.glob("*")) if out_dir.exists() else []
-            self.check(f"failing frame ({key}): the task fails with \"{message}\" in its log",
-                       rec["status"] == "failed" and message in text,
-                       f"task {rec['status']} after {s['attempts']} attempts on {rec['workers']}; exit codes "
-                       f"{s['exit_codes']}")
+            found = re.search(message, text)
+            s["message"] = found.group(0) if found else None
+            self.check(f"failing frame ({key}): the task fails with the message in its log",
+                       rec["status"] == "failed" and found is not None,
+                       f"{s['message']!r}; task {rec['status']} after {s['attempts']} attempts on "
+                       f"{rec['workers']}; exit codes {s['exit_codes']}")
             self.check(f"failing frame ({key}): no image written, no Saved: line",
                        not s["files_written"] and s["saved_lines"] == 0, f"files {s['files_written']}")
             self.results["jobs"][f"failing-{key}"] = s
@@ -593,7 +601,8 @@ variables:
             if state["killed"] is None:
                 hit = blender_in_group(pgid, sc["path"])
                 if hit and hit[1] >= 2.0:  # Blender started and past its start-up: rendering
-                    active = [r for r in job.tasks.values() if r["status"] == "active" and r["workers"][-1:] == ["worker-a"]]
+                    active = [r for r in job.tasks.values()
+                              if r["status"] == "active" and r["workers"][-1:] == ["worker-a"]]
                     if active:
                         frames_before = sorted(p.name for p in out_dir.glob("*.exr"))
                         self.procs.kill_group("worker-a")
@@ -620,8 +629,9 @@ variables:
             rec = next(r for r in job.tasks.values() if r["name"] == state["task"])
             self.check("fault: the Manager re-queued the killed Worker's task and another Worker completed it",
                        "requeued" in state and rec["status"] == "completed" and rec["workers"][-1] != "worker-a",
-                       f"{state.get('requeue_seconds')} s after the kill (Manager up {state.get('manager_uptime')} s at "
-                       f"the kill); task workers {rec['workers']}, history {rec['history']}")
+                       f"{state.get('requeue_seconds')} s after the kill (Manager up "
+                       f"{state.get('manager_uptime')} s at the kill); task workers {rec['workers']}, "
+                       f"history {rec['history']}")
             self.check("fault: worker-a is no longer awake at the Manager",
                        self.mgr.workers()["worker-a"]["status"] != "awake", self.mgr.workers()["worker-a"]["status"])
         s["frames"] = self.check_frames(job, "heavy", FAULT_FRAMES, out_dir, "fault")
@@ -676,10 +686,11 @@ def write_report(path, r):
          f"Total {r.get('seconds', 0):.0f} s. Bit-identical = every channel of every pass equal as float32 bits.", ""]
     L += ["| job | type | tasks | Workers | wall s (submit to done) | first task start to done s | "
           "mean task s (active to done) | images |", "|---|---|---|---|---|---|---|---|"]
-    kinds = {"frames-2-workers": "simple-blender-render, frames 1-6", "frames-1-worker": "simple-blender-render, frames 1-6",
-             "tiles": "lightcuts-tiles, 2x2 + merge", "failing-nocam": "simple-blender-render, frame 3, no camera",
-             "failing-pano": "simple-blender-render, frame 3, panoramic camera",
-             "threads": "simple-blender-render, frames 1-2", "fault": "simple-blender-render, frames 1-4, 288x192 49 spp"}
+    sbr = "simple-blender-render"
+    kinds = {"frames-2-workers": f"{sbr}, frames 1-6", "frames-1-worker": f"{sbr}, frames 1-6",
+             "tiles": "lightcuts-tiles, 2x2 + merge", "failing-nocam": f"{sbr}, frame 3, no camera",
+             "failing-pano": f"{sbr}, frame 3, panoramic camera", "threads": f"{sbr}, frames 1-2",
+             "fault": f"{sbr}, frames 1-4, 288x192 49 spp"}
     for name, s in J.items():
         workers = sorted({w for t in s.get("tasks", []) for w in t["workers"]})
         if "frames" in s:
@@ -695,8 +706,9 @@ def write_report(path, r):
         mean = f"{sum(secs) / len(secs):.1f}" if secs else ""
         L.append(f"| {name} | {kinds.get(name, '')} | {len(s.get('tasks', []))} | {', '.join(workers)} | "
                  f"{s.get('wall_seconds', 0):.1f} | {s.get('first_task_to_done_seconds', 0):.1f} | {mean} | {img} |")
-    L += ["", "Checks:", ""] + [f"- {'ok' if c['ok'] else '**FAILED**'}: {c['what']}" + (f" ({c['detail']})" if c['detail'] else "")
-                               for c in r["checks"]]
+    L += ["", "Checks:", ""]
+    L += [f"- {'ok' if c['ok'] else '**FAILED**'}: {c['what']}" + (f" ({c['detail']})" if c["detail"] else "")
+          for c in r["checks"]]
     if "tiles" in J:
         t = J["tiles"]
         L += ["", "## Tiles", "", "Tile files and their sizes (W x H): " +
@@ -713,12 +725,14 @@ def write_report(path, r):
               f"({WORKER_TIMEOUT_S} s here) every 60 s, the first time 5 min after the Manager started "
               "(internal/manager/timeout_checker, compiled-in constants).", "",
               "| task | status | workers | history (s after submit, status) |", "|---|---|---|---|"]
-        L += [f"| {x['name']} | {x['status']} | {', '.join(x['workers'])} | {x['history']} |" for x in J["fault"]["tasks"]]
+        L += [f"| {x['name']} | {x['status']} | {', '.join(x['workers'])} | {x['history']} |"
+              for x in J["fault"]["tasks"]]
     for key in ("failing-nocam", "failing-pano"):
         if key in J:
             s = J[key]
             L += ["", f"## Failing frame: {key}", "",
-                  f"Task {s['tasks'][0]['status']} after {s['attempts']} attempts ({', '.join(s['tasks'][0]['workers'])}); "
+                  f"Task {s['tasks'][0]['status']} after {s['attempts']} attempts "
+                  f"({', '.join(s['tasks'][0]['workers'])}); "
                   f"Blender's exit codes {s['exit_codes']}; `Saved:` lines: {s['saved_lines']}; files written: "
                   f"{s['files_written'] or 'none'}. Log lines:", "", "```"] + s["log_excerpt"] + ["```"]
     if "threads" in J:
@@ -733,7 +747,8 @@ def write_report(path, r):
 
 def main(argv):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--cache", type=pathlib.Path, default=pathlib.Path(os.environ.get("LC_CACHE", "/var/cache/lightcuts")))
+    ap.add_argument("--cache", type=pathlib.Path,
+                    default=pathlib.Path(os.environ.get("LC_CACHE", "/var/cache/lightcuts")))
     ap.add_argument("--out", type=pathlib.Path, default=ROOT / "out" / "farm")
     a = ap.parse_args(argv)
     os.environ["LC_CACHE"] = str(a.cache.resolve())

@@ -14,7 +14,6 @@ import pathlib
 import bpy
 import numpy as np
 import pytest
-
 import scenes as S
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent

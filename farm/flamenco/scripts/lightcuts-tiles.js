@@ -8,10 +8,10 @@
 // (the job type is named after the file) and merge_tiles.py to the shared storage; set its path
 // in the Manager variable `lightcuts_merge` (or pass `merge_script` with the job).
 //
-// Tiles follow the engine's tile grid (`scene.lightcuts.tile_size` pixels from the image's
-// bottom-left corner): the Reconstruction integrator lays out its 4x4 blocks and corner samples
-// per engine tile, so a border that cuts an engine tile in two would render other pixels there
-// than the single-machine render does. Along the grid every integrator gives the same pixels.
+// Tiles follow the engine's tile grid (its tile side from the image's bottom-left corner): the
+// Reconstruction integrator lays out its 4x4 blocks and corner samples per engine tile, so a
+// border that cuts an engine tile in two would render other pixels there than the single-machine
+// render does. Along the grid every integrator gives the same pixels (tests/test_border_tiles.py).
 
 const JOB_TYPE = {
     label: "Lightcuts Tiled Still",
@@ -24,7 +24,9 @@ const JOB_TYPE = {
         { key: "tiles_y", type: "int32", default: 2, propargs: {min: 1, max: 64},
           description: "Tiles down (rounded to the engine's tile grid)" },
         { key: "tile_size", type: "int32", required: true, eval: "C.scene.lightcuts.tile_size", visible: "hidden",
-          description: "The engine's tile size in pixels: tile edges fall on its grid" },
+          description: "The engine's tile size setting in pixels" },
+        { key: "samples", type: "int32", required: true, eval: "C.scene.lightcuts.samples", visible: "hidden",
+          description: "Samples per pixel: the engine shrinks its tiles at high sample counts" },
         { key: "resolution_x", type: "int32", required: true, visible: "hidden",
           eval: "C.scene.render.resolution_x * C.scene.render.resolution_percentage // 100",
           description: "Image width in pixels (resolution x percentage)" },
@@ -52,9 +54,10 @@ const py_render_settings = [
 
 function compileJob(job) {
     const s = job.settings;
-    const width = s.resolution_x, height = s.resolution_y, grid = s.tile_size;
+    const width = s.resolution_x, height = s.resolution_y;
     if (!(width > 0 && height > 0)) throw `resolution ${width}x${height} is not a valid image size`;
-    if (!(grid > 0)) throw `tile_size ${grid} must be positive`;
+    if (!(s.tile_size > 0)) throw `tile_size ${s.tile_size} must be positive`;
+    const grid = engineTileSide(s.tile_size, s.samples || 1);
 
     const xs = gridEdges(width, s.tiles_x || 1, grid);
     const ys = gridEdges(height, s.tiles_y || 1, grid);
@@ -102,6 +105,13 @@ function compileJob(job) {
     }, 1));
     job.addTask(merge);
     print(`lightcuts-tiles: ${n} tiles of ${width}x${height} on a ${grid}-pixel grid, then a merge`);
+}
+
+// The engine's tile side: lightcuts_addon/engine.py tile_side() (tiles hold at most
+// MAX_SAMPLES_PER_TILE eye samples). make test-farm renders a still where it is below tile_size.
+const MAX_SAMPLES_PER_TILE = 1 << 16;
+function engineTileSide(tileSize, spp) {
+    return Math.max(1, Math.min(tileSize, Math.floor(Math.sqrt(Math.floor(MAX_SAMPLES_PER_TILE / Math.max(1, spp))))));
 }
 
 // `count` spans over [0, size] with edges rounded to multiples of `grid` (empty spans dropped).
