@@ -6,32 +6,33 @@ What it does (README "Render farms"):
 1. Set-up, cached under LC_CACHE: flamenco-manager and flamenco-worker built from the shared source
    (farm/build_flamenco.sh, run by make), Debian trixie's Blender 4.3 in a chroot (`make blender-cli`),
    and for each Worker and for the local renders a Blender user directory with the extension
-   installed as a farm admin does: `blender --command extension install-file -r user_default -e ZIP`.
-2. The scenes (farm/farm_scenes.py, saved by that Blender) go to a local folder that is the
-   Manager's shared storage; single-machine reference renders with `blender -b` (same binary).
-3. The Manager on 127.0.0.1 (a free port), the job type farm/flamenco/scripts/lightcuts-tiles.js in
+   installed as a farm admin does: `blender --command extension install-file -r user_default -e ZIP`
+   (skipped while the zip is the same). The scenes (farm/farm_scenes.py, saved by that Blender) go to
+   a local folder that is the Manager's shared storage.
+2. The Manager on 127.0.0.1 (a free port), the job type farm/flamenco/scripts/lightcuts-tiles.js in
    its scripts/ folder, two Workers (worker-a, worker-b; own processes, names, folders). Jobs go
    through the REST API:
    - frames: `simple-blender-render`, animated scene, frames 1-6, chunk 1, multilayer EXR; with both
-     Workers and again with one; each frame must have the LC passes and be bit-identical (every
-     channel's pixel array) to the local render;
-   - tiles: `lightcuts-tiles`, a RECONSTRUCTION still as 2x2 border tiles and a merge task; the
-     merged EXR must be bit-identical to the local render;
+     Workers and again with one;
+   - tiles: `lightcuts-tiles`, a RECONSTRUCTION still as 2x2 border tiles and a merge task;
    - failing frames: a scene without camera and one with a panoramic camera: the task fails with
      Blender's / the engine's message in its log and no image is written;
    - threads: a third Worker whose Blender runs with `-t 1`; the engine's stats (`Lightcuts stats:`
-     in the task log) must say one thread, and its frames are bit-identical too;
-   - fault: worker-a is SIGKILLed (its process group) in the middle of a render; the Manager
-     re-queues the task once the Worker times out (worker_timeout 30 s; the Manager checks every
-     60 s, the first time 5 min after it started: constants of Flamenco 3.9) and the job completes
-     with correct frames. The time from the kill to the re-queue is measured.
-4. out/farm/report.md and report.json. Every process is stopped at the end by its process group,
-   also when a step fails (try/finally, atexit, SIGTERM/SIGINT handlers).
+     in the task log) must say one thread.
+3. Single-machine references with `blender -b` (same binary, after the farm jobs so that nothing else
+   runs beside them); every farm frame must have the LC passes and be bit-identical (every channel's
+   pixel array) to its reference, the merged still too.
+4. Fault: worker-a is SIGKILLed (its process group) in the middle of a render; the Manager re-queues
+   the task once the Worker times out (worker_timeout 30 s; the Manager checks every 60 s, the first
+   time 5 min after it started: constants of Flamenco 3.9, so the test waits for that) and the job
+   completes with correct frames. The time from the kill to the re-queue is measured.
+5. out/farm/report.md and report.json. Every process is stopped at the end by its process group,
+   also when a step fails (try/finally, atexit, SIGTERM/SIGHUP handlers).
 
 Workers are woken just after a job is submitted and put to sleep when it is done: an idle awake
 Flamenco Worker asks for work only every 20 s, a sleeping one checks its status every 3 s.
 
-usage: .venv/bin/python farm/test_farm.py [--cache LC_CACHE] [--out out/farm] [--keep]
+usage: .venv/bin/python farm/test_farm.py [--cache LC_CACHE] [--out out/farm]
 """
 import argparse
 import atexit
@@ -706,6 +707,11 @@ def write_report(path, r):
         mean = f"{sum(secs) / len(secs):.1f}" if secs else ""
         L.append(f"| {name} | {kinds.get(name, '')} | {len(s.get('tasks', []))} | {', '.join(workers)} | "
                  f"{s.get('wall_seconds', 0):.1f} | {s.get('first_task_to_done_seconds', 0):.1f} | {mean} | {img} |")
+    loc = r.get("local") or {}
+    if loc:
+        L += ["", "Single-machine references (`blender -b FILE -o ... -F OPEN_EXR_MULTILAYER -s A -e B -a`, one "
+              "Blender each): " + ", ".join(f"{k} frames {v['frames']} {v['seconds']} s" for k, v in loc.items())
+              + ". Times on the farm include Blender's start-up per task and the Workers' pauses between tasks."]
     L += ["", "Checks:", ""]
     L += [f"- {'ok' if c['ok'] else '**FAILED**'}: {c['what']}" + (f" ({c['detail']})" if c["detail"] else "")
           for c in r["checks"]]
