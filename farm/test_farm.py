@@ -580,13 +580,14 @@ variables:
         self.check("threads: the engine's stats of the -t 1 Worker say 1 thread",
                    len(stats) == len(job.tasks) and all(st.get("threads") == 1 for st in stats),
                    f"stats 'threads' per task: {s['stats_threads']}"
-                   + ("" if all("threads" in st for st in stats) else
-                      " (the engine does not report 'threads' in its stats: the engine side of issue 18 "
-                      "is not on this branch)"))
-        # The other Workers' renders, for contrast (the frames job's task logs).
+                   + ("" if all("threads" in st for st in stats) else " (the engine's stats have no 'threads')"))
+        # The other Workers' renders (the frames job's task logs): Blender's Auto, every core.
         other = [json.loads(m).get("threads") for r in self.results["jobs"]["frames-2-workers"]["logs"]
                  for m in STATS.findall(r)]
         s["other_workers_threads"] = other
+        self.check("threads: the Workers without -t used every core (Blender's Auto threads)",
+                   len(other) == len(frame_list(FRAMES)) and all(t == os.cpu_count() for t in other),
+                   f"stats 'threads' per task: {other}, {os.cpu_count()} cores")
         self.results["jobs"]["threads"] = s
         self.procs.stop("worker-t1")
 
