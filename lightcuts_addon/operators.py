@@ -31,10 +31,7 @@ class LIGHTCUTS_OT_compare_cycles(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None and context.scene.camera is not None
-
-    def invoke(self, context, event):
-        return context.window_manager.invoke_props_dialog(self, width=360)
+        return context.scene is not None and context.scene.camera is not None and CompareJob.current is None
 
     def _out_dir(self, context):
         name = pathlib.Path(bpy.data.filepath).stem or context.scene.name
@@ -43,30 +40,64 @@ class LIGHTCUTS_OT_compare_cycles(bpy.types.Operator):
             return pathlib.Path(tempfile.gettempdir()) / "lightcuts_compare" / name
         return pathlib.Path(bpy.path.abspath(d)) / name
 
-    def execute(self, context):
+    def _options(self, context):
         from .compare import run
-        scene = context.scene
-        wm = context.window_manager
-        opts = run.Options(out_dir=str(self._out_dir(context)), reference_samples=self.reference_samples,
-                               reference_seconds=self.reference_seconds, equal_time=self.equal_time,
-                               sweep=self.sweep, percent=self.percent)
-        wm.progress_begin(0, 1000)
+        return run.Options(out_dir=str(self._out_dir(context)), reference_samples=self.reference_samples,
+                           reference_seconds=self.reference_seconds, equal_time=self.equal_time,
+                           sweep=self.sweep, percent=self.percent)
 
-        def progress(frac, msg):
-            wm.progress_update(int(1000 * frac))
-            run.print_progress(frac, msg)
-            if hasattr(context, "workspace") and context.workspace is not None:
-                context.workspace.status_text_set(f"Lightcuts compare: {msg}")
+    def invoke(self, context, event):
+        return context.window_manager.invoke_props_dialog(self, width=360)
 
-        try:
-            rep = run.compare(scene, opts, progress)
-        except Exception as e:  # noqa: BLE001 (shown to the user, the scene is restored)
-            self.report({'ERROR'}, f"Lightcuts compare failed: {e}")
+    def execute(self, context):
+        """With a window (the dialog's OK), a modal job: one step (a render or two) per timer
+        event, Blender's UI answering in between, Esc cancels. Without one (scripts,
+        `blender -b`), the whole comparison at once."""
+        if context.window is not None and not bpy.app.background:
+            return self._start_modal(context)
+        job = CompareJob(context.scene, self._options(context))
+        while job.step():
+            pass
+        return self._finish(job)
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == 'ESC':
+            job.cancel()
+            self._end(context)
+            self.report({'WARNING'}, "Lightcuts compare cancelled; the scene's settings are restored")
             return {'CANCELLED'}
-        finally:
-            wm.progress_end()
-            if hasattr(context, "workspace") and context.workspace is not None:
-                context.workspace.status_text_set(None)
+        if event.type != 'TIMER' or event.timer is not self._timer:
+            return {'PASS_THROUGH'}
+        more = job.step()
+        context.window_manager.progress_update(int(1000 * job.fraction))
+        _redraw(context)
+        if more:
+            return {'RUNNING_MODAL'}
+        self._end(context)
+        return self._finish(job)
+
+    def _start_modal(self, context):
+        wm = context.window_manager
+        self._job = CompareJob(context.scene, self._options(context))
+        wm.progress_begin(0, 1000)
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        bpy.types.STATUSBAR_HT_header.prepend(_draw_status)
+        return {'RUNNING_MODAL'}
+
+    def _end(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        bpy.types.STATUSBAR_HT_header.remove(_draw_status)
+        _redraw(context)
+
+    def _finish(self, job):
+        if job.error is not None:
+            self.report({'ERROR'}, f"Lightcuts compare failed: {job.error}")
+            return {'CANCELLED'}
+        rep = job.report
         lc = rep["lightcuts"]
         msg = (f"Lightcuts {lc['wall_seconds']:.2f} s, RMSE {lc['metrics']['rmse']:.4g}"
                + (f", FLIP {lc['metrics']['flip']:.4f}" if lc['metrics']['flip'] is not None else ""))
@@ -81,8 +112,68 @@ class LIGHTCUTS_OT_compare_cycles(bpy.types.Operator):
             self.report({'WARNING'}, f"FLIP {rep['flip']}")
         if str(rep.get("chart", "")).startswith("skipped"):
             self.report({'WARNING'}, f"chart {rep['chart']}")
-        self.report({'INFO'}, f"report: {os.path.join(opts.out_dir, 'report.md')}")
+        self.report({'INFO'}, f"report: {os.path.join(job.opts.out_dir, 'report.md')}")
         return {'FINISHED'}
+
+
+class CompareJob:
+    """One comparison driven step by step (compare.run.compare_steps): `step()` runs up to the
+    next render boundary and says whether there is more; `cancel()` stops it, restoring the scene
+    and removing its temporary files. The modal operator and scripts drive the same object."""
+    current = None  # the running job, for the status bar and the panel
+
+    def __init__(self, scene, opts):
+        from .compare import run
+        self.opts = opts
+        self.fraction, self.message = 0.0, "starting"
+        self.report, self.error = None, None
+        self._steps = run.compare_steps(scene, opts, self._progress)
+        CompareJob.current = self
+
+    def _progress(self, frac, msg):
+        from .compare import run
+        self.fraction, self.message = frac, msg
+        run.print_progress(frac, msg)
+
+    def step(self):
+        try:
+            next(self._steps)
+            return True
+        except StopIteration as done:
+            self.report = done.value
+        except Exception as e:  # noqa: BLE001 (shown to the user; the scene is restored by the generator)
+            self.error = e
+        self._done()
+        return False
+
+    def cancel(self):
+        self._steps.close()
+        self.error = "cancelled"
+        self._done()
+
+    def _done(self):
+        if CompareJob.current is self:
+            CompareJob.current = None
+
+
+def _draw_status(self, _context):
+    job = CompareJob.current
+    if job is None:
+        return
+    row = self.layout.row()
+    row.label(text="Compare with Cycles", icon='IMAGE_REFERENCE')
+    if hasattr(row, "progress"):  # Blender 4.0+
+        row.progress(factor=job.fraction, type='BAR', text=job.message)
+    else:
+        row.label(text=f"{100 * job.fraction:.0f}% {job.message}")
+    row.label(text="Esc: cancel", icon='EVENT_ESC')
+
+
+def _redraw(context):
+    screen = getattr(context, "screen", None)
+    for area in (screen.areas if screen is not None else ()):
+        if area.type in {'PROPERTIES', 'STATUSBAR'}:
+            area.tag_redraw()
 
 
 classes = (LIGHTCUTS_OT_compare_cycles,)

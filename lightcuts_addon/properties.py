@@ -1,4 +1,6 @@
 """Settings stored in the .blend: `scene.lightcuts` and `view_layer.lightcuts`."""
+import math
+
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
 
@@ -28,6 +30,13 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         name="Error Ratio",
         description="Maximum error of a cluster relative to the pixel's total estimate (Weber's law; 2% in the paper)",
         default=DEFAULTS.error_ratio, min=0.0, soft_max=0.2, precision=3, step=0.1, subtype='FACTOR',
+    )
+    # The ratio is what is stored (files keep their value); the panels show it as a percentage.
+    error_percent: FloatProperty(
+        name="Error Ratio",
+        description="Maximum error of a cluster relative to the pixel's total estimate (Weber's law; 2% in the paper)",
+        subtype='PERCENTAGE', min=0.0, soft_max=20.0, precision=2, step=10,
+        get=lambda self: 100.0 * self.error_ratio, set=lambda self, v: setattr(self, "error_ratio", v / 100.0),
     )
     max_cut_size: IntProperty(
         name="Max Cut Size", description="Upper limit on clusters per shading point",
@@ -61,11 +70,16 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         description="Width of the equirectangular map Cycles evaluates a non-constant world into",
         default=DEFAULTS.environment_resolution, min=64, max=8192,
     )
+    use_indirect: BoolProperty(
+        name="Indirect Light",
+        description="Simulate indirect light with virtual point lights (instant radiosity); off: direct light only",
+        default=DEFAULTS.use_indirect,
+    )
     use_cycles_bounces: BoolProperty(
-        name="Use Cycles Light Paths",
-        description="Take the indirect bounce count from Cycles' Light Paths settings "
-                    "(min of Max Bounces and Diffuse); off: use Indirect Bounces",
-        default=False,
+        name="From Light Paths",
+        description="Take the bounce count from the scene's Light Paths, as Cycles renders it (min of Max Bounces "
+                    "and Diffuse); off: the engine's own Bounces",
+        default=DEFAULTS.use_cycles_bounces,
     )
     indirect_bounces: IntProperty(
         name="Indirect Bounces",
@@ -115,8 +129,8 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         default=_R.glossy_coherence, min=0.0, max=1.0, subtype='FACTOR',
     )
     recon_normal_angle: FloatProperty(
-        name="Normal Angle", description="Blocks are subdivided where normals differ by more than this (degrees)",
-        default=_R.normal_angle, min=0.0, max=180.0,
+        name="Normal Angle", description="Blocks are subdivided where normals differ by more than this",
+        default=math.radians(_R.normal_angle), min=0.0, max=math.pi, subtype='ANGLE',
     )
     recon_depth_ratio: FloatProperty(
         name="Depth Ratio",
@@ -143,6 +157,14 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
                     "shadow ray from the sample, so that a shadow thinner than a block that misses its corners "
                     "is kept (0 = every interpolated cluster, 1 = none: plain interpolation)",
         default=_R.verify_fraction, min=0.0, max=1.0, subtype='FACTOR',
+    )
+    use_reconstruction: BoolProperty(
+        name="Reconstruction Cuts",
+        description="Lightcuts + Reconstruction Cuts (the integrator): lightcuts at block corners, interpolated "
+                    "for every anti-aliasing sample",
+        get=lambda self: self.integrator == 'RECONSTRUCTION',
+        set=lambda self, v: setattr(self, "integrator", 'RECONSTRUCTION' if v else
+                                    ('LIGHTCUTS' if self.integrator == 'RECONSTRUCTION' else self.integrator)),
     )
     seed: IntProperty(name="Seed", description="Seed for light sampling and stratification", default=DEFAULTS.seed,
                       min=0)

@@ -33,9 +33,14 @@ class Settings:
     emission_samples: int = 1024  # oriented point lights for all emissive meshes together
     environment_lights: int = 256  # directional lights of a non-black world (a power of two)
     environment_resolution: int = 1024  # width of the map Cycles evaluates a non-constant world into
-    #: Diffuse bounces of indirect light (instant radiosity); 0 = none, no VPLs at all.
+    #: Indirect light at all (Render > Lightcuts > Indirect's header checkbox).
+    use_indirect: bool = True
+    #: The bounce count from the scene's Light Paths (as Cycles renders it), else `indirect_bounces`.
+    use_cycles_bounces: bool = True
+    #: Diffuse bounces of indirect light (instant radiosity); 0 = none, no VPLs at all. In a
+    #: render's Settings, the count in effect; in DEFAULTS, the engine's own count.
     indirect_bounces: int = 0
-    #: Where `indirect_bounces` came from ("engine setting" or "Cycles light paths").
+    #: Where `indirect_bounces` came from ("Cycles light paths", "engine setting" or "switched off").
     bounce_source: str = "engine setting"
     vpl_count: int = 10000  # VPLs to aim for (photon paths = vpl_count / indirect_bounces)
     #: VPL 1/d^2 clamp distance, scene units (core ShadingParams::vpl_min_distance).
@@ -59,15 +64,13 @@ class Settings:
         """The settings of `scene` (its `scene.lightcuts`, Cycles' light paths when asked,
         Film > Transparent and Performance > Threads)."""
         s = scene.lightcuts
-        bounces, source = int(s.indirect_bounces), "engine setting"
-        cy = getattr(scene, "cycles", None)
-        if s.use_cycles_bounces and cy is not None and hasattr(cy, "diffuse_bounces"):
-            bounces, source = max(0, min(int(cy.max_bounces), int(cy.diffuse_bounces))), "Cycles light paths"
+        bounces, source = scene_bounces(scene)
         # `render.threads` is the effective count: the fixed number, or in Auto the machine's (or
         # `blender -t N`'s) count.
         threads = max(1, int(scene.render.threads))
-        recon = ReconstructionSettings(**{f.name: getattr(s, "recon_" + f.name)
-                                          for f in fields(ReconstructionSettings)})
+        recon = {f.name: getattr(s, "recon_" + f.name) for f in fields(ReconstructionSettings)}
+        recon["normal_angle"] = normal_angle_degrees(recon["normal_angle"])
+        recon = ReconstructionSettings(**recon)
         copied = {f.name: getattr(s, f.name) for f in fields(Settings)
                   if f.name not in {"indirect_bounces", "bounce_source", "reconstruction", "threads",
                                     "film_transparent", "rays_per_batch"}}
@@ -100,6 +103,29 @@ class Settings:
         return core.ShadingParams(min_distance=min_distance, ray_epsilon=ray_epsilon, far=far,
                                   vpl_clamp_distance=float(self.vpl_clamp_distance),
                                   vpl_glossy_clamp=self.vpl_glossy_clamp_term())
+
+
+def scene_bounces(scene):
+    """(indirect bounces, where the count came from) for `scene`: by default its Light Paths
+    (min of Max Bounces and Diffuse, what Cycles renders of diffuse interreflection), the
+    engine's own count when *From Light Paths* is off (or the Cycles add-on is not there), 0
+    when Indirect is switched off."""
+    s = scene.lightcuts
+    if not s.use_indirect:
+        return 0, "switched off"
+    cy = getattr(scene, "cycles", None)
+    if s.use_cycles_bounces and cy is not None and hasattr(cy, "diffuse_bounces"):
+        return max(0, min(int(cy.max_bounces), int(cy.diffuse_bounces))), "Cycles light paths"
+    return max(0, int(s.indirect_bounces)), "engine setting"
+
+
+def normal_angle_degrees(radians):
+    """The reconstruction normal angle in degrees from the ANGLE property (float32 radians).
+    Rounded to 1e-4 degree: that recovers the value typed (30 stays exactly 30, as the
+    thresholds were before the property held radians). A value above pi can only be degrees
+    stored by a version whose property held degrees."""
+    r = float(radians)
+    return round(r if r > math.pi else math.degrees(r), 4)
 
 
 #: The defaults, for properties.py and everything else that needs one.

@@ -4,6 +4,7 @@ import json
 import math
 import os
 import pathlib
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass
@@ -42,10 +43,30 @@ def compare(scene, opts, progress=print_progress):
     """Run the comparison on `scene` (its camera and resolution) and write every artefact to
     opts.out_dir. Returns the report dict (also written as report.json). The scene's settings
     are restored afterwards."""
+    steps = compare_steps(scene, opts, progress)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def compare_steps(scene, opts, progress=print_progress):
+    """The comparison as a generator: it yields (fraction done, message) before each render,
+    so that a caller (the modal operator) can give Blender's UI back between renders, and
+    cancel by closing it (the scene's settings are restored and the temporary files removed
+    either way). Its return value (StopIteration.value) is the report dict."""
+    work = pathlib.Path(tempfile.mkdtemp(prefix="lc-compare-"))
+    try:
+        return (yield from _compare(scene, opts, progress, work))
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _compare(scene, opts, progress, work):
     import bpy
     out = pathlib.Path(opts.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    work = pathlib.Path(tempfile.mkdtemp(prefix="lc-compare-"))
     name = pathlib.Path(bpy.data.filepath).stem or scene.name
     # Steps for the progress fraction: warm-up, probe, reference, lightcuts, equal time (x2), sweep.
     n_sweep = (len(opts.sweep_ratios) + len(opts.sweep_samples)) if opts.sweep else 0
@@ -53,8 +74,10 @@ def compare(scene, opts, progress=print_progress):
     step = [0]
 
     def tick(msg):
-        progress(min(step[0] / total, 1.0), msg)
+        frac = min(step[0] / total, 1.0)
+        progress(frac, msg)
         step[0] += 1
+        yield frac, msg
 
     with SceneState(scene):
         if opts.percent:
@@ -68,7 +91,7 @@ def compare(scene, opts, progress=print_progress):
         timing = CyclesTiming()
 
         # Warm-up: the first render of a process pays one-off costs (kernels, imports, thread pools).
-        tick(f"{name}: warm-up renders at {res[0]}x{res[1]}")
+        yield from tick(f"{name}: warm-up renders at {res[0]}x{res[1]}")
         _, warm_stats, _ = render_lightcuts(scene, work / "warm_lc.exr")
         world, world_issue = world_for_cycles(scene, warm_stats)
         if world_issue:
@@ -76,7 +99,7 @@ def compare(scene, opts, progress=print_progress):
         # Cycles gets the diffuse bounces Lightcuts simulated as VPLs (0: direct light only).
         bounces = int(warm_stats.get("indirect_bounces") or 0)
         render_cycles(scene, 1, opts.cycles_seed, work / "warm.exr", world=world, bounces=bounces)
-        tick("Cycles timing probes (1 and 4 samples)")
+        yield from tick("Cycles timing probes (1 and 4 samples)")
         for spp in (1, 4):
             timing.add(spp, render_cycles(scene, spp, opts.cycles_seed, work / "probe.exr", world=world,
                                           bounces=bounces)[1])
@@ -84,17 +107,17 @@ def compare(scene, opts, progress=print_progress):
         ref_samples = int(opts.reference_samples)
         if opts.reference_seconds and opts.reference_seconds > 0:
             ref_samples = timing.samples_for(opts.reference_seconds, lo=16)
-        tick(f"Cycles reference: {ref_samples} samples")
+        yield from tick(f"Cycles reference: {ref_samples} samples")
         ref, ref_wall = render_cycles(scene, ref_samples, opts.reference_seed, out / "cycles_reference.exr",
                                       out / "cycles_reference.png", world, bounces=bounces)
         timing.add(ref_samples, ref_wall)
 
-        tick(f"Lightcuts: {lc_settings['integrator'].lower()}, error ratio {lc_settings['error_ratio']:g}")
+        yield from tick(f"Lightcuts: {lc_settings['integrator'].lower()}, error ratio {lc_settings['error_ratio']:g}")
         lc_passes, lc_stats, lc_wall = render_lightcuts(scene, out / "lightcuts.exr", out / "lightcuts.png")
         lc = lc_passes["Combined"][..., :3]
         issues += [w for w in lc_stats.get("warnings", []) if w not in issues]
 
-        tick("metrics and images")
+        yield from tick("metrics and images")
         with_flip = opts.flip and flip_available()
         lc_m = image_metrics(lc, ref, with_flip)
         _write_comparison_images(out, "lightcuts", lc, ref, with_flip)
@@ -117,7 +140,7 @@ def compare(scene, opts, progress=print_progress):
 
         if opts.equal_time:
             n = timing.samples_for(lc_wall)
-            tick(f"Cycles at Lightcuts' wall time {lc_wall:.2f} s: {n} samples")
+            yield from tick(f"Cycles at Lightcuts' wall time {lc_wall:.2f} s: {n} samples")
             tried = {}
             while True:
                 eq, eq_wall = render_cycles(scene, n, opts.cycles_seed, work / f"eq_{n}.exr",
@@ -129,7 +152,7 @@ def compare(scene, opts, progress=print_progress):
                 n2 = timing.samples_for(lc_wall)
                 if n2 in tried:
                     break
-                tick(f"  {n} samples took {eq_wall:.2f} s; again with {n2} samples")
+                yield from tick(f"  {n} samples took {eq_wall:.2f} s; again with {n2} samples")
                 n = n2
             n = min(tried, key=lambda k: abs(tried[k][1] - lc_wall))  # the closest in time
             eq, eq_wall = tried[n]
@@ -157,7 +180,7 @@ def compare(scene, opts, progress=print_progress):
 
         sweep = None
         if opts.sweep:
-            sweep = _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world, bounces)
+            sweep = yield from _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world, bounces)
             entries["sweep"] = sweep
 
     report = {
@@ -214,7 +237,7 @@ def _write_comparison_images(out, stem, img, ref, with_flip):
 def _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world, bounces=0):
     rows = []
     for r in opts.sweep_ratios:
-        tick(f"sweep: Lightcuts error ratio {r:g}")
+        yield from tick(f"sweep: Lightcuts error ratio {r:g}")
         passes, st, wall = render_lightcuts(scene, work / "sweep_lc.exr", integrator='LIGHTCUTS', error_ratio=r)
         m = image_metrics(passes["Combined"][..., :3], ref, with_flip)
         rows.append(dict(engine="lightcuts", error_ratio=r, samples=None, wall_seconds=wall,
@@ -222,7 +245,7 @@ def _sweep(scene, opts, ref, ref_samples, work, with_flip, tick, world, bounces=
     for n in opts.sweep_samples:
         if n * 4 > ref_samples:  # the error against the reference would be mostly the reference's own noise
             continue
-        tick(f"sweep: Cycles {n} samples")
+        yield from tick(f"sweep: Cycles {n} samples")
         img, wall = render_cycles(scene, n, opts.cycles_seed, work / "sweep_cy.exr", world=world, bounces=bounces)
         m = image_metrics(img, ref, with_flip)
         rows.append(dict(engine="cycles", error_ratio=None, samples=n, wall_seconds=wall,
