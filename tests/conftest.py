@@ -19,4 +19,6 @@ def addon():
 
 @pytest.fixture
 def empty_scene(addon):
-    return blender_env.empty_scene()
+    """A new scene whose Light Paths ask for direct light only (scenes.direct_light_only)."""
+    import scenes
+    return scenes.direct_light_only(blender_env.empty_scene())

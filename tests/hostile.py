@@ -428,6 +428,8 @@ def run(case, engine, out_dir, options):
         sc.lightcuts.integrator = engine
         if "threads" in options:
             scenes.set_threads(sc, int(options.pop("threads")))
+        if "indirect_bounces" in options:
+            options.setdefault("use_cycles_bounces", False)  # the engine's own count, as named
         for k, v in options.items():
             cur = getattr(sc.lightcuts, k)
             setattr(sc.lightcuts, k, type(cur)(v))

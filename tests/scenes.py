@@ -73,8 +73,16 @@ def add_camera(location, target, lens=35.0, ortho_scale=None):
     return ob
 
 
+def direct_light_only(scene):
+    """The scene's Light Paths ask for direct light only (Max Bounces 0), as the sample scenes
+    do: Lightcuts takes its bounce count from them by default, and most tests compare direct
+    light with Cycles."""
+    scene.cycles.max_bounces = 0
+    return scene
+
+
 def new_scene(res=(48, 36)):
-    sc = blender_env.empty_scene()
+    sc = direct_light_only(blender_env.empty_scene())
     sc.render.resolution_x, sc.render.resolution_y = res
     sc.render.resolution_percentage = 100
     blender_env.black_world(sc)
@@ -113,6 +121,9 @@ def render_lightcuts(scene, integrator='REFERENCE', **settings):
     scene.lightcuts.integrator = integrator
     if "threads" in settings:
         set_threads(scene, settings.pop("threads"))
+    if "indirect_bounces" in settings:
+        # A test that names a bounce count means the engine's own count (the override).
+        settings.setdefault("use_cycles_bounces", False)
     for k, v in settings.items():
         setattr(scene.lightcuts, k, v)
     return render_to_exr(scene)

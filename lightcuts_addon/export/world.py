@@ -7,7 +7,7 @@ rays miss the geometry.
 - Any other world node graph (Environment Texture with its Mapping, Sky Texture of every
   type with its sun disc, Background strength, mixes...) is evaluated by Cycles itself: a
   child Blender process renders the world alone to an equirectangular map (panoramic camera
-  at the origin), cached per world fingerprint. The map is then split into `n` regions of
+  at the origin), cached by what it depends on (world_key.py). The map is then split into `n` regions of
   equal power by median cut (Debevec 2005, "A median cut algorithm for light probe
   sampling", in the spirit of the structured importance sampling of Agarwal et al. 2003
   that the seed cites): each region becomes one directional light at its power centroid
@@ -17,7 +17,6 @@ rays miss the geometry.
 Equirectangular convention (Blender's): u = 0.5 - atan2(y, x) / (2 pi), v = 0.5 + elevation / pi;
 map row 0 is the top (v = 1).
 """
-import hashlib
 import json
 import math
 import os
@@ -33,6 +32,7 @@ import numpy as np
 from .. import compat
 from ..sampling import fibonacci_sphere
 from .lights import DIRECTIONAL, NO_SPOT_COS, NO_SPOT_SMOOTH, LightExport
+from .world_key import working_space, world_cache_key
 
 
 @dataclass
@@ -53,41 +53,6 @@ class WorldExport:
         if self.kind == 'CONSTANT':
             return np.broadcast_to(self.constant.astype(np.float32), (n, 3)).copy()
         return lookup(self.env_map, directions)
-
-
-def _node_fingerprint(ntree):
-    """Everything about a node graph that changes what it renders, as JSON-able data."""
-    nodes = []
-    for node in sorted(ntree.nodes, key=lambda n: n.name):
-        props = {}
-        for p in node.bl_rna.properties:
-            if p.identifier in {"rna_type", "location", "width", "height", "dimensions", "select", "name",
-                                "label", "location_absolute", "warning_propagation"}:
-                continue
-            try:
-                v = getattr(node, p.identifier)
-            except AttributeError:
-                continue
-            if hasattr(v, "filepath"):  # an image: its file and modification time
-                path = bpy_abspath(v.filepath)
-                v = [v.name, path, os.path.getmtime(path) if path and os.path.exists(path) else 0]
-            elif hasattr(v, "__len__") and not isinstance(v, str):
-                try:
-                    v = [float(x) for x in v]
-                except (TypeError, ValueError):
-                    v = str(v)
-            elif not isinstance(v, (int, float, str, bool, type(None))):
-                v = str(v)
-            props[p.identifier] = v
-        inputs = {}
-        for s in node.inputs:
-            dv = getattr(s, "default_value", None)
-            if dv is not None:
-                inputs[s.identifier] = [float(x) for x in dv] if hasattr(dv, "__len__") else float(dv)
-        nodes.append([node.name, node.bl_idname, props, inputs])
-    links = sorted([k.from_node.name, k.from_socket.identifier, k.to_node.name, k.to_socket.identifier]
-                   for k in ntree.links)
-    return [nodes, links]
 
 
 def bpy_abspath(path):
@@ -133,9 +98,12 @@ _BAKE_SCRIPT = r'''
 import json, math, sys, bpy
 import numpy as np
 from mathutils import Vector
-src, name, out_dir, w, h, samples, frame, patch_res, patch_fov = sys.argv[sys.argv.index("--") + 1:]
+src, name, out_dir, w, h, samples, frame, patch_res, patch_fov, space = sys.argv[sys.argv.index("--") + 1:]
 w, h, samples, patch_res, patch_fov = int(w), int(h), int(samples), int(patch_res), float(patch_fov)
 bpy.ops.wm.read_factory_settings(use_empty=True)
+if hasattr(bpy.data, "colorspace") and bpy.data.colorspace.working_space != space:
+    # Blender 5.0+: the map in the file's working space (the world's colours are in it already).
+    bpy.ops.wm.set_working_color_space(working_space=space, convert_colors=False)
 with bpy.data.libraries.load(src) as (data_from, data_to):
     data_to.worlds = [name]
 sc = bpy.context.scene
@@ -229,16 +197,15 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
     of `world` as rendered by Cycles.
 
     Runs Blender in a child process (a render cannot start inside a render); the result is
-    cached under `cache_dir` by the world's fingerprint and the frame."""
+    cached under `cache_dir` by what the map depends on (world_key.py: the frame only for an
+    animated world)."""
     import time
 
     import bpy
 
     from ..exr import read_rgb
 
-    key = hashlib.sha256(json.dumps([_node_fingerprint(world.node_tree), frame, width, height, samples, patch_res,
-                                     patch_fov, bpy.app.version_string], sort_keys=True, default=str).encode()
-                         ).hexdigest()[:24]
+    key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov)
     cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
     t0 = time.perf_counter()
     cached = (cache / "info.json").exists()
@@ -252,7 +219,7 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
             out = os.path.join(tmp, "out")
             os.makedirs(out)
             cmd = _blender_command(script, [src, world.name, out, str(width), str(height), str(samples), str(frame),
-                                            str(patch_res), str(patch_fov)])
+                                            str(patch_res), str(patch_fov), working_space()])
             # The child gets a user directory of its own: starting Blender with factory settings
             # in the user's directory would make it tidy away the wheels of extensions it does
             # not have enabled, this one included.
