@@ -160,9 +160,9 @@ def test_light_panels_draw_the_spot_cone_and_one_type_row(addon, empty_scene):
     spot = bpy.data.lights.new("Spot", 'SPOT')
     ob = bpy.data.objects.new("Spot", spot)
     c = ctx(empty_scene, ob)
-    light_panels = [n for n in shown_for_lightcuts(panel_classes())
-                    if getattr(getattr(bpy.types, n), "bl_context", "") == "data" and getattr(bpy.types, n).bl_label == "Light"
-                    and getattr(bpy.types, n).poll(c)]
+    panels = panel_classes()
+    light_panels = [n for n in shown_for_lightcuts(panels) if getattr(panels[n], "bl_context", "") == "data"
+                    and panels[n].bl_label == "Light" and panels[n].poll(c)]
     assert light_panels == ["DATA_PT_lightcuts_light"]
     main = draw(ui.DATA_PT_lightcuts_light, c).names()
     assert main.count("type") == 1
@@ -208,7 +208,8 @@ def test_film_ray_visibility_and_engine_sub_panels(addon, empty_scene):
             drawn |= set(draw(cls, c, header=True).names())
     empty_scene.lightcuts.use_cycles_bounces = False
     drawn |= set(draw(ui.RENDER_PT_lightcuts_indirect, c).names())
-    settings = {p.identifier for p in empty_scene.lightcuts.bl_rna.properties if p.identifier not in {"rna_type", "name"}}
+    settings = {p.identifier for p in empty_scene.lightcuts.bl_rna.properties
+                if p.identifier not in {"rna_type", "name"}}
     assert settings - drawn == {"error_ratio"}  # shown as error_percent
 
 
