@@ -46,7 +46,7 @@ $(WHEELS)/.deps.stamp: $(VENV)/.stamp requirements.txt Makefile
 	for v in $(BUNDLE_PYTHONS); do \
 	  $(PIP) download --quiet --no-deps --only-binary=:all: --python-version $$v \
 	    --platform manylinux_2_28_x86_64 --platform manylinux2014_x86_64 --platform manylinux_2_17_x86_64 \
-	    -d $(WHEELS) $$(grep -E '^(embreex|OpenEXR|flip-evaluator)==' requirements.txt) || exit 1; \
+	    -d $(WHEELS) $$(grep -E '^(embreex|OpenEXR|flip-evaluator|opencolorio)==' requirements.txt) || exit 1; \
 	done
 	touch $@
 

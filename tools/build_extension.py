@@ -40,7 +40,7 @@ def glibc_needed(wheel_name):
 def main(wheel_dir, out_dir):
     wheel_dir, out_dir = pathlib.Path(wheel_dir), pathlib.Path(out_dir)
     wheels = sorted(wheel_dir.glob("*.whl"))
-    needed = ("lightcuts_core-", "embreex-", "openexr-")
+    needed = ("lightcuts_core-", "embreex-", "openexr-", "opencolorio-")
     for prefix in needed:
         if not any(w.name.lower().startswith(prefix) for w in wheels):
             raise SystemExit(f"missing wheel {prefix}*.whl in {wheel_dir}")

@@ -1,18 +1,14 @@
 """Image textures as numpy arrays, and their lookup at UV coordinates (vectorised).
 
 Blender's `Image.pixels` gives the stored values: byte images in their colour space
-(sRGB usually), float images in scene-linear. Everything here returns scene-linear RGB.
+(sRGB usually), float images in the working space. Everything here returns working-space RGB
+(colour.py converts byte images with OpenColorIO, as Cycles does).
 """
 from dataclasses import dataclass
 
 import numpy as np
 
-LINEAR_SPACES = {"Linear Rec.709", "Linear", "Linear CIE-XYZ E", "Linear Rec.2020", "Non-Color", "Raw", "Generic Data"}
-
-
-def srgb_to_linear(c):
-    c = np.asarray(c, np.float32)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+from .colour import to_working_space
 
 
 @dataclass
@@ -72,13 +68,10 @@ def image_texture(node):
     buf = np.empty(w * h * ch, np.float32)
     img.pixels.foreach_get(buf)
     px = buf.reshape(h, w, ch)[..., :3] if ch >= 3 else np.repeat(buf.reshape(h, w, ch)[..., :1], 3, axis=2)
-    space = img.colorspace_settings.name
+    space = "Non-Color" if getattr(img.colorspace_settings, "is_data", False) else img.colorspace_settings.name
     warn = None
-    if not img.is_float and space == 'sRGB':
-        px = srgb_to_linear(px)
-    elif not img.is_float and space not in LINEAR_SPACES:
-        warn = f"image '{img.name}': colour space {space} is read as sRGB"
-        px = srgb_to_linear(px)
+    if not img.is_float:
+        px, warn = to_working_space(px, space, f"image '{img.name}'")
     bad = ~np.isfinite(px)
     if bad.any():
         # Cycles zeroes non-finite texels of float images when it loads them.

@@ -31,8 +31,9 @@ import numpy as np
 
 from .. import compat
 from ..sampling import fibonacci_sphere
+from .colour import working_space
 from .lights import DIRECTIONAL, NO_SPOT_COS, NO_SPOT_SMOOTH, LightExport
-from .world_key import working_space, world_cache_key
+from .world_key import world_cache_key
 
 
 @dataclass

@@ -9,6 +9,8 @@ animation."""
 import hashlib
 import os
 
+from .colour import working_space
+
 #: Node properties that do not change what a graph renders.
 _SKIP = {"rna_type", "location", "width", "height", "dimensions", "select", "name", "label", "location_absolute",
          "warning_propagation", "show_options", "show_preview", "show_texture", "hide", "color", "use_custom_color",
@@ -121,13 +123,6 @@ def world_fingerprint(world):
             imgs[img.name_full] = image_fingerprint(img)
             animated = animated or img.source in {'SEQUENCE', 'MOVIE'}
     return [sorted(data, key=lambda d: d[0]), imgs], animated
-
-
-def working_space():
-    """The scene's working colour space (Blender 5.0+: per file; before: the config's scene linear)."""
-    import bpy
-    cs = getattr(bpy.data, "colorspace", None)
-    return getattr(cs, "working_space", None) or "Linear Rec.709"
 
 
 def world_cache_key(world, frame, *params):

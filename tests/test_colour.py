@@ -1,0 +1,84 @@
+"""Colour management: image textures are converted into the scene's working space with
+OpenColorIO and Blender's own configuration (export/colour.py), as Cycles converts them, in
+Linear Rec.709 and (Blender 5.0's per-file working space) ACEScg, against Cycles renders of the
+same scene. A textured plane lit by a sun straight above is noise-free in both engines."""
+import importlib
+
+import bpy
+import numpy as np
+import pytest
+import scenes as S
+
+SPACES = ["Linear Rec.709", "ACEScg"]
+
+
+def set_working_space(name):
+    if not hasattr(bpy.data, "colorspace"):
+        if name != "Linear Rec.709":
+            pytest.skip("no per-file working space before Blender 5.0")
+        return
+    if bpy.data.colorspace.working_space != name:
+        bpy.ops.wm.set_working_color_space(working_space=name, convert_colors=False)
+
+
+def textured_plane(rgb, colourspace, space="Linear Rec.709"):
+    sc = S.new_scene(res=(12, 12))  # a new file: set its working space afterwards
+    set_working_space(space)
+    img = bpy.data.images.new("Tex", 4, 4)  # a byte image: values stored encoded in its colour space
+    img.colorspace_settings.name = colourspace
+    img.pixels.foreach_set(np.tile(np.array([*rgb, 1.0], np.float32), 16))
+    img.pack()
+    mat = bpy.data.materials.new("Textured")
+    nt = S.blender_env.compat.ensure_shader_tree(mat)
+    nt.nodes.clear()
+    tex = nt.nodes.new('ShaderNodeTexImage')
+    tex.image = img
+    d = nt.nodes.new('ShaderNodeBsdfDiffuse')
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(tex.outputs["Color"], d.inputs["Color"])
+    nt.links.new(d.outputs[0], out.inputs["Surface"])
+    S.add_plane(4.0, mat)
+    S.add_light('SUN', (0, 0, 5), 3.0)
+    cam = S.add_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0))
+    cam.data.type = 'ORTHO'
+    cam.data.ortho_scale = 2.0
+    return sc
+
+
+@pytest.fixture
+def restore_working_space():
+    yield
+    set_working_space("Linear Rec.709")
+
+
+@pytest.mark.parametrize("space", SPACES)
+@pytest.mark.parametrize("rgb,colourspace", [((1.0, 0.0, 0.0), "sRGB"), ((0.2, 0.6, 0.9), "sRGB"),
+                                             ((0.4, 0.5, 0.3), "Linear Rec.2020"), ((0.3, 0.7, 0.5), "Non-Color")])
+def test_textures_in_the_working_space_match_cycles(addon, restore_working_space, space, rgb, colourspace):
+    sc = textured_plane(rgb, colourspace, space)
+    ours = S.rgb(S.render_lightcuts(sc, 'REFERENCE')).reshape(-1, 3).mean(0)
+    st = addon.engine.LAST_STATS
+    assert not [w for w in st["warnings"] if "colour space" in w or "OpenColorIO" in w], st["warnings"]
+    ref = S.rgb(S.render_cycles(sc, samples=16)).reshape(-1, 3).mean(0)
+    print(f"{space}, {colourspace} {rgb}: Lightcuts {ours}, Cycles {ref}")
+    assert ours == pytest.approx(ref, rel=0.01, abs=2e-3 * ref.max())
+
+
+def test_srgb_red_in_acescg_is_not_rec709_red(addon, restore_working_space):
+    """The issue's case: an sRGB red texture in an ACEScg file has green and blue in ACEScg."""
+    S.new_scene()
+    set_working_space("ACEScg")
+    colour = importlib.import_module(addon.__name__ + ".export.colour")
+    out, warn = colour.to_working_space(np.array([[1.0, 0.0, 0.0]], np.float32), "sRGB", "image 'Red'")
+    assert warn is None
+    # sRGB red in ACEScg (AP1 primaries, D60 white after Bradford adaptation): about (0.613, 0.070, 0.021).
+    assert out[0] == pytest.approx([0.6131, 0.0702, 0.0206], abs=2e-3)
+
+
+def test_without_opencolorio_the_render_says_so(addon, restore_working_space, monkeypatch):
+    colour = importlib.import_module(addon.__name__ + ".export.colour")
+    monkeypatch.setattr(colour, "ocio_error", lambda: "OpenColorIO (PyOpenColorIO) is not available (test)")
+    sc = textured_plane((1.0, 0.0, 0.0), "sRGB", "ACEScg")
+    S.render_lightcuts(sc, 'REFERENCE')
+    warns = addon.engine.LAST_STATS["warnings"]
+    assert any("image 'Tex'" in w and "OpenColorIO" in w and "ACEScg" in w for w in warns), warns
