@@ -108,13 +108,19 @@ EXPECTED = ["cycles_reference.exr", "cycles_reference.png", "lightcuts.exr", "li
 
 def test_command_writes_every_artefact(tmp_path):
     out = tmp_path / "cmp"
+    tmp = tmp_path / "tmp"  # the command's temporary folder: it must leave none of its own there
+    tmp.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("BLENDER_USER_RESOURCES", "LIGHTCUTS_COMPARE_CHILD")}
+    env["TMPDIR"] = str(tmp)
     r = subprocess.run([sys.executable, "-m", "lightcuts_addon.compare", "sample_blends/cornell_box.blend",
                         "--percent", "12", "--reference-samples", "32", "--sweep", "--sweep-ratios", "0.02,0.1",
                         "--sweep-samples", "1,4", "--out", str(out)],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "[compare" in r.stdout and "100.0%" in r.stdout  # progress lines
+    # The private user folder with the installed extension (~85 MB) and the work folder are gone.
+    left = [p.name for p in tmp.iterdir() if p.name.startswith(("lightcuts-", "lc-compare-"))]
+    assert not left, left
     for f in EXPECTED:
         assert (out / f).is_file() and (out / f).stat().st_size > 0, f
     rep = json.loads((out / "report.json").read_text())
@@ -217,3 +223,40 @@ def test_reference_noise_is_measured_and_taken_out(cmp):
     got = cmp.metrics.relative_rmse_corrected(img, ref, var)
     assert got == pytest.approx(want, rel=0.02)
     assert cmp.metrics.relative_rmse(img, ref) > got  # uncorrected, the reference's noise adds in
+
+
+def test_compare_job_steps_between_renders_and_cancels(addon, tmp_path, monkeypatch):
+    """The operator's modal job: one step per timer event (a render or two), progress rising,
+    the report at the end; cancelled, it restores the scene and removes its work folder."""
+    import importlib
+    import tempfile
+    ops = importlib.import_module(addon.__name__ + ".operators")
+    run = importlib.import_module(addon.__name__ + ".compare.run")
+    made = []
+    real = tempfile.mkdtemp
+
+    def mkdtemp(*a, **k):
+        made.append(real(*a, **k))
+        return made[-1]
+    monkeypatch.setattr(run.tempfile, "mkdtemp", mkdtemp)
+    sc, _ = _light_scene()
+    sc.render.resolution_percentage = 50
+    sc.render.engine = 'LIGHTCUTS'
+    before = (sc.render.engine, sc.cycles.samples, sc.render.filepath, sc.lightcuts.error_ratio)
+    opts = run.Options(out_dir=str(tmp_path / "full"), reference_samples=16, equal_time=False)
+    job = ops.CompareJob(sc, opts)
+    assert ops.CompareJob.current is job
+    fractions = []
+    while job.step():
+        fractions.append(job.fraction)
+    assert job.error is None and job.report is not None and ops.CompareJob.current is None
+    assert len(fractions) >= 4 and fractions == sorted(fractions)
+    assert (tmp_path / "full" / "report.md").is_file()
+    assert before == (sc.render.engine, sc.cycles.samples, sc.render.filepath, sc.lightcuts.error_ratio)
+    job = ops.CompareJob(sc, run.Options(out_dir=str(tmp_path / "cancelled"), reference_samples=16))
+    assert job.step() and job.step()  # warm-up and probes done, the reference not yet rendered
+    job.cancel()
+    assert job.error == "cancelled" and ops.CompareJob.current is None
+    assert before == (sc.render.engine, sc.cycles.samples, sc.render.filepath, sc.lightcuts.error_ratio)
+    assert not (tmp_path / "cancelled" / "cycles_reference.exr").exists()
+    assert len(made) == 2 and not any(os.path.exists(d) for d in made)

@@ -9,8 +9,13 @@ import tempfile
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
-if "bpy" not in __import__("sys").modules:
-    os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="lightcuts-user-"))
+if "bpy" not in __import__("sys").modules and "BLENDER_USER_RESOURCES" not in os.environ:
+    import atexit
+    import shutil
+    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="lightcuts-user-")
+    # Registered before bpy starts, so it runs after bpy's own exit handlers: the folder (the
+    # installed extension, ~85 MB) does not stay behind in the temporary folder.
+    atexit.register(shutil.rmtree, os.environ["BLENDER_USER_RESOURCES"], True)
 
 import bpy  # noqa: E402
 

@@ -2,6 +2,8 @@
 import argparse
 import os
 import pathlib
+import shutil
+import subprocess
 import sys
 import tempfile
 
@@ -64,10 +66,15 @@ def _bootstrap(argv):
     built extension from dist/ as a user would, and run the installed copy of this module."""
     if "BLENDER_USER_RESOURCES" not in os.environ and os.environ.get("LIGHTCUTS_COMPARE_CHILD") != "1":
         # The package's __init__ has imported bpy already, which reads the variable at start-up:
-        # start again with it set (no extension lands in the user's own Blender folders).
-        env = dict(os.environ, BLENDER_USER_RESOURCES=tempfile.mkdtemp(prefix="lightcuts-user-"),
-                   LIGHTCUTS_COMPARE_CHILD="1")
-        os.execve(sys.executable, [sys.executable, "-m", "lightcuts_addon.compare", *argv], env)
+        # run again in a child with it set (no extension lands in the user's own Blender folders),
+        # and remove that user folder (the installed extension, ~85 MB) when the child ends.
+        user = tempfile.mkdtemp(prefix="lightcuts-user-")
+        env = dict(os.environ, BLENDER_USER_RESOURCES=user, LIGHTCUTS_COMPARE_CHILD="1")
+        try:
+            code = subprocess.call([sys.executable, "-m", "lightcuts_addon.compare", *argv], env=env)
+        finally:
+            shutil.rmtree(user, ignore_errors=True)
+        raise SystemExit(code)
     import importlib
 
     import bpy
