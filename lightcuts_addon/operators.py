@@ -67,7 +67,7 @@ class LIGHTCUTS_OT_compare_cycles(bpy.types.Operator):
             self._end(context)
             self.report({'WARNING'}, "Lightcuts compare cancelled; the scene's settings are restored")
             return {'CANCELLED'}
-        if event.type != 'TIMER' or event.timer is not self._timer:
+        if event.type != 'TIMER':
             return {'PASS_THROUGH'}
         more = job.step()
         context.window_manager.progress_update(int(1000 * job.fraction))

@@ -27,10 +27,12 @@ def test_engine_is_in_the_render_engine_dropdown(empty_scene):
 
 
 def test_standard_panels_are_shown_for_the_engine(addon):
-    for name in ("RENDER_PT_format", "RENDER_PT_output", "RENDER_PT_color_management", "DATA_PT_light",
-                 "RENDER_PT_lightcuts", "VIEWLAYER_PT_lightcuts_passes", "MATERIAL_PT_lightcuts_surface",
-                 "DATA_PT_lightcuts_light", "WORLD_PT_lightcuts_surface"):
+    for name in ("RENDER_PT_format", "RENDER_PT_output", "RENDER_PT_color_management",
+                 "EEVEE_MATERIAL_PT_context_material", "RENDER_PT_lightcuts", "VIEWLAYER_PT_lightcuts_passes",
+                 "MATERIAL_PT_lightcuts_surface", "DATA_PT_lightcuts_light", "WORLD_PT_lightcuts_surface"):
         assert 'LIGHTCUTS' in getattr(bpy.types, name).COMPAT_ENGINES, name
+    # Blender's own light panel draws only the Type row for other engines: the engine's replaces it.
+    assert 'LIGHTCUTS' not in bpy.types.DATA_PT_light.COMPAT_ENGINES
 
 
 def test_exr_holds_every_enabled_pass(empty_scene):
