@@ -7,6 +7,7 @@ import importlib
 import os
 import time
 
+import blender_env
 import bpy
 import numpy as np
 import pytest
@@ -34,8 +35,7 @@ def group_world(rgb=(0.2, 0.4, 0.6)):
     out = group.nodes.new('NodeGroupOutput')
     group.links.new(col.outputs[0], out.inputs[0])
     world = bpy.data.worlds.new("Grouped")
-    world.use_nodes = True
-    nt = world.node_tree
+    nt = blender_env.compat.ensure_shader_tree(world)
     bg = nt.nodes["Background"]
     g = nt.nodes.new('ShaderNodeGroup')
     g.node_tree = group
@@ -96,8 +96,7 @@ def test_images_count_by_file_packed_data_and_pixels(empty_scene, key_mod, tmp_p
     img.save()
     img.source = 'FILE'
     world = bpy.data.worlds.new("Textured")
-    world.use_nodes = True
-    nt = world.node_tree
+    nt = blender_env.compat.ensure_shader_tree(world)
     env = nt.nodes.new('ShaderNodeTexEnvironment')
     env.image = img
     nt.links.new(env.outputs[0], nt.nodes["Background"].inputs["Color"])
