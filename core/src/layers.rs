@@ -4,21 +4,21 @@
 
 /// Layers, lowest first; modules of one layer may not use each other either.
 const LAYERS: &[&[&str]] = &[
-    &["vec3"],
-    &["geometry"],
+    &["vec3", "sampler"],
+    &["geometry", "shapes", "texture", "environment"],
     &["lights"],
-    &["brdf"],
+    &["brdf", "emitter"],
     &["shading"],
     &["bounds"],
     &["light_tree", "wavefront"],
-    &["cut", "reference"],
+    &["cut", "reference", "stochastic"],
     &["reconstruction"],
     &["python"],
 ];
 
 /// The files of `python/`, lowest first (`super::x` and `crate::python::x` between them).
 const PYTHON_LAYERS: &[&[&str]] =
-    &[&["arrays", "pool"], &["lights", "input"], &["tree"], &["integrator"], &["reconstruction"], &["mod"]];
+    &[&["arrays", "pool"], &["lights", "emitters", "input"], &["tree"], &["integrator"], &["reconstruction"], &["mod"]];
 
 fn layer(layers: &[&[&str]], name: &str) -> Option<usize> {
     layers.iter().position(|l| l.contains(&name))

@@ -4,24 +4,31 @@
 //! The modules form layers; a module uses only modules of lower layers (checked by the
 //! test `layers::modules_use_only_lower_layers`; unit tests may use anything):
 //!
-//! 1. `vec3`: `Vec3` (f32), `DVec3` (f64), RGB helpers.
-//! 2. `geometry`: `Aabb`, `Cone`, cosine bounds over boxes of vectors.
+//! 1. `vec3`: `Vec3` (f32), `DVec3` (f64), RGB helpers; `sampler`: deterministic random numbers.
+//! 2. `geometry`: `Aabb`, `Cone`, cosine bounds over boxes of vectors; `shapes`: sampling points on
+//!    emitter shapes by solid angle; `texture`: image textures; `environment`: the world map in regions.
 //! 3. `lights`: point lights and the light set.
-//! 4. `brdf`: materials and their bounds over a box.
+//! 4. `brdf`: materials and their bounds over a box; `emitter`: the emitters, their bounds and samples.
 //! 5. `shading`: shading points, parameters, one light's term and shadow ray.
 //! 6. `bounds`: the cluster error bounds `M_ub G_ub`.
 //! 7. `light_tree`, `wavefront`: the light tree; the ray-batch protocol and results.
-//! 8. `cut`, `reference`: the lightcut and the reference integrators.
+//! 8. `cut`, `reference`: the lightcut and the reference integrators; `stochastic`: stochastic
+//!    lightcuts over emitters and the emitter reference.
 //! 9. `reconstruction`: reconstruction cuts (corner lightcuts, then eye rays).
 //! 10. `python` (feature `python`): the PyO3 bindings, `python/mod.rs` and its files.
 
+pub mod sampler;
 pub mod vec3;
 
+pub mod environment;
 pub mod geometry;
+pub mod shapes;
+pub mod texture;
 
 pub mod lights;
 
 pub mod brdf;
+pub mod emitter;
 
 pub mod shading;
 
@@ -32,6 +39,7 @@ pub mod wavefront;
 
 pub mod cut;
 pub mod reference;
+pub mod stochastic;
 
 pub mod reconstruction;
 

@@ -16,6 +16,7 @@
 
 use rayon::prelude::*;
 
+use crate::emitter::LeafBounds;
 use crate::geometry::{Aabb, Cone};
 use crate::lights::{LightKind, LightSet, PointLight};
 use crate::shading::{GROUP_DIRECT, GROUP_INDIRECT};
@@ -168,7 +169,28 @@ impl LightTree {
     }
 
     fn build_with(lights: &LightSet, groups: &[u8], seed: u64, exact: bool) -> LightTree {
-        let n = lights.len();
+        let leaves: Vec<(LightKind, Node)> =
+            lights.lights.par_iter().enumerate().map(|(i, l)| (l.kind, leaf(l, i as u32))).collect();
+        Self::build_nodes(leaves, groups, seed, exact)
+    }
+
+    /// The tree of arbitrary leaves (the emitters of `emitter.rs`): one tree per (group,
+    /// kind) present, leaf `i`'s representative is `i`. Same build as `build_grouped`.
+    pub fn build_leaves(leaves: &[LeafBounds], groups: &[u8], seed: u64) -> LightTree {
+        let nodes: Vec<(LightKind, Node)> = leaves
+            .par_iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let node =
+                    Node { bbox: b.bbox, cone: b.cone, intensity: b.intensity, rep: i as u32, left: NONE, right: NONE };
+                (b.kind, node)
+            })
+            .collect();
+        Self::build_nodes(nodes, groups, seed, false)
+    }
+
+    fn build_nodes(leaves: Vec<(LightKind, Node)>, groups: &[u8], seed: u64, exact: bool) -> LightTree {
+        let n = leaves.len();
         assert!(groups.is_empty() || groups.len() == n, "one group per light");
         let groups: Vec<u8> = if groups.iter().any(|&g| g != GROUP_DIRECT) { groups.to_vec() } else { Vec::new() };
         let mut tree = LightTree { nodes: Vec::with_capacity((2 * n).saturating_sub(1)), roots: Vec::new(), groups };
@@ -176,17 +198,16 @@ impl LightTree {
         for &group in group_list {
             for kind in [LightKind::Omni, LightKind::Oriented, LightKind::Directional] {
                 let g = &tree.groups;
-                let ids: Vec<u32> = (0..n as u32)
-                    .into_par_iter()
-                    .filter(|&i| {
-                        lights.lights[i as usize].kind == kind
-                            && g.get(i as usize).copied().unwrap_or(GROUP_DIRECT) == group
-                    })
+                let ids: Vec<Node> = leaves
+                    .par_iter()
+                    .enumerate()
+                    .filter(|&(i, (k, _))| *k == kind && g.get(i).copied().unwrap_or(GROUP_DIRECT) == group)
+                    .map(|(_, (_, node))| *node)
                     .collect();
                 if ids.is_empty() {
                     continue;
                 }
-                let root = tree.build_kind(&lights.lights, ids, kind, seed, exact);
+                let root = tree.build_kind(ids, kind, seed, exact);
                 tree.roots.push(root);
             }
         }
@@ -199,41 +220,41 @@ impl LightTree {
         self.groups.get(light as usize).copied().unwrap_or(GROUP_DIRECT)
     }
 
-    fn build_kind(&mut self, lights: &[PointLight], ids: Vec<u32>, kind: LightKind, seed: u64, exact: bool) -> u32 {
-        let scene = ids
-            .par_iter()
-            .fold(|| Aabb::EMPTY, |b, &i| b.grow(lights[i as usize].position))
-            .reduce(|| Aabb::EMPTY, |a, b| a.union(b));
-        let total: f64 = ids.par_iter().map(|&i| rgb_sum(lights[i as usize].intensity) as f64).sum();
+    fn build_kind(&mut self, leaves: Vec<Node>, kind: LightKind, seed: u64, exact: bool) -> u32 {
+        let scene =
+            leaves.par_iter().fold(|| Aabb::EMPTY, |b, n| b.union(n.bbox)).reduce(|| Aabb::EMPTY, |a, b| a.union(b));
+        let total: f64 = leaves.par_iter().map(|n| rgb_sum(n.intensity) as f64).sum();
         let c2 = scene.diagonal_squared();
         let metric = Metric {
             c2: if c2 > 0.0 && c2.is_finite() { c2 } else { 1.0 },
             use_cone: kind == LightKind::Oriented,
-            i_floor: if total > 0.0 { (1e-6 * total / ids.len() as f64) as f32 } else { 1.0 },
+            i_floor: if total > 0.0 { (1e-6 * total / leaves.len() as f64) as f32 } else { 1.0 },
         };
 
-        // Morton order of the positions, ties broken by light index (deterministic).
+        // Morton order of the box centres (a point light's: its position), ties broken by
+        // the representative's index (deterministic).
         let ext = scene.max - scene.min;
         let e = ext.x.max(ext.y).max(ext.z) as f64;
         let scale = if e > 0.0 { ((1u64 << 21) - 1) as f64 / e } else { 0.0 };
         let q = |v: f32, lo: f32| (((v as f64 - lo as f64) * scale) as u64).min((1 << 21) - 1);
-        let mut keys: Vec<(u64, u32)> = ids
+        let mut keys: Vec<(u64, u32, usize)> = leaves
             .par_iter()
-            .map(|&i| {
-                let p = lights[i as usize].position;
+            .enumerate()
+            .map(|(k, n)| {
+                let p = n.bbox.min + (n.bbox.max - n.bbox.min) * 0.5;
                 let code = expand21(q(p.x, scene.min.x))
                     | expand21(q(p.y, scene.min.y)) << 1
                     | expand21(q(p.z, scene.min.z)) << 2;
-                (code, i)
+                (code, n.rep, k)
             })
             .collect();
-        drop(ids);
         keys.par_sort_unstable();
 
         let base = self.nodes.len();
-        self.nodes.par_extend(keys.par_iter().map(|&(_, i)| leaf(&lights[i as usize], i)));
+        self.nodes.par_extend(keys.par_iter().map(|&(_, _, k)| leaves[k]));
         let m = keys.len();
         drop(keys);
+        drop(leaves);
         let mut half: Vec<f32> = self.nodes[base..].par_iter().map(|n| metric_half(n, metric.use_cone)).collect();
         let clusters: Vec<u32> = (base as u32..(base + m) as u32).collect();
         if exact {

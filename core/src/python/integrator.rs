@@ -16,11 +16,14 @@ use pyo3::prelude::*;
 
 use crate::cut::LightcutIntegrator;
 use crate::python::arrays::{rgb_array, Batch, Result4};
+use crate::python::emitters::{EmitterTree, Emitters};
 use crate::python::input::{ShadingInput, ShadingParamsPy};
 use crate::python::lights::Lights;
 use crate::python::pool::Pool;
 use crate::python::tree::LightTreePy;
 use crate::reference::ReferenceIntegrator;
+use crate::sampler::SampleKey;
+use crate::stochastic::{EmitterReference, StochasticIntegrator};
 use crate::wavefront::Integrator as Wavefront;
 
 /// A core integrator behind the wrapper, and its concrete type for the subclasses.
@@ -43,6 +46,16 @@ pub(crate) fn cut_settings(error_ratio: f32, max_cut_size: i64) -> PyResult<(f32
         return Err(PyValueError::new_err(format!("max_cut_size must be >= 1, got {max_cut_size}")));
     }
     Ok((error_ratio, max_cut_size.min(u32::MAX as i64) as u32))
+}
+
+/// One `SampleKey` per point from the `pixel` and `sample` arrays.
+fn sample_keys(
+    n: usize, pixel: &PyReadonlyArray1<u64>, sample: &PyReadonlyArray1<u32>, seed: u64,
+) -> PyResult<Vec<SampleKey>> {
+    crate::python::arrays::check_len("pixel", pixel, n)?;
+    crate::python::arrays::check_len("sample", sample, n)?;
+    let (px, sm) = (pixel.as_slice()?, sample.as_slice()?);
+    Ok((0..n).map(|i| SampleKey { seed, pixel: px[i], sample: sm[i] }).collect())
 }
 
 /// A wavefront integrator. Create one with `Integrator.reference` or
@@ -97,6 +110,39 @@ impl Integrator {
         let (ratio, max_cut) = cut_settings(error_ratio, max_cut_size)?;
         let (ls, tr, rx, p) = (tree.lights.clone(), tree.tree.clone(), points.rx.clone(), params.inner);
         Integrator::build(py, threads, || LightcutIntegrator::new(ls, tr, rx, p, ratio, max_cut))
+    }
+
+    /// Stochastic lightcuts (Yuksel 2019) over an `EmitterTree`: per point a cut chosen by
+    /// the error bounds under `error_ratio` (at most `max_cut_size` nodes), one emitter per
+    /// cut node drawn by importance and one point on it, one shadow ray each. Unbiased;
+    /// `pixel` (n,) uint64 (index in the whole image) and `sample` (n,) uint32 with `seed`
+    /// key the random numbers: the same keys give the same estimate.
+    #[staticmethod]
+    #[pyo3(signature = (tree, points, params, *, pixel, sample, seed, error_ratio, max_cut_size, threads=0))]
+    #[allow(clippy::too_many_arguments)]
+    fn stochastic(
+        py: Python<'_>, tree: &EmitterTree, points: &ShadingInput, params: &ShadingParamsPy,
+        pixel: PyReadonlyArray1<u64>, sample: PyReadonlyArray1<u32>, seed: u64, error_ratio: f32, max_cut_size: i64,
+        threads: i64,
+    ) -> PyResult<Self> {
+        let (ratio, max_cut) = cut_settings(error_ratio, max_cut_size)?;
+        let keys = sample_keys(points.rx.len(), &pixel, &sample, seed)?;
+        let (set, tr, rx, p) = (tree.set.clone(), tree.tree.clone(), points.rx.clone(), params.inner);
+        Integrator::build(py, threads, || StochasticIntegrator::new(set, tr, rx, p, keys, ratio, max_cut))
+    }
+
+    /// Every emitter at every point with `samples` points each (delta emitters one) and a
+    /// shadow ray each: the ground truth of `stochastic`, keyed like it.
+    #[staticmethod]
+    #[pyo3(signature = (emitters, points, params, *, pixel, sample, seed, samples=1, threads=0))]
+    #[allow(clippy::too_many_arguments)]
+    fn emitter_reference(
+        py: Python<'_>, emitters: &Emitters, points: &ShadingInput, params: &ShadingParamsPy,
+        pixel: PyReadonlyArray1<u64>, sample: PyReadonlyArray1<u32>, seed: u64, samples: u32, threads: i64,
+    ) -> PyResult<Self> {
+        let keys = sample_keys(points.rx.len(), &pixel, &sample, seed)?;
+        let (set, rx, p) = (emitters.set.clone(), points.rx.clone(), params.inner);
+        Integrator::build(py, threads, || EmitterReference::new(set, rx, p, keys, samples))
     }
 
     /// The next batch `(origins (n,3), directions (n,3), tfar (n,))` as float32, or

@@ -3,11 +3,12 @@
 //!
 //! The module `lightcuts_core`, registered here, and its files (lowest first, see
 //! `layers.rs`): `arrays.rs` (numpy checks), `pool.rs` (thread pools), `lights.rs`
-//! (`Lights`), `input.rs` (`ShadingInput`, `ShadingParams`, `eval_brdf`), `tree.rs`
+//! (`Lights`), `emitters.rs` (`Emitters`, `EmitterTree`), `input.rs` (`ShadingInput`, `ShadingParams`, `eval_brdf`), `tree.rs`
 //! (`LightTree`), `integrator.rs` (`Integrator`), `reconstruction.rs` (`CornerCuts`,
 //! `ReconstructionCuts`). Top layer of the crate: uses any core module.
 
 mod arrays;
+mod emitters;
 mod input;
 mod integrator;
 mod lights;
@@ -27,6 +28,8 @@ fn thread_count(threads: i64) -> PyResult<usize> {
 fn lightcuts_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<lights::Lights>()?;
     m.add_class::<tree::LightTreePy>()?;
+    m.add_class::<emitters::Emitters>()?;
+    m.add_class::<emitters::EmitterTree>()?;
     m.add_class::<input::ShadingInput>()?;
     m.add_class::<input::ShadingParamsPy>()?;
     m.add_class::<integrator::Integrator>()?;
