@@ -299,17 +299,28 @@ pub fn sample_light_bsdf(
 #[inline]
 pub fn shadow_ray(sp: &ShadingPoint, w: Vec3, dist: f32, params: &ShadingParams, touching: bool) -> ShadowRay {
     let (origin, eps) = offset_origin(sp, w, params);
-    let tfar = if !dist.is_finite() {
-        params.far
-    } else if touching {
+    if !dist.is_finite() {
+        return ShadowRay { origin, direction: w, tfar: params.far };
+    }
+    // The ray runs from the offset origin to the light's point itself: measured from the
+    // shading point instead, a light close to the surface's plane would be reached after
+    // up to eps / cos less, and at grazing angles the ray would run into the emitter's own
+    // triangle (an emissive strip 1 mm from a ceiling lost 80% of its light so).
+    let target = sp.position + w * dist;
+    let d = target - origin;
+    let len = d.length();
+    if len.is_nan() || len <= 0.0 {
+        return ShadowRay { origin, direction: w, tfar: 0.0 };
+    }
+    let tfar = if touching {
         // Reach just past a light that lies on other geometry, so that the geometry blocks it
         // (`PointLight::touching`).
-        dist * (1.0 + 1e-5) + 2.0 * eps
+        len * (1.0 + 1e-5) + 2.0 * eps
     } else {
         // Stop short of the light so that its own emitter geometry never occludes it.
-        (dist * (1.0 - 1e-5) - 2.0 * eps).max(0.0)
+        (len * (1.0 - 1e-5) - 2.0 * eps).max(0.0)
     };
-    ShadowRay { origin, direction: w, tfar }
+    ShadowRay { origin, direction: d / len, tfar }
 }
 
 /// The unshadowed radiance of a whole light set (used by tests as an oracle).
