@@ -24,8 +24,8 @@ MAX_CUTS = (100, 1000, 10000)
 
 def sweep(lc, name, percent, ratios, max_cuts):
     sc = common.open_scene(name, percent)
-    ref, ref_st, ref_wall = common.render(sc, lc, integrator='REFERENCE')
-    rows = [dict(scene=name, integrator="REFERENCE", error_ratio=0.0, max_cut_size=0,
+    ref, ref_st, ref_wall = common.render(sc, lc, integrator='POINTS_REFERENCE')
+    rows = [dict(scene=name, integrator="POINTS_REFERENCE", error_ratio=0.0, max_cut_size=0,
                  point_lights=ref_st["point_lights"],
                  render_s=round(ref_wall, 3), shadow_rays_per_pixel=round(ref_st["shadow_rays_per_pixel"], 2),
                  mean_rel_error=0.0, p99_rel_error=0.0, max_rel_error=0.0, time_over_embreex_alone="")]
@@ -78,7 +78,7 @@ def scaling(lc, counts, pixels, reference_up_to):
         lx = synthetic_lights(lc, n, rng)
         row = dict(point_lights=n, pixels=w * h)
         imgs = {}
-        for integ in (["LIGHTCUTS", "REFERENCE"] if n <= reference_up_to else ["LIGHTCUTS"]):
+        for integ in (["LIGHTCUTS", "POINTS_REFERENCE"] if n <= reference_up_to else ["LIGHTCUTS"]):
             cam = lc.export.camera.camera_rays(sc, sc.camera, w, h, (0, 0, w, h))
             t0 = time.perf_counter()
             r = lc.pipeline.Renderer(lc.pipeline.SceneArrays(mesh, lx), lc.settings.Settings(integrator=integ))
@@ -95,8 +95,8 @@ def scaling(lc, counts, pixels, reference_up_to):
             row[f"{key}_setup_s"] = round(build, 3)
             row[f"{key}_shadow_rays_per_pixel"] = round(r.stats.shadow_rays / (w * h), 2)
             row[f"{key}_time_over_embreex_alone"] = round(wall / max(r.stats.shadow_rays, 1) / per_ray, 3)
-        if "REFERENCE" in imgs:
-            rel = common.relative_error(imgs["LIGHTCUTS"][None], imgs["REFERENCE"][None])
+        if "POINTS_REFERENCE" in imgs:
+            rel = common.relative_error(imgs["LIGHTCUTS"][None], imgs["POINTS_REFERENCE"][None])
             row["mean_rel_error"] = round(float(rel.mean()), 5)
             row["p99_rel_error"] = round(float(np.percentile(rel, 99)), 5)
         rows.append(row)
@@ -175,7 +175,7 @@ def plot(rows, scale_rows):
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for name in dict.fromkeys(r["scene"] for r in rows):
-        ref = next(r for r in rows if r["scene"] == name and r["integrator"] == "REFERENCE")
+        ref = next(r for r in rows if r["scene"] == name and r["integrator"] == "POINTS_REFERENCE")
         for mc, marker in zip(MAX_CUTS, "os^"):
             pts = [r for r in rows if r["scene"] == name and r["max_cut_size"] == mc]
             if not pts:

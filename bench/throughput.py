@@ -37,7 +37,7 @@ def run_scene(lc, name, integrator, percent):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--integrator", default="REFERENCE")
+    ap.add_argument("--integrator", default="POINTS_REFERENCE")
     ap.add_argument("--percent", type=int, default=100)
     ap.add_argument("scenes", nargs="*",
                     default=["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"])

@@ -10,6 +10,7 @@ import numpy as np
 
 from . import passes as passes_mod
 from .errors import RenderError, core_module
+from .export import emitters as emitters_mod
 from .export import lights as lights_mod
 from .export.camera import camera_rays, render_region
 from .export.emission import emissive_lights
@@ -164,6 +165,12 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         except RuntimeError as e:
             raise RenderError(f"world '{scene.world.name}': {e}") from e
         lights = lights_mod.concatenate([blender_lights, emitters, world_lights])
+        emitter_export = None
+        if settings.uses_emitters:
+            # The emitters themselves; the point lights above still emit the photons of VPLs.
+            emitter_export = emitters_mod.concatenate([emitters_mod.blender_lights(depsgraph),
+                                                       emitters_mod.mesh_emitters(mesh),
+                                                       emitters_mod.world_emitters(world)])
         t_export = time.perf_counter() - t0
         warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings)
         self._report_all('WARNING', warnings)
@@ -173,13 +180,14 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             self._report_all('WARNING', ["the scene has no lights: the image is black"])
 
         self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
-        renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
+        renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world, emitters=emitter_export,
                                         film_transparent=settings.film_transparent), settings)
         self._report_all('WARNING', renderer.warnings)
         warnings += renderer.warnings
         simulated = simulation_report(lights, world, renderer, wanted, settings)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
         spp = settings.spp
+        # Adaptive passes shade at most the largest pass at once (the rest of the samples follow).
         tiles = list(_tiles(region, tile_side(settings.tile_size, spp)))
         done = 0
         cancelled = False
@@ -210,7 +218,6 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 if self._cancel_requested():
                     cancelled = True
                     break
-                cam = camera_rays(scene, camera, size_x, size_y, (tx, ty, tw, th), spp=spp, seed=settings.seed)
                 base = i / len(tiles)
 
                 def progress(f, base=base):
@@ -220,8 +227,17 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {renderer.light_count} point lights | "
                                   f"{renderer.stats.shadow_rays / el / 1e6:.2f} M shadow rays/s")
                 try:
-                    tile = renderer.render(cam, tw * th, spp, should_stop=self._cancel_requested,
-                                           on_progress=progress, wanted=wanted, width=tw)
+                    if settings.adaptive:
+                        def rays_for(pixels, n, offset, tile=(tx, ty, tw, th)):
+                            return camera_rays(scene, camera, size_x, size_y, tile, spp=n, seed=settings.seed,
+                                               pixels=pixels, sample_offset=offset, progressive=True)
+                        tile = renderer.render_adaptive(rays_for, tw * th, should_stop=self._cancel_requested,
+                                                        on_progress=progress, wanted=wanted)
+                    else:
+                        cam = camera_rays(scene, camera, size_x, size_y, (tx, ty, tw, th), spp=spp,
+                                          seed=settings.seed)
+                        tile = renderer.render(cam, tw * th, spp, should_stop=self._cancel_requested,
+                                               on_progress=progress, wanted=wanted, width=tw)
                 except Cancelled:
                     cancelled = True
                     break

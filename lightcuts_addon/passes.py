@@ -8,6 +8,10 @@ LC_PASSES = (
     ("LC Shadow Rays", 1, "X", 'VALUE', "use_pass_shadow_rays"),
     ("LC Lights", 1, "X", 'VALUE', "use_pass_lights"),
     ("LC Cut Size", 1, "X", 'VALUE', "use_pass_cut_size"),
+    # Each pixel's estimated relative error (about a 95% bound: twice the standard error over the
+    # mean), and the eye samples it got (adaptive sampling).
+    ("LC Error", 1, "X", 'VALUE', "use_pass_error"),
+    ("LC Samples", 1, "X", 'VALUE', "use_pass_samples"),
     # Reconstruction cuts only: fractions of nodes interpolated, discarded, recursed, shadow-rayed.
     ("LC Reconstruction", 4, "RGBA", 'COLOR', "use_pass_reconstruction"),
 )
@@ -43,5 +47,7 @@ def pass_arrays(tile):
         "LC Shadow Rays": col(tile.shadow_rays),
         "LC Lights": col(tile.lights),
         "LC Cut Size": col(tile.cut_size),
+        "LC Error": col(tile.error),
+        "LC Samples": col(tile.samples),
         "LC Reconstruction": tile.reconstruction,
     }

@@ -13,6 +13,7 @@ import numpy as np
 
 from . import contact, indirect, reconstruction, surface
 from .errors import RenderError
+from .export import emitters as emitters_mod
 from .export import lights as lights_mod
 from .sampling import stratified_offsets
 from .settings import Settings
@@ -44,6 +45,24 @@ class TilePasses:
     lights: np.ndarray = None  # (n,) point lights evaluated per pixel (all samples)
     cut_size: np.ndarray = None  # (n,) mean nodes in the cut per sample
     reconstruction: np.ndarray = None  # (n, 4) fractions of nodes interpolated, discarded, recursed, shadow-rayed
+    error: np.ndarray = None  # (n,) estimated relative error of the pixel (`relative_error`)
+    samples: np.ndarray = None  # (n,) eye samples the pixel got (adaptive sampling)
+
+
+@dataclass
+class Samples:
+    """Per-eye-sample results of a tile (`Renderer.shade_samples`)."""
+    hit: np.ndarray  # (n,) bool
+    t: np.ndarray  # (n,) hit distance
+    radiance: np.ndarray  # (n, 3): light, emission seen and background
+    environment: np.ndarray  # (n, 3)
+    indirect: np.ndarray  # (n, 3)
+    rays: np.ndarray  # (n,)
+    lights: np.ndarray  # (n,)
+    cut: np.ndarray  # (n,)
+    normal: np.ndarray  # (k, 3) of the hits
+    albedo: np.ndarray  # (k, 3) of the hits
+    recon: tuple = None  # reconstruction cuts: (corner rays per pixel, decisions of the hits)
 
 
 @dataclass
@@ -52,6 +71,7 @@ class SceneArrays:
     mesh: object  # export.mesh.MeshExport
     lights: object  # export.lights.LightExport
     world: object = None  # export.world.WorldExport (None: black)
+    emitters: object = None  # export.emitters.EmitterExport (the emitter integrators)
     film_transparent: bool = False
     warnings: list = field(default_factory=list)
 
@@ -105,9 +125,24 @@ class Renderer:
             if len(self.vpls.lights):
                 all_lights = lights_mod.concatenate([lx, self.vpls.lights])
                 group = np.concatenate([np.zeros(len(lx), np.uint8), np.ones(len(self.vpls.lights), np.uint8)])
+        self.tree = None
+        self.lights = self.emitters = self.emitter_tree = None
+        if settings.uses_emitters:
+            self._build_emitters(core)
+        else:
+            self._build_lights(core, lx, all_lights, group)
+        if self.tree is not None:
+            self.stats.tree_seconds = self.tree.build_seconds
+            self.stats.tree_nodes = self.tree.node_count
+            self.stats.tree_bytes_per_light = self.tree.bytes_per_light
+        self.stats.build_seconds = time.perf_counter() - t0
+
+    def _build_lights(self, core, lx, all_lights, group):
+        """The point lights of the 2005 integrators and their light trees (one per kind and
+        group, built once per render and shared by every tile)."""
         self.light_count = len(all_lights)
         kw = {} if group is None else {"group": group}
-        touching = self._touching(lx)
+        touching = self._touching(lx.position, lx.contact, lx.source_name)
         if touching is not None:
             kw["touching"] = np.concatenate([touching, np.zeros(len(all_lights) - len(lx), bool)])
         try:
@@ -118,28 +153,42 @@ class Renderer:
             # The exporters check every input the core checks; should one slip through, name its source.
             m = re.match(r"light (\d+): (.*)", str(e))
             raise RenderError(f"{all_lights.source_name(int(m.group(1)))}: {m.group(2)}" if m else str(e)) from e
-        # The light trees (one per kind and group) are built once per render and shared by every tile.
-        self.tree = None
-        if settings.uses_tree and self.light_count:
-            self.tree = core.LightTree(self.lights, seed=settings.seed, threads=settings.threads)
-            self.stats.tree_seconds = self.tree.build_seconds
-            self.stats.tree_nodes = self.tree.node_count
-            self.stats.tree_bytes_per_light = self.tree.bytes_per_light
-        self.stats.build_seconds = time.perf_counter() - t0
+        if self.settings.uses_tree and self.light_count:
+            self.tree = core.LightTree(self.lights, seed=self.settings.seed, threads=self.settings.threads)
 
-    def _touching(self, lx):
-        """Which Blender light points lie on geometry that is not their own (contact.py), with
-        one warning per light naming what it touches; None when none does."""
-        cand = np.flatnonzero(lx.contact) if lx.contact is not None else np.zeros(0, np.int64)
+    def _build_emitters(self, core):
+        """The emitters (export.emitters) and the VPLs, and their light tree."""
+        parts = [self.scene.emitters]
+        if self.vpls is not None and len(self.vpls.lights):
+            parts.append(emitters_mod.vpl_emitters(self.vpls))
+        ex = emitters_mod.concatenate(parts)
+        probes, owner = emitters_mod.contact_probes(ex)
+        touching = self._touching(probes, None, lambda i: ex.source_name(int(owner[i])), owner=owner, n=len(ex))
+        try:
+            self.emitters = ex.core(core, touching)
+        except ValueError as e:
+            m = re.match(r"emitter (\d+): (.*)", str(e))
+            raise RenderError(f"{ex.source_name(int(m.group(1)))}: {m.group(2)}" if m else str(e)) from e
+        self.emitter_export = ex
+        self.light_count = len(self.emitters)
+        if self.settings.integrator == "STOCHASTIC" and self.light_count:
+            self.emitter_tree = core.EmitterTree(self.emitters, seed=self.settings.seed, threads=self.settings.threads)
+            self.tree = self.emitter_tree
+
+    def _touching(self, positions, candidates, source_name, owner=None, n=None):
+        """Which light points (or, with `owner`, which of `n` emitters owning probe points)
+        lie on geometry that is not their own (contact.py), with one warning per light naming
+        what it touches; None when none does. `candidates`: (k,) bool, None = every position."""
+        cand = (np.flatnonzero(candidates) if candidates is not None else np.arange(len(positions)))
         if not len(cand) or not self.scene.mesh.triangle_count:
             return None
-        hit, prim = contact.touching_geometry(self.shadow_tracer, lx.position[cand], self.min_distance)
+        hit, prim = contact.touching_geometry(self.shadow_tracer, np.asarray(positions)[cand], self.min_distance)
         if not hit.any():
             return None
         mesh = self.scene.mesh
         named = {}
         for i, p in zip(cand[hit], prim[hit]):
-            src = lx.source_name(int(i))
+            src = source_name(int(i))
             if src not in named and mesh.object_index is not None:
                 named[src] = mesh.object_names[int(mesh.object_index[p])]
             named.setdefault(src, "a mesh")
@@ -151,7 +200,11 @@ class Renderer:
             self.warnings.append(f"{src} touches object '{obj}' ({k} of its point(s) lie on it): its shadow rays meet "
                                  f"the object at the light, so the object blocks it, as in Cycles; move the light off "
                                  f"the surface for it to shine")
-        out = np.zeros(len(lx), bool)
+        if owner is not None:
+            out = np.zeros(n, bool)
+            out[np.asarray(owner)[cand[hit]]] = True
+            return out
+        out = np.zeros(len(positions), bool)
         out[cand[hit]] = True
         return out
 
@@ -184,78 +237,100 @@ class Renderer:
                                                   material_params=material[2])
         return _core().ShadingInput(pos, ns, ng, albedo, **extra)
 
-    def integrator(self, points):
-        """The core integrator of the settings for a ShadingInput (lightcuts or reference)."""
+    def integrator(self, points, keys=None):
+        """The core integrator of the settings for a ShadingInput; `keys`: (pixel ids (n,)
+        uint64, sample indices (n,) uint32) of the points (the emitter integrators need them)."""
         core = _core()
-        if self.settings.integrator == "REFERENCE":
-            return core.Integrator.reference(self.lights, points, self.params, threads=self.settings.threads)
-        return core.Integrator.lightcuts(self.tree, points, self.params, **self.settings.lightcut_args())
+        st = self.settings
+        if st.uses_emitters:
+            if keys is None:
+                keys = (np.zeros(len(points), np.uint64), np.zeros(len(points), np.uint32))
+            kw = dict(pixel=np.ascontiguousarray(keys[0], np.uint64), sample=np.ascontiguousarray(keys[1], np.uint32),
+                      seed=int(st.seed), threads=st.threads)
+            if st.integrator == "REFERENCE":
+                return core.Integrator.emitter_reference(self.emitters, points, self.params,
+                                                         samples=int(st.reference_samples), **kw)
+            return core.Integrator.stochastic(self.emitter_tree, points, self.params, error_ratio=float(st.error_ratio),
+                                              max_cut_size=int(st.max_cut_size), **kw)
+        if st.integrator == "POINTS_REFERENCE":
+            return core.Integrator.reference(self.lights, points, self.params, threads=st.threads)
+        return core.Integrator.lightcuts(self.tree, points, self.params, **st.lightcut_args())
 
     #: Shading points per group below which a region runs as one group (no pipelining).
     PIPELINE_MIN_POINTS = 2048
 
-    def _shade(self, pos, ns, ng, albedo, material, should_stop, on_progress):
+    def _shade(self, pos, ns, ng, albedo, material, keys, should_stop, on_progress):
         """Shade points with the settings' integrator: (radiance, shadow rays, lights, cut size,
-        environment, indirect). The points are split in two groups whose waves alternate
-        (wavefront.Driver), so that the core works on one while Embree traces the other."""
+        environment, indirect). `keys`: (pixel ids, sample indices) of the points, for the
+        stochastic integrators' random numbers. The points are split in two groups whose waves
+        alternate (wavefront.Driver), so that the core works on one while Embree traces the other."""
         n = len(pos)
         groups = 2 if n >= 2 * self.PIPELINE_MIN_POINTS else 1
         cuts = np.linspace(0, n, groups + 1).astype(np.int64)
         integs = [self.integrator(self.points(pos[a:b], ns[a:b], ng[a:b], albedo[a:b],
                                               None if material is None else
-                                              tuple(np.ascontiguousarray(x[a:b]) for x in material)))
+                                              tuple(np.ascontiguousarray(x[a:b]) for x in material)),
+                                  None if keys is None else tuple(np.ascontiguousarray(k[a:b]) for k in keys))
                   for a, b in zip(cuts[:-1], cuts[1:])]
         self.driver.run(integs, should_stop, on_progress)
         parts = [g.result() + (g.environment(), g.indirect()) for g in integs]
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
 
     # -- one region -----------------------------------------------------------------------
-    def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, wanted=None,
-               width=None):
-        """Shade every eye ray of `cam` and reduce the samples to `npixels` pixels.
-
-        `wanted`: pass names to compute (None = all); the others are not computed.
+    def shade_samples(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, width=None):
+        """Shade every eye ray of `cam`: the per-sample results (`Samples`). `npixels`, `spp`
+        and `width` describe the tile for the reconstruction cuts.
         Raises Cancelled when `should_stop()` turns true (checked after every batch)."""
-        want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
         hit, t, (pos, ns, ng, albedo), emitted, material = self.shading_points(cam)
-        n_samples = len(hit)
-        radiance = np.zeros((n_samples, 3), np.float32)
-        environment = np.zeros((n_samples, 3), np.float32)
-        indirect_s = np.zeros((n_samples, 3), np.float32)
-        rays = np.zeros(n_samples, np.float64)
-        lights = np.zeros(n_samples, np.float64)
-        cut = np.zeros(n_samples, np.float64)
-        recon = None
+        n = len(hit)
+        out = Samples(hit=hit, t=t, radiance=np.zeros((n, 3), np.float32), environment=np.zeros((n, 3), np.float32),
+                      indirect=np.zeros((n, 3), np.float32), rays=np.zeros(n, np.float64),
+                      lights=np.zeros(n, np.float64), cut=np.zeros(n, np.float64), normal=ns, albedo=albedo)
+        keys = None if cam.pixel_id is None else (cam.pixel_id[hit], cam.sample[hit])
         if len(pos) and self.light_count and self.settings.integrator == "RECONSTRUCTION":
-            rad, sr, ln, cs, env, ind, recon = self._reconstruction(cam, npixels, spp, width, hit, t,
-                                                                    (pos, ns, ng, albedo), material,
-                                                                    should_stop, on_progress)
+            rad, sr, ln, cs, env, ind, out.recon = self._reconstruction(cam, npixels, spp, width, hit, t,
+                                                                        (pos, ns, ng, albedo), material,
+                                                                        should_stop, on_progress)
         elif len(pos) and self.light_count:
-            rad, sr, ln, cs, env, ind = self._shade(pos, ns, ng, albedo, material, should_stop, on_progress)
+            rad, sr, ln, cs, env, ind = self._shade(pos, ns, ng, albedo, material, keys, should_stop, on_progress)
         if len(pos) and self.light_count:
-            radiance[hit] = rad
-            environment[hit] = env
-            indirect_s[hit] = ind
-            rays[hit], lights[hit], cut[hit] = sr, ln, cs
-        radiance[hit] += emitted
+            out.radiance[hit] = rad
+            out.environment[hit] = env
+            out.indirect[hit] = ind
+            out.rays[hit], out.lights[hit], out.cut[hit] = sr, ln, cs
+        out.radiance[hit] += emitted
         world = self.scene.world
         if world is not None and world.kind != 'BLACK' and not self.scene.film_transparent and (~hit).any():
             # The world seen where eye rays leave the scene (Cycles' background).
             bg = world.radiance(cam.directions[~hit])
-            radiance[~hit] += bg
-            environment[~hit] += bg
-        for a in (radiance, environment, indirect_s):
+            out.radiance[~hit] += bg
+            out.environment[~hit] += bg
+        for a in (out.radiance, out.environment, out.indirect):
             if not np.isfinite(a).all():
                 # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
                 # Inputs are saturated (lights.MAX_INTENSITY), so an overflow is an extremely bright
                 # pixel: it stays the largest float32, not black.
                 np.nan_to_num(a, copy=False, nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
+        return out
+
+    def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, wanted=None,
+               width=None):
+        """Shade every eye ray of `cam` (`spp` contiguous samples per pixel) and reduce them to
+        `npixels` pixels. `wanted`: pass names to compute (None = all)."""
+        s = self.shade_samples(cam, npixels, spp, should_stop, on_progress, width)
+        return self.reduce(s, cam, npixels, spp, wanted)
+
+    def reduce(self, s, cam, npixels, spp, wanted=None):
+        """Pixels (`TilePasses`) of samples `s` of `cam`, `spp` contiguous samples per pixel."""
+        want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
+        hit, t = s.hit, s.t
+        n_samples = len(hit)
         # Samples of a pixel are contiguous: reduce with a reshape (box filter).
         rs = lambda a: a.reshape((npixels, spp) + a.shape[1:])  # noqa: E731
         alpha = rs(hit.astype(np.float32)).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
         combined = np.empty((npixels, 4), np.float32)
         fw = filter_weights(self.settings.pixel_filter, self.settings.filter_width, spp, self.settings.seed)
-        combined[:, :3] = rs(radiance).mean(1) if fw is None else np.einsum('s,psc->pc', fw, rs(radiance))
+        combined[:, :3] = rs(s.radiance).mean(1) if fw is None else np.einsum('s,psc->pc', fw, rs(s.radiance))
         combined[:, 3] = alpha
         out = TilePasses(combined=combined)
         if want("Depth"):
@@ -264,29 +339,56 @@ class Renderer:
             out.depth = np.where(np.isfinite(depth), depth, BACKGROUND_DEPTH).astype(np.float32)
         if want("Normal"):
             normal_s = np.zeros((n_samples, 3), np.float32)
-            normal_s[hit] = ns
+            normal_s[hit] = s.normal
             out.normal = rs(normal_s).mean(1)
         if want("DiffCol"):
             dcol_s = np.zeros((n_samples, 3), np.float32)
-            dcol_s[hit] = albedo
+            dcol_s[hit] = s.albedo
             out.diffuse_color = rs(dcol_s).mean(1)
         if want("LC Environment") or want("LC Direct") or want("LC Indirect"):
-            env_px = rs(environment).mean(1)
-            ind_px = rs(indirect_s).mean(1)
+            env_px = rs(s.environment).mean(1)
+            ind_px = rs(s.indirect).mean(1)
             out.environment = env_px
             out.indirect = ind_px
             out.direct = np.maximum(combined[:, :3] - env_px - ind_px, 0.0)
-        out.shadow_rays = rs(rays).sum(1).astype(np.float32)
-        out.lights = rs(lights).sum(1).astype(np.float32)
-        out.cut_size = rs(cut).mean(1).astype(np.float32)
-        if recon is not None:
-            corner_rays, dec = recon
+        out.shadow_rays = rs(s.rays).sum(1).astype(np.float32)
+        out.lights = rs(s.lights).sum(1).astype(np.float32)
+        out.cut_size = rs(s.cut).mean(1).astype(np.float32)
+        if want("LC Error"):
+            out.error = relative_error(rs(s.radiance).sum(-1).astype(np.float64), self.settings)
+        if s.recon is not None:
+            corner_rays, dec = s.recon
             out.shadow_rays += corner_rays.astype(np.float32)
             d = np.zeros((n_samples, 4))
             d[hit] = dec[:, :4]
             tot = rs(d).sum(1)
             out.reconstruction = (tot / np.maximum(tot.sum(1, keepdims=True), 1)).astype(np.float32)
         return out
+
+    def render_adaptive(self, rays_for, npixels, should_stop=lambda: False, on_progress=lambda f: None,
+                        wanted=None):
+        """Adaptive sampling of a tile (settings.adaptive_threshold > 0): every pixel gets
+        `adaptive_min_samples` samples, then the pixels whose estimated relative error
+        (`relative_error`) is above the threshold get as many again, until they are below it
+        or have `samples` samples. `rays_for(pixels, spp, offset)` makes the eye rays of tile
+        pixels `pixels` (indices), `spp` samples each, numbered from `offset`."""
+        st = self.settings
+        acc = Accumulator(npixels, self.scene.film_transparent)
+        todo = np.arange(npixels)
+        spp = max(1, min(int(st.adaptive_min_samples), st.spp))
+        done = 0
+        while len(todo):
+            cam = rays_for(todo, spp, done)
+            s = self.shade_samples(cam, len(todo), spp, should_stop,
+                                   lambda f: on_progress(min(1.0, (done + f * spp) / max(st.spp, 1))))
+            acc.add(todo, cam, s, spp)
+            done += spp
+            if done >= st.spp:
+                break
+            err = relative_error_of(acc, todo)
+            todo = todo[err > st.adaptive_threshold]
+            spp = min(done, st.spp - done)  # doubling
+        return acc.passes(wanted, self.settings)
 
     # -- reconstruction cuts (integrator 'RECONSTRUCTION') ---------------------------------
     def _reconstruction(self, cam, npixels, spp, width, hit, t, pts, material, should_stop, on_progress):
@@ -300,6 +402,111 @@ class Renderer:
             self.shading_points, self.driver, should_stop, on_progress)
         self.stats.reconstruction.add(counts)
         return rad, sr, ln, cs, env, ind, (corner_rays, dec)
+
+
+#: Darkest pixel value (linear, summed over RGB) the relative error is measured against: a pixel
+#: in deep shadow is judged by its absolute noise, not by noise relative to almost nothing.
+ERROR_FLOOR = 3e-3
+
+
+#: LC Error of a pixel whose error cannot be estimated (one sample of a stochastic
+#: integrator): 100%, finite so that the pass composites.
+UNKNOWN_ERROR = 1.0
+
+
+def relative_error(lum, settings=None):
+    """The estimated relative error of each pixel from its samples' luminances `lum` (npix,
+    spp): twice the standard error of the mean (about a 95% bound for an unbiased estimate)
+    over the mean (at least ERROR_FLOOR); UNKNOWN_ERROR with one sample; 0 for identical
+    samples (a pixel of delta lights only). The deterministic 2005 integrators (whose one
+    sample is exact for their point lights) add their error ratio, the bound of the cut."""
+    lum = np.asarray(lum, np.float64)
+    n = lum.shape[1]
+    m = lum.mean(1)
+    deterministic = settings is not None and not settings.uses_emitters
+    if n >= 2:
+        var = np.maximum(lum.var(1, ddof=1), 0.0)
+        err = 2.0 * np.sqrt(var / n) / np.maximum(np.abs(m), ERROR_FLOOR)
+    else:
+        err = np.full(len(m), 0.0 if deterministic else UNKNOWN_ERROR)
+    if deterministic and settings.uses_tree:
+        err = err + float(settings.error_ratio)
+    return err.astype(np.float32)
+
+
+class Accumulator:
+    """Per-pixel sums of samples over the passes of adaptive sampling."""
+
+    def __init__(self, npixels, film_transparent):
+        z = lambda *shape: np.zeros((npixels,) + shape)  # noqa: E731
+        self.n, self.hits = z(), z()
+        self.radiance, self.environment, self.indirect = z(3), z(3), z(3)
+        self.s1, self.s2 = z(), z()
+        self.rays, self.lights, self.cut = z(), z(), z()
+        self.depth = np.full(npixels, np.inf)
+        self.normal, self.albedo = z(3), z(3)
+        self.film_transparent = film_transparent
+
+    def add(self, pixels, cam, s, spp):
+        """Samples `s` of tile pixels `pixels` (`spp` contiguous samples each)."""
+        k = len(pixels)
+        rs = lambda a: a.reshape((k, spp) + a.shape[1:])  # noqa: E731
+        lum = rs(s.radiance.astype(np.float64)).sum(-1)
+        self.n[pixels] += spp
+        self.hits[pixels] += rs(s.hit.astype(np.float64)).sum(1)
+        self.radiance[pixels] += rs(s.radiance.astype(np.float64)).sum(1)
+        self.environment[pixels] += rs(s.environment.astype(np.float64)).sum(1)
+        self.indirect[pixels] += rs(s.indirect.astype(np.float64)).sum(1)
+        self.s1[pixels] += lum.sum(1)
+        self.s2[pixels] += (lum * lum).sum(1)
+        self.rays[pixels] += rs(s.rays).sum(1)
+        self.lights[pixels] += rs(s.lights).sum(1)
+        self.cut[pixels] += rs(s.cut).sum(1)
+        d = rs(np.where(s.hit, (s.t + cam.t_offset) * cam.view_z, np.inf)).min(1)
+        self.depth[pixels] = np.minimum(self.depth[pixels], d)
+        nrm = np.zeros((len(s.hit), 3))
+        nrm[s.hit] = s.normal
+        self.normal[pixels] += rs(nrm).sum(1)
+        alb = np.zeros((len(s.hit), 3))
+        alb[s.hit] = s.albedo
+        self.albedo[pixels] += rs(alb).sum(1)
+
+    def error(self, pixels=None):
+        sel = slice(None) if pixels is None else pixels
+        n, s1, s2 = self.n[sel], self.s1[sel], self.s2[sel]
+        m = s1 / np.maximum(n, 1)
+        var = np.maximum(s2 - s1 * m, 0.0) / np.maximum(n - 1, 1)
+        err = 2.0 * np.sqrt(var / np.maximum(n, 1)) / np.maximum(np.abs(m), ERROR_FLOOR)
+        return np.where(n >= 2, err, np.inf)
+
+    def passes(self, wanted, settings):
+        want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
+        n = np.maximum(self.n, 1)[:, None]
+        f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
+        combined = np.empty((len(self.n), 4), np.float32)
+        combined[:, :3] = self.radiance / n
+        combined[:, 3] = (self.hits / n[:, 0]) if self.film_transparent else 1.0
+        out = TilePasses(combined=combined)
+        if want("Depth"):
+            out.depth = f32(np.where(np.isfinite(self.depth), self.depth, BACKGROUND_DEPTH))
+        if want("Normal"):
+            out.normal = f32(self.normal / n)
+        if want("DiffCol"):
+            out.diffuse_color = f32(self.albedo / n)
+        env, ind = self.environment / n, self.indirect / n
+        out.environment, out.indirect = f32(env), f32(ind)
+        out.direct = f32(np.maximum(combined[:, :3] - env - ind, 0.0))
+        out.shadow_rays = f32(self.rays)
+        out.lights = f32(self.lights)
+        out.cut_size = f32(self.cut / n[:, 0])
+        err = self.error()
+        out.error = f32(np.where(np.isfinite(err), err, UNKNOWN_ERROR))
+        out.samples = f32(self.n)
+        return out
+
+
+def relative_error_of(acc, pixels):
+    return acc.error(pixels)
 
 
 #: Fraction of the geometry's surface area allowed outside the robust extent on each side.

@@ -12,17 +12,26 @@ _R = DEFAULTS.reconstruction
 class LightcutsSceneSettings(bpy.types.PropertyGroup):
     integrator: EnumProperty(
         name="Integrator",
-        description="How the point lights are summed at each shading point",
+        description="How the light of the scene is gathered at each shading point",
         items=[
-            ('LIGHTCUTS', "Lightcuts",
-             "Light trees and per-pixel cuts under a perceptual error bound (Walter et al. 2005)"),
+            ('STOCHASTIC', "Stochastic Lightcuts",
+             "A light tree over the emitters themselves (lights, emissive triangles, world regions); per shading "
+             "point a cut under the error ratio and one point sampled on an emitter of each cut node (Yuksel "
+             "2019): unbiased, noise falls with the samples"),
+            ('LIGHTCUTS', "Lightcuts (2005)",
+             "Every emitter turned into point lights, light trees and per-pixel cuts under a perceptual error "
+             "bound (Walter et al. 2005): deterministic, but the points' error against the real emitters stays"),
             ('RECONSTRUCTION', "Lightcuts + Reconstruction Cuts",
              "Lightcuts at the corners of image blocks (4x4 pixels at most), then every anti-aliasing sample "
              "interpolates the corners' impostor lights where they agree and traces shadow rays only where they "
              "differ (Walter et al. 2005, section 5): many samples per pixel for little more than one lightcut "
              "per block"),
             ('REFERENCE', "Reference",
-             "Every point light at every shading point, with a shadow ray each (exact, slow)"),
+             "Every emitter at every shading point, Reference Samples points each, a shadow ray each: the "
+             "ground truth (slow); converges with the pixel samples"),
+            ('POINTS_REFERENCE', "Reference (point lights)",
+             "Every point light of the 2005 method at every shading point, with a shadow ray each: what the "
+             "2005 cut approximates (slow)"),
         ],
         default=DEFAULTS.integrator,
     )
@@ -41,6 +50,20 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
     max_cut_size: IntProperty(
         name="Max Cut Size", description="Upper limit on clusters per shading point",
         default=DEFAULTS.max_cut_size, min=1, soft_max=10000,
+    )
+    adaptive_threshold: FloatProperty(
+        name="Noise Threshold",
+        description="Adaptive sampling: pixels get eye samples until their estimated relative error (the LC Error "
+                    "pass) is below this; 0 = every pixel gets Samples",
+        default=DEFAULTS.adaptive_threshold, min=0.0, soft_max=0.2, precision=3, subtype='FACTOR',
+    )
+    adaptive_min_samples: IntProperty(
+        name="Min Samples", description="Adaptive sampling: eye samples every pixel gets first",
+        default=DEFAULTS.adaptive_min_samples, min=2, max=4096, soft_max=64,
+    )
+    reference_samples: IntProperty(
+        name="Reference Samples", description="Reference integrator: points per emitter per eye sample",
+        default=DEFAULTS.reference_samples, min=1, max=4096, soft_max=64,
     )
     samples: IntProperty(
         name="Samples", description="Eye rays per pixel (1 = pixel centre; more = stratified, box filtered)",
@@ -192,6 +215,13 @@ class LightcutsViewLayerSettings(bpy.types.PropertyGroup):
         description="LC Reconstruction: fractions of light-tree nodes the reconstruction cuts interpolated (R), "
                     "discarded (G), recursed into (B) and traced a shadow ray to (A), per pixel",
         default=True, update=lambda self, ctx: _passes_changed(ctx))
+    use_pass_error: BoolProperty(
+        name="Error", description="LC Error: each pixel's estimated relative error (twice the standard error of its "
+        "samples over their mean, about a 95% bound; 1 where one sample cannot tell; the 2005 cut adds its "
+        "error ratio)",
+        default=True, update=lambda self, ctx: _passes_changed(ctx))
+    use_pass_samples: BoolProperty(name="Samples", description="LC Samples: eye samples each pixel got",
+                                   default=True, update=lambda self, ctx: _passes_changed(ctx))
     use_pass_cut_size: BoolProperty(name="Cut Size", description="LC Cut Size: nodes in the lightcut per pixel",
                                     default=True, update=lambda self, ctx: _passes_changed(ctx))
 

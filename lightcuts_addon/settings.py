@@ -23,11 +23,20 @@ class ReconstructionSettings:
 @dataclass(frozen=True)
 class Settings:
     """Everything a render's pipeline needs from the scene (plain values)."""
-    integrator: str = "LIGHTCUTS"  # 'LIGHTCUTS' | 'RECONSTRUCTION' | 'REFERENCE'
+    #: 'STOCHASTIC' (stochastic lightcuts over the emitters), 'REFERENCE' (every emitter),
+    #: 'LIGHTCUTS' and 'RECONSTRUCTION' (the 2005 method over point lights), 'POINTS_REFERENCE'
+    #: (every point light: the 2005 method's ground truth).
+    integrator: str = "STOCHASTIC"
     #: A cluster's error bound must stay below this fraction of the point's estimate (Weber's law, 2%).
     error_ratio: float = 0.02
     max_cut_size: int = 1000
-    samples: int = 1  # eye rays per pixel
+    samples: int = 1  # eye rays per pixel (the most, with adaptive sampling)
+    #: Adaptive sampling: pixels get samples until their estimated relative error (LC Error) is
+    #: below this; 0 = every pixel gets `samples`.
+    adaptive_threshold: float = 0.0
+    adaptive_min_samples: int = 4
+    #: REFERENCE: points per emitter per eye sample (delta lights one).
+    reference_samples: int = 1
     area_light_samples: int = 64  # oriented point lights per area light
     soft_light_samples: int = 16  # points per point/spot light with a radius, directions per sun with an angle
     emission_samples: int = 1024  # oriented point lights for all emissive meshes together
@@ -86,7 +95,17 @@ class Settings:
 
     @property
     def uses_tree(self):
-        return self.integrator in ("LIGHTCUTS", "RECONSTRUCTION")
+        """A light tree is built (every integrator but the references)."""
+        return self.integrator in ("LIGHTCUTS", "RECONSTRUCTION", "STOCHASTIC")
+
+    @property
+    def uses_emitters(self):
+        """The emitters themselves (stochastic lightcuts and the emitter reference), not points."""
+        return self.integrator in ("STOCHASTIC", "REFERENCE")
+
+    @property
+    def adaptive(self):
+        return self.adaptive_threshold > 0.0 and self.spp > 1
 
     def lightcut_args(self):
         """Keyword arguments of the core's lightcut-based integrators."""

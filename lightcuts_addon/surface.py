@@ -109,22 +109,10 @@ def emission_textured(mesh, mats, uv):
     return em
 
 
-#: Emitting sides of a material (Cycles' emission sampling): 1 front, -1 back, 2 both.
-_SIDES = {'FRONT': 1, 'BACK': -1}
-
-
-def emission_sides(mesh):
-    """(M,) emitting side code per material."""
-    return np.array([_SIDES.get(m.emission_sides, 2) for m in mesh.materials])
-
-
 def emitted(mesh, s):
-    """Radiance (k, 3) float32 emitted towards the ray by the surface, on the sides the
-    material emits from (emission seen directly)."""
+    """Radiance (k, 3) float32 emitted towards the ray by the surface (emission seen directly;
+    both sides emit, as in Cycles)."""
     k = len(s.material)
     if not (len(mesh.emission) and mesh.emission.max() > 0):
         return np.zeros((k, 3), np.float32)
-    em = emission_textured(mesh, s.material, s.uv).astype(np.float32)
-    sides = emission_sides(mesh)[s.material]
-    seen = (sides == 2) | ((sides == 1) & s.front) | ((sides == -1) & ~s.front)
-    return np.where(seen[:, None], em, 0.0).astype(np.float32)
+    return emission_textured(mesh, s.material, s.uv).astype(np.float32)

@@ -65,11 +65,19 @@ class RENDER_PT_lightcuts_sampling(_Sub, bpy.types.Panel):
     def draw(self, context):
         s = context.scene.lightcuts
         col = _split(self.layout).column()
-        col.prop(s, "samples")
+        col.prop(s, "samples", text="Max Samples" if s.adaptive_threshold > 0 else "Samples")
         sub = col.column(align=True)
-        sub.active = s.integrator in {'LIGHTCUTS', 'RECONSTRUCTION'}
+        sub.prop(s, "adaptive_threshold")
+        row = sub.row()
+        row.active = s.adaptive_threshold > 0
+        row.prop(s, "adaptive_min_samples")
+        sub = col.column(align=True)
+        sub.active = s.integrator in {'STOCHASTIC', 'LIGHTCUTS', 'RECONSTRUCTION'}
         sub.prop(s, "error_percent")
         sub.prop(s, "max_cut_size")
+        row = col.row()
+        row.active = s.integrator == 'REFERENCE'
+        row.prop(s, "reference_samples")
         col.prop(s, "seed")
 
 
@@ -199,7 +207,8 @@ class VIEWLAYER_PT_lightcuts_passes(LightcutsPanel, bpy.types.Panel):
         col.prop(vl, "use_pass_normal")
         col.prop(vl, "use_pass_diffuse_color")
         col = layout.column(heading="Lightcuts")
-        for name in ("direct", "environment", "indirect", "shadow_rays", "lights", "cut_size", "reconstruction"):
+        for name in ("direct", "environment", "indirect", "shadow_rays", "lights", "cut_size", "error", "samples",
+                     "reconstruction"):
             col.prop(vl.lightcuts, "use_pass_" + name)
 
 

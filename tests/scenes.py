@@ -116,7 +116,7 @@ def set_threads(scene, threads):
         scene.render.threads = int(threads)
 
 
-def render_lightcuts(scene, integrator='REFERENCE', **settings):
+def render_lightcuts(scene, integrator='POINTS_REFERENCE', **settings):
     scene.render.engine = 'LIGHTCUTS'
     scene.lightcuts.integrator = integrator
     if "threads" in settings:
@@ -129,10 +129,14 @@ def render_lightcuts(scene, integrator='REFERENCE', **settings):
     return render_to_exr(scene)
 
 
-def render_cycles(scene, samples=256, seed=0, bounces=0):
+def render_cycles(scene, samples=256, seed=0, bounces=0, box_filter=False):
     """Direct light only (or `bounces` diffuse bounces: max_bounces = diffuse_bounces =
-    bounces, the other kinds 0), point-sampled pixel centres, no denoising (NOTES.md)."""
+    bounces, the other kinds 0), point-sampled pixel centres (or, `box_filter`, the mean over
+    the pixel, as Lightcuts' pixels with several samples), no denoising (NOTES.md)."""
     render_cycles_settings(scene, samples, seed, bounces)
+    if box_filter:
+        scene.cycles.pixel_filter_type = 'BOX'
+        scene.cycles.filter_width = 1.0
     return render_to_exr(scene)
 
 

@@ -27,7 +27,7 @@ def test_point_light_irradiance_at_known_distance_and_angle(empty_scene):
     res, h, x0, power = 32, 1.5, 0.7, 120.0
     sc = ortho_plane_scene(res)
     S.add_light('POINT', (x0, 0.0, h), power, shadow_soft_size=0.0)
-    img = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    img = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     x, y = pixel_centres(res)
     r2 = (x - x0) ** 2 + y ** 2 + h * h
     intensity = power / (4 * math.pi)
@@ -39,7 +39,7 @@ def test_sun_at_known_angle(empty_scene):
     res, strength, tilt = 16, 4.0, math.radians(35)
     sc = ortho_plane_scene(res)
     S.add_light('SUN', (0, 0, 3), strength, rotation=(tilt, 0, 0), angle=0.0)
-    img = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    img = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     np.testing.assert_allclose(img, ALBEDO / math.pi * strength * math.cos(tilt), rtol=1e-5)
 
 
@@ -51,7 +51,7 @@ def test_area_light_on_axis_matches_the_closed_form(empty_scene):
     sc.camera.data.ortho_scale = 0.02  # all pixels at the centre
     S.add_light('AREA', (0.0, 0.0, h), power, shape='SQUARE', size=a)
     sc.lightcuts.area_light_samples = 4096
-    img = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    img = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     L = power / (math.pi * a * a)
     s = a / 2
     q = math.sqrt(h * h + s * s)

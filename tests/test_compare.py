@@ -150,9 +150,9 @@ def _light_scene():
 def test_perturbed_light_is_detected(cmp, tmp_path):
     sc, light = _light_scene()
     ref, _ = cmp.cycles.render_cycles(sc, 64, 0, tmp_path / "ref.exr")
-    ok, _, _ = cmp.cycles.render_lightcuts(sc, tmp_path / "lc.exr", integrator='REFERENCE')
+    ok, _, _ = cmp.cycles.render_lightcuts(sc, tmp_path / "lc.exr", integrator='POINTS_REFERENCE')
     light.data.energy *= 1.1
-    bad, _, _ = cmp.cycles.render_lightcuts(sc, tmp_path / "lc_bad.exr", integrator='REFERENCE')
+    bad, _, _ = cmp.cycles.render_lightcuts(sc, tmp_path / "lc_bad.exr", integrator='POINTS_REFERENCE')
     m_ok = cmp.metrics.image_metrics(ok["Combined"][..., :3], ref)
     m_bad = cmp.metrics.image_metrics(bad["Combined"][..., :3], ref)
     assert m_ok["mean_matches"], m_ok

@@ -26,9 +26,15 @@ def _room(light_z, kind):
     return sc
 
 
-def _render(sc, integrator='REFERENCE'):
-    lc = S.rgb(S.render_lightcuts(sc, integrator))
-    cy = S.rgb(S.render_cycles(sc, samples=256))
+#: The integrators of both kinds of light: point lights (the 2005 ones) and the emitters
+#: themselves (sampled, so given samples enough for a per-pixel comparison).
+INTEGRATORS = {'POINTS_REFERENCE': {}, 'LIGHTCUTS': {}, 'STOCHASTIC': dict(samples=64, adaptive_threshold=0.0)}
+
+
+def _render(sc, integrator='POINTS_REFERENCE'):
+    settings = INTEGRATORS[integrator]
+    lc = S.rgb(S.render_lightcuts(sc, integrator, **settings))
+    cy = S.rgb(S.render_cycles(sc, samples=256, box_filter=bool(settings)))
     return lc, cy
 
 
@@ -42,7 +48,7 @@ def test_light_on_a_surface_is_blocked_by_it_as_in_cycles(addon, kind, on, off, 
     lc_off, cy_off = _render(_room(off, kind))
     assert abs(lc_off.mean() / cy_off.mean() - 1.0) < 0.02  # 1 mm off: not touching, as before
     assert not any("touches" in w for w in addon.engine.LAST_STATS["warnings"])
-    for integrator in ('REFERENCE', 'LIGHTCUTS'):
+    for integrator in INTEGRATORS:
         lc, cy = _render(_room(on, kind), integrator)
         unblocked = cy_off.mean()
         assert cy.mean() < leak * unblocked  # what Cycles renders
@@ -51,8 +57,9 @@ def test_light_on_a_surface_is_blocked_by_it_as_in_cycles(addon, kind, on, off, 
         assert len(touches) == 1 and "light 'Light' touches object" in touches[0], touches
 
 
-def test_area_light_half_inside_a_wall_matches_cycles(addon):
-    lc, cy = _render(_room(2.5, 'area_half_in_wall'))
+@pytest.mark.parametrize("integrator", sorted(INTEGRATORS))
+def test_area_light_half_inside_a_wall_matches_cycles(addon, integrator):
+    lc, cy = _render(_room(2.5, 'area_half_in_wall'), integrator)
     assert abs(lc.mean() / cy.mean() - 1.0) < 0.03, (lc.mean(), cy.mean())
     # The room side is lit, the far side of the wall (x < -0.2) dark in both.
     lit = cy.sum(-1) > 0.05 * cy.sum(-1).max()

@@ -48,7 +48,7 @@ def test_light_type_matches_cycles(empty_scene, name):
     S.add_light(**light)
     sc.lightcuts.area_light_samples = 256
     sc.lightcuts.soft_light_samples = 64
-    ours = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    ours = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     ref = S.rgb(S.render_cycles(sc, samples=256))
     assert np.isfinite(ours).all()
     assert ref.mean() > 0.01, "test scene must be lit"
@@ -69,7 +69,7 @@ def test_cornell_box_direct_light_matches_cycles(addon):
     blender_env.install_extension()
     sc = bpy.context.scene
     sc.render.resolution_x = sc.render.resolution_y = 64
-    ours = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    ours = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     ref = S.rgb(S.render_cycles(sc, samples=512))
     np.testing.assert_allclose(ours.mean((0, 1)), ref.mean((0, 1)), rtol=0.01)
     rel = relative_error(ours, ref)

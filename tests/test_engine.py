@@ -39,7 +39,7 @@ def test_exr_holds_every_enabled_pass(empty_scene):
     sc = lit_plane()
     vl = sc.view_layers[0]
     vl.use_pass_z = vl.use_pass_normal = vl.use_pass_diffuse_color = True
-    p = S.render_lightcuts(sc, 'REFERENCE')
+    p = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     for name in ("Combined", "Depth", "Normal", "DiffCol", "LC Shadow Rays", "LC Lights", "LC Cut Size"):
         assert name in p, name
         assert np.isfinite(p[name]).all(), name
@@ -59,7 +59,7 @@ def test_disabled_passes_are_not_written(empty_scene):
     vl = sc.view_layers[0]
     vl.use_pass_z = False
     vl.lightcuts.use_pass_lights = False
-    p = S.render_lightcuts(sc, 'REFERENCE')
+    p = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     assert "Depth" not in p and "LC Lights" not in p and "LC Shadow Rays" in p
 
 
@@ -69,7 +69,7 @@ def test_depth_pass_is_planar_distance(empty_scene):
     S.add_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), lens=20.0)
     S.add_light('SUN', (0, 0, 3), 1.0)
     sc.view_layers[0].use_pass_z = True
-    p = S.render_lightcuts(sc, 'REFERENCE')
+    p = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     np.testing.assert_allclose(p["Depth"], 3.0, rtol=1e-4)
 
 
@@ -80,7 +80,7 @@ def test_compositor_reads_lc_shadow_rays(empty_scene):
     rl = tree.nodes.new("CompositorNodeRLayers")
     assert "LC Shadow Rays" in rl.outputs and "LC Lights" in rl.outputs
     tree.links.new(rl.outputs['LC Shadow Rays'], out.inputs[0])
-    ref = S.render_lightcuts(sc, 'REFERENCE')["LC Shadow Rays"][..., 0]
+    ref = S.render_lightcuts(sc, 'POINTS_REFERENCE')["LC Shadow Rays"][..., 0]
     sc.render.use_compositing = True
     S.blender_env.compat.set_file_format(sc.render.image_settings, 'OPEN_EXR')
     import pathlib
@@ -122,7 +122,7 @@ def test_unsupported_material_gets_a_warning_and_grey(empty_scene, addon):
     S.add_camera((0, 0, 3), (0, 0, 0), ortho_scale=1.0)
     S.add_light('SUN', (0, 0, 3), 1.0)
     sc.view_layers[0].use_pass_diffuse_color = True
-    p = S.render_lightcuts(sc, 'REFERENCE')
+    p = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     assert any("Glassy" in w for w in addon.engine.LAST_STATS["warnings"])
     np.testing.assert_allclose(p["DiffCol"][..., :3], 0.8, atol=1e-6)
 
@@ -130,7 +130,7 @@ def test_unsupported_material_gets_a_warning_and_grey(empty_scene, addon):
 def test_cancel_returns_promptly_with_the_finished_tiles(empty_scene, addon):
     sc = lit_plane((64, 64))
     sc.lightcuts.tile_size = 16
-    full = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    full = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     engine_cls = addon.engine.LightcutsRenderEngine
     calls = {"n": 0}
 
@@ -143,7 +143,7 @@ def test_cancel_returns_promptly_with_the_finished_tiles(empty_scene, addon):
     original = engine_cls._cancel_requested
     engine_cls._cancel_requested = cancel_requested
     try:
-        part = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+        part = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     finally:
         engine_cls._cancel_requested = original
     st = addon.engine.LAST_STATS
@@ -156,11 +156,11 @@ def test_cancel_returns_promptly_with_the_finished_tiles(empty_scene, addon):
 
 def test_render_border_renders_only_the_region(empty_scene):
     sc = lit_plane((40, 40))
-    full = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    full = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     r = sc.render
     r.use_border, r.use_crop_to_border = True, False
     r.border_min_x, r.border_max_x, r.border_min_y, r.border_max_y = 0.25, 0.75, 0.5, 1.0
-    part = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    part = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     assert part.shape == full.shape
     # Top half (EXR rows 0..19), columns 10..29.
     np.testing.assert_allclose(part[:20, 10:30], full[:20, 10:30])
@@ -170,23 +170,23 @@ def test_render_border_renders_only_the_region(empty_scene):
 def test_resolution_percentage_and_orthographic_shift(empty_scene):
     sc = lit_plane((40, 30))
     sc.render.resolution_percentage = 50
-    p = S.render_lightcuts(sc, 'REFERENCE')
+    p = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     assert S.rgb(p).shape[:2] == (15, 20)
     # A shifted orthographic view is the unshifted one moved by whole pixels.
     sc.render.resolution_percentage = 100
     sc.camera.data.type = 'ORTHO'
     sc.camera.data.ortho_scale = 4.0
-    a = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    a = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     sc.camera.data.shift_x = 10 / 40  # shift is in units of the larger side
-    b = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    b = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     np.testing.assert_allclose(b[:, :-10], a[:, 10:], rtol=1e-4, atol=1e-6)
 
 
 def test_stratified_samples_antialias_and_are_deterministic(empty_scene):
     sc = lit_plane((32, 24))
-    one = S.rgb(S.render_lightcuts(sc, 'REFERENCE', samples=1))
-    aa = S.rgb(S.render_lightcuts(sc, 'REFERENCE', samples=9, seed=3))
-    again = S.rgb(S.render_lightcuts(sc, 'REFERENCE', samples=9, seed=3))
+    one = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE', samples=1))
+    aa = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE', samples=9, seed=3))
+    again = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE', samples=9, seed=3))
     assert np.array_equal(aa, again)
     # Same illumination on average; edges differ (anti-aliased).
     np.testing.assert_allclose(aa.mean(), one.mean(), rtol=0.03)
@@ -203,11 +203,11 @@ def _plane_and_box(light_kw):
 def test_hidden_and_non_shadow_casting_objects_are_honoured(empty_scene):
     # Sun from behind the box (+Y), so its shadow falls towards the camera.
     sc, box = _plane_and_box(dict(ltype='SUN', location=(0, 0, 5), energy=3.0, rotation=(-0.6, 0, 0.2), angle=0.0))
-    with_shadow = S.render_lightcuts(sc, 'REFERENCE')
+    with_shadow = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     box.visible_shadow = False
-    no_shadow = S.render_lightcuts(sc, 'REFERENCE')
+    no_shadow = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     box.hide_render = True
-    no_box = S.render_lightcuts(sc, 'REFERENCE')
+    no_box = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     plane = np.isclose(no_shadow["Depth"][..., 0], no_box["Depth"][..., 0])  # pixels where the plane is seen
     assert 0.5 < plane.mean() < 1.0
     # A box that casts no shadow leaves the visible plane exactly as if the box were gone...
@@ -220,16 +220,16 @@ def test_hidden_and_non_shadow_casting_objects_are_honoured(empty_scene):
     assert lost.sum() >= 3
     box.hide_render = False
     box.visible_camera = False
-    hidden_from_camera = S.render_lightcuts(sc, 'REFERENCE')
+    hidden_from_camera = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     assert np.allclose(hidden_from_camera["Depth"], no_box["Depth"])
 
 
 def test_light_without_shadow_passes_through_geometry(empty_scene):
     sc, box = _plane_and_box(dict(ltype='SUN', location=(0, 0, 5), energy=3.0, rotation=(0.4, 0, 0.2), angle=0.0))
     bpy.data.objects["Light"].data.use_shadow = False
-    p = S.render_lightcuts(sc, 'REFERENCE')
+    p = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     box.hide_render = True
-    ref = S.render_lightcuts(sc, 'REFERENCE')
+    ref = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     plane = np.isclose(p["Depth"][..., 0], ref["Depth"][..., 0])
     np.testing.assert_allclose(S.rgb(p)[plane], S.rgb(ref)[plane], rtol=1e-6)
     assert p["LC Shadow Rays"].max() == 0

@@ -26,7 +26,7 @@ def test_modifiers_and_collection_instances_are_rendered(empty_scene, addon):
         sc.collection.objects.link(inst)
     S.add_camera((0, -4, 4), (0, 0, 0))
     S.add_light('SUN', (0, 0, 3), 2.0, rotation=(0.3, 0, 0))
-    S.render_lightcuts(sc, 'REFERENCE')
+    S.render_lightcuts(sc, 'POINTS_REFERENCE')
     # Plane 2 triangles, array of 3 cubes 36, two instances of the prop 24; the prop's own
     # collection is not in the scene.
     assert addon.engine.LAST_STATS["triangles"] == 2 + 36 + 24
@@ -40,9 +40,9 @@ def test_smooth_and_flat_normals_follow_blender(empty_scene):
     S.add_camera((0, 0, 5), (0, 0, 0), ortho_scale=2.5)
     S.add_light('SUN', (0, 0, 3), 1.0, angle=0.0)
     sc.view_layers[0].use_pass_normal = True
-    flat = S.render_lightcuts(sc, 'REFERENCE')["Normal"]
+    flat = S.render_lightcuts(sc, 'POINTS_REFERENCE')["Normal"]
     bpy.ops.object.shade_smooth()
-    smooth = S.render_lightcuts(sc, 'REFERENCE')["Normal"]
+    smooth = S.render_lightcuts(sc, 'POINTS_REFERENCE')["Normal"]
     hit = np.linalg.norm(flat, axis=-1) > 0.5
     # Flat shading: few distinct normals (one per face); smooth: nearly as many as pixels.
     n_flat = len(np.unique(np.round(flat[hit], 4), axis=0))
@@ -64,7 +64,7 @@ def test_thin_wall_does_not_leak_and_lit_plane_has_no_acne(empty_scene, scale):
     sc.camera.data.clip_start = 0.01 * s
     sc.camera.data.clip_end = 100 * s
     S.add_light('POINT', (-0.8 * s, 0, 0.5 * s), 100.0 * s * s, shadow_soft_size=0.0)
-    img = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))[..., 0]
+    img = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))[..., 0]
     left, right = img[:, :15], img[:, 17:]  # columns left and right of the wall
     assert np.all(right == 0.0), "light leaked through the wall"
     # The lit side is smooth (inverse square law): no pixel darker than its neighbours by acne.

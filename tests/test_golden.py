@@ -24,13 +24,20 @@ UPDATE = os.environ.get("LC_UPDATE_GOLDEN") == "1"
 #: (case name, scene, settings): small renders that reach every integrator and light kind.
 CASES = [
     ("cornell_box-lightcuts", "cornell_box", dict(integrator='LIGHTCUTS')),
-    ("cornell_box-reference", "cornell_box", dict(integrator='REFERENCE')),
+    ("cornell_box-reference", "cornell_box", dict(integrator='POINTS_REFERENCE')),
     ("cornell_box-indirect", "cornell_box", dict(integrator='LIGHTCUTS', indirect_bounces=2, vpl_count=2000)),
     ("cornell_box-reconstruction", "cornell_box", dict(integrator='RECONSTRUCTION', samples=4)),
     ("spot_and_sun-lightcuts", "spot_and_sun", dict(integrator='LIGHTCUTS', samples=2)),
     ("many_lights-lightcuts", "many_lights", dict(integrator='LIGHTCUTS')),
     ("hdri_objects-lightcuts", "hdri_objects", dict(integrator='LIGHTCUTS')),
     ("sun_sky-reconstruction", "sun_sky", dict(integrator='RECONSTRUCTION', samples=2)),
+    # Stochastic lightcuts over the emitters, and the emitter reference.
+    ("cornell_box-stochastic", "cornell_box", dict(integrator='STOCHASTIC', samples=4, adaptive_threshold=0.0)),
+    ("many_lights-stochastic", "many_lights", dict(integrator='STOCHASTIC', samples=2, adaptive_threshold=0.0)),
+    ("hdri_objects-stochastic", "hdri_objects", dict(integrator='STOCHASTIC', samples=2, adaptive_threshold=0.0)),
+    ("sun_sky-stochastic-adaptive", "sun_sky", dict(integrator='STOCHASTIC', samples=8, adaptive_threshold=0.05)),
+    ("spot_and_sun-reference", "spot_and_sun", dict(integrator='REFERENCE', samples=2, reference_samples=2,
+                                                    adaptive_threshold=0.0)),
 ]
 PERCENT = 25
 

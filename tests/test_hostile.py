@@ -99,8 +99,8 @@ def test_warning_names_the_culprit(addon, tmp_path, case, warning):
 
 def test_flattened_object_renders_as_the_plane_it_is(addon, tmp_path):
     """Scaled to 0 along z, a cube is a square: lit, and casting the square's shadow."""
-    _, flat = run("zero_scale_axis", "REFERENCE", tmp_path)
-    _, square = run("zero_scale_axis_equivalent", "REFERENCE", tmp_path)
+    _, flat = run("zero_scale_axis", "POINTS_REFERENCE", tmp_path)
+    _, square = run("zero_scale_axis_equivalent", "POINTS_REFERENCE", tmp_path)
     assert_like(rgb(flat), rgb(square), "flattened cube vs square", 0.002, 0.01, 0.01)
 
 
@@ -110,8 +110,8 @@ def test_overflowing_emission_poisons_nothing(addon, tmp_path):
     res, p = run("emission_overflow", "LIGHTCUTS", tmp_path)
     assert res["status"] == "ok"
     assert rgb(p).max() > 1e20
-    _, hidden = run("emission_overflow_hidden", "REFERENCE", tmp_path)
-    _, plain = run("base", "REFERENCE", tmp_path)
+    _, hidden = run("emission_overflow_hidden", "POINTS_REFERENCE", tmp_path)
+    _, plain = run("base", "POINTS_REFERENCE", tmp_path)
     visible = rgb(plain).sum(-1) > 0
     # The cover box itself is new in the picture; compare the plane and the box away from it.
     img, ref = rgb(hidden), rgb(plain)
@@ -121,8 +121,8 @@ def test_overflowing_emission_poisons_nothing(addon, tmp_path):
 
 
 def test_border_of_one_pixel_renders_that_pixel(addon, tmp_path):
-    _, full = run("border_1px", "REFERENCE", tmp_path, noborder=1)
-    _, part = run("border_1px", "REFERENCE", tmp_path)
+    _, full = run("border_1px", "POINTS_REFERENCE", tmp_path, noborder=1)
+    _, part = run("border_1px", "POINTS_REFERENCE", tmp_path)
     img, ref = rgb(part), rgb(full)
     lit = np.argwhere(img.sum(-1) > 0)
     assert len(lit) == 1, f"{len(lit)} pixels rendered"
@@ -133,8 +133,8 @@ def test_border_of_one_pixel_renders_that_pixel(addon, tmp_path):
 
 def test_border_edge_rounds_like_blender(addon, tmp_path):
     """Blender computes the border in float32: the row it includes must be rendered."""
-    _, full = run("border_float32", "REFERENCE", tmp_path, noborder=1)
-    res, part = run("border_float32", "REFERENCE", tmp_path)
+    _, full = run("border_float32", "POINTS_REFERENCE", tmp_path, noborder=1)
+    res, part = run("border_float32", "POINTS_REFERENCE", tmp_path)
     x0, y0, w, h = res["stats"]["region"]
     assert (y0, h) == (2, 12), res["stats"]["region"]  # float64 arithmetic gives 11 rows
     img, ref = rgb(part), rgb(full)
@@ -172,7 +172,7 @@ def test_scale_invariance(addon, tmp_path, case, reference_case, scale):
 
 def test_coincident_lights_sum_exactly(addon, tmp_path):
     _, lc = run("coincident_lights", "LIGHTCUTS", tmp_path)
-    _, one = run("base", "REFERENCE", tmp_path)  # one light of the same total power (800 W)
+    _, one = run("base", "POINTS_REFERENCE", tmp_path)  # one light of the same total power (800 W)
     np.testing.assert_allclose(rgb(lc), rgb(one), rtol=1e-3, atol=1e-6)
 
 

@@ -145,7 +145,7 @@ def test_lightcuts_with_vpls_agree_with_the_reference(addon):
     kw = dict(indirect_bounces=2, vpl_count=4000, vpl_clamp_distance=CLAMP)
     sc = cornell()
     sc.render.resolution_x = sc.render.resolution_y = 24
-    ref = S.render_lightcuts(sc, 'REFERENCE', **kw)
+    ref = S.render_lightcuts(sc, 'POINTS_REFERENCE', **kw)
     cut = S.render_lightcuts(sc, 'LIGHTCUTS', **kw)
     st = addon.engine.LAST_STATS
     assert abs(S.rgb(cut).mean() / S.rgb(ref).mean() - 1.0) < 0.01

@@ -45,7 +45,7 @@ SAMPLES = {"cornell_box": (64, 64), "spot_and_sun": (80, 50), "many_lights": (60
 @pytest.mark.parametrize("name", sorted(SAMPLES))
 def test_zero_ratio_and_unlimited_cut_equals_reference(addon, name):
     sc = open_sample(name, SAMPLES[name])
-    ref = S.render_lightcuts(sc, 'REFERENCE')
+    ref = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     lc = S.render_lightcuts(sc, 'LIGHTCUTS', error_ratio=0.0, max_cut_size=10_000_000)
     np.testing.assert_allclose(S.rgb(lc), S.rgb(ref), rtol=2e-4, atol=1e-7)
 
@@ -53,7 +53,7 @@ def test_zero_ratio_and_unlimited_cut_equals_reference(addon, name):
 @pytest.mark.parametrize("name", sorted(SAMPLES))
 def test_two_percent_error_on_sample_scenes(addon, name):
     sc = open_sample(name, SAMPLES[name])
-    ref = S.render_lightcuts(sc, 'REFERENCE')
+    ref = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     ref_rays = ref["LC Shadow Rays"].mean()
     lc = S.render_lightcuts(sc, 'LIGHTCUTS', error_ratio=0.02, max_cut_size=1000)
     img = S.rgb(lc)
@@ -75,7 +75,7 @@ def test_two_percent_error_on_sample_scenes(addon, name):
 
 def test_many_lights_needs_ten_times_fewer_shadow_rays(addon):
     sc = open_sample("many_lights", (60, 40))
-    ref = S.render_lightcuts(sc, 'REFERENCE')
+    ref = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     lc = S.render_lightcuts(sc, 'LIGHTCUTS')
     assert lc["LC Shadow Rays"].mean() * 10 < ref["LC Shadow Rays"].mean()
 
@@ -90,7 +90,7 @@ def test_no_banding_in_flat_regions(empty_scene):
     for _ in range(2000):
         x, y = rng.uniform(-6, 6, 2)
         S.add_light('POINT', (x, y, rng.uniform(1.5, 4.0)), rng.uniform(0.5, 2.0), shadow_soft_size=0.0)
-    ref = S.rgb(S.render_lightcuts(sc, 'REFERENCE')).mean(-1)
+    ref = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE')).mean(-1)
     lc = S.render_lightcuts(sc, 'LIGHTCUTS')
     img = S.rgb(lc).mean(-1)
     assert lc["LC Cut Size"].std() > 0  # the cut really varies across the image
@@ -129,7 +129,7 @@ def test_scaled_scenes_stay_finite_and_accurate(empty_scene, scale):
                     shadow_soft_size=0.0)
     S.add_light('AREA', (0, 0, 2.0 * scale), 100.0 * scale * scale, shape='SQUARE', size=1.0 * scale)
     sc.lightcuts.area_light_samples = 64
-    ref = S.rgb(S.render_lightcuts(sc, 'REFERENCE'))
+    ref = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
     img = S.rgb(S.render_lightcuts(sc, 'LIGHTCUTS'))
     assert np.isfinite(img).all()
     rel = rel_error(img, ref)
@@ -160,7 +160,7 @@ def test_light_on_the_surface_and_colocated_lights_are_finite(empty_scene):
         S.add_light('POINT', (1.0, 1.0, 0.5), 10.0, shadow_soft_size=0.0)  # co-located
     S.add_light('POINT', (-1.0, 0.5, 0.7), 0.0, shadow_soft_size=0.0)  # zero power
     p = S.render_lightcuts(sc, 'LIGHTCUTS')
-    ref = S.render_lightcuts(sc, 'REFERENCE')
+    ref = S.render_lightcuts(sc, 'POINTS_REFERENCE')
     assert np.isfinite(p["Combined"]).all() and np.isfinite(p["LC Cut Size"]).all()
     rel = rel_error(S.rgb(p), S.rgb(ref))
     assert np.percentile(rel, 99) < P99_BOUND

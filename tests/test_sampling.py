@@ -90,7 +90,7 @@ def _mesh(corner_normals):
         vertices=np.float32([[0, 0, 0], [1, 0, 0], [0, 1, 0]]), triangles=np.int32([[0, 1, 2]]),
         corner_normals=np.float32([corner_normals]), uvs=np.zeros((1, 3, 2), np.float32),
         material=np.int32([0]), albedo=np.float32([[0.5, 0.5, 0.5]]), emission=np.zeros((1, 3), np.float32),
-        materials=[types.SimpleNamespace(albedo_texture=None, emission_texture=None, emission_sides='BOTH', kind=0)],
+        materials=[types.SimpleNamespace(albedo_texture=None, emission_texture=None, kind=0)],
         material_kind=np.uint8([0]), material_params=np.zeros((1, 11), np.float32))
 
 

@@ -1,7 +1,7 @@
 """Render a .blend with the installed Lightcuts extension; write a multilayer EXR, a PNG
 (through the scene's view transform) and the render statistics as JSON.
 
-usage: python tools/render_sample.py SCENE.blend OUT_DIR [--integrator LIGHTCUTS|REFERENCE] [--percent N]
+usage: python tools/render_sample.py SCENE.blend OUT_DIR [--integrator NAME] [--percent N] [--samples N]
 """
 import argparse
 import json
@@ -47,7 +47,8 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("blend")
     ap.add_argument("out_dir")
-    ap.add_argument("--integrator", choices=["LIGHTCUTS", "REFERENCE"])
+    ap.add_argument("--integrator", choices=["STOCHASTIC", "LIGHTCUTS", "RECONSTRUCTION", "REFERENCE",
+                                             "POINTS_REFERENCE"])
     ap.add_argument("--percent", type=int)
     ap.add_argument("--samples", type=int)
     a = ap.parse_args()

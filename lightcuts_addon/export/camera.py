@@ -19,6 +19,8 @@ class CameraExport:
     pixel: np.ndarray  # (n,) int64 pixel index inside the region (row-major, bottom row first)
     view_z: np.ndarray  # (n,) float32, cos between ray and view axis (for planar depth)
     forward: np.ndarray  # (3,) camera view axis in world space
+    pixel_id: np.ndarray = None  # (n,) uint64 index of the pixel in the whole image (random numbers)
+    sample: np.ndarray = None  # (n,) uint32 index of the sample in its pixel
 
 
 def render_region(scene, size_x, size_y):
@@ -36,8 +38,32 @@ def render_region(scene, size_x, size_y):
     return 0, 0, size_x, size_y
 
 
-def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
-    """Eye rays for every sample of every pixel in `region` (pixels in Blender's order)."""
+#: Increments of the R2 sequence (Roberts 2018) for progressive sub-pixel positions.
+_R2 = np.array([0.7548776662466927, 0.5698402909980532])
+
+
+def progressive_offsets(pixel_id, sample, seed):
+    """Sub-pixel positions (n, 2) in [0,1)^2 of samples `sample` of pixels `pixel_id`: the R2
+    sequence over the sample index, rotated per pixel by a hash of (seed, pixel), so that any
+    number of samples, added pass after pass (adaptive sampling), stays well spread."""
+    h = (np.asarray(pixel_id, np.uint64) * np.uint64(0x9E3779B97F4A7C15)) ^ np.uint64(int(seed) * 0xD1B54A32D192ED03
+                                                                                     % (1 << 64))
+    with np.errstate(over='ignore'):
+        h ^= h >> np.uint64(29)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h ^= h >> np.uint64(32)
+    shift = np.stack([(h & np.uint64(0xFFFFFFFF)).astype(np.float64), (h >> np.uint64(32)).astype(np.float64)],
+                     -1) / 2.0 ** 32
+    return np.mod(shift + (np.asarray(sample, np.float64)[:, None] + 1.0) * _R2, 1.0)
+
+
+def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0, pixels=None, sample_offset=0,
+                progressive=False):
+    """Eye rays for every sample of every pixel in `region` (pixels in Blender's order), or of
+    the region's pixels `pixels` only (indices, row-major from the bottom row). Samples of a
+    pixel are contiguous and numbered from `sample_offset`. `progressive`: sub-pixel positions
+    from `progressive_offsets` (adaptive sampling), else the same jittered strata for every
+    pixel (`stratified_offsets`; one sample is the pixel centre)."""
     cam = camera_obj.data
     m = np.array(camera_obj.matrix_world, dtype=np.float64)
     rot = m[:3, :3]
@@ -47,12 +73,19 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
     frame = np.array([tuple(v) for v in cam.view_frame(scene=scene)], dtype=np.float64)
     tr, br, bl, tl = frame
     x0, y0, w, h = region
-    offs = stratified_offsets(spp, seed)
-    px, py = np.meshgrid(np.arange(x0, x0 + w), np.arange(y0, y0 + h))
-    px = px.ravel().astype(np.float64)
-    py = py.ravel().astype(np.float64)
-    u = ((px[:, None] + offs[None, :, 0]) / size_x).ravel()
-    v = ((py[:, None] + offs[None, :, 1]) / size_y).ravel()
+    if pixels is None:
+        pixels = np.arange(w * h)
+    pixels = np.asarray(pixels, np.int64)
+    px = (x0 + pixels % w).astype(np.float64)
+    py = (y0 + pixels // w).astype(np.float64)
+    pixel_id = np.repeat(py.astype(np.uint64) * np.uint64(size_x) + px.astype(np.uint64), spp)
+    sample = np.tile(np.arange(sample_offset, sample_offset + spp, dtype=np.uint32), len(pixels))
+    if progressive:
+        offs = progressive_offsets(pixel_id, sample, seed).reshape(len(pixels), spp, 2)
+    else:
+        offs = np.broadcast_to(stratified_offsets(spp, seed)[None], (len(pixels), spp, 2))
+    u = ((px[:, None] + offs[:, :, 0]) / size_x).ravel()
+    v = ((py[:, None] + offs[:, :, 1]) / size_y).ravel()
     local = bl[None, :] + u[:, None] * (br - bl)[None, :] + v[:, None] * (tl - bl)[None, :]
     forward = -rot[:, 2]
     near, far = cam.clip_start, cam.clip_end
@@ -74,7 +107,7 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
         t_offset = near / zcos
     else:
         raise ValueError(f"camera type {cam.type!r} is not supported (use Perspective or Orthographic)")
-    pixel = np.repeat(np.arange(w * h), len(offs))
+    pixel = np.repeat(np.arange(len(pixels)), spp)
     return CameraExport(
         origins=np.ascontiguousarray(origins, dtype=np.float32),
         directions=np.ascontiguousarray(dirs, dtype=np.float32),
@@ -83,4 +116,6 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
         pixel=pixel,
         view_z=zcos.astype(np.float32),
         forward=forward,
+        pixel_id=pixel_id,
+        sample=sample,
     )

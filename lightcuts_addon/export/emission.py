@@ -4,13 +4,13 @@ oriented point lights), sampled in proportion to emitted power per triangle.
 Sampling is stratified over the power CDF of the triangles (systematic sampling: one
 random offset, then evenly spaced) and uniform inside each triangle, deterministic from
 the seed. Each sample is an unbiased estimate of the emitter's contribution: a light of
-intensity `L(x) / (N pdf_area(x))` along the surface normal (both sides for two-sided
-emission, as Cycles' default emission sampling)."""
+intensity `L(x) / (N pdf_area(x))` along the surface normal (one per side: Cycles' surfaces
+emit on both sides)."""
 import math
 
 import numpy as np
 
-from ..surface import emission_sides, emission_textured
+from ..surface import emission_textured
 from .lights import NO_SPOT_COS, NO_SPOT_SMOOTH, ORIENTED, LightExport
 
 
@@ -41,15 +41,13 @@ def emissive_lights(mesh, n_points, seed=0):
     cand = np.flatnonzero(emits_mat[mesh.material] & mesh.lights_diffuse)
     if len(cand) == 0:
         return LightExport.empty()
-    tri_sides = emission_sides(mesh)[mesh.material[cand]]
     ng, area, (v0, v1, v2) = oriented_geometric_normals(mesh, cand)
     em = triangle_emission(mesh, cand)
-    n_side = np.where(tri_sides == 2, 2, 1)
-    power = math.pi * area * em.sum(1) * n_side
+    power = 2.0 * math.pi * area * em.sum(1)  # both sides
     keep = power > 0
     if not keep.any():
         return LightExport.empty()
-    cand, ng, area, em, power, tri_sides = cand[keep], ng[keep], area[keep], em[keep], power[keep], tri_sides[keep]
+    cand, ng, area, em, power = cand[keep], ng[keep], area[keep], em[keep], power[keep]
     v0, v1, v2 = v0[keep], v1[keep], v2[keep]
     n = max(1, int(n_points))
     rng = np.random.default_rng([seed, 0xE1])
@@ -68,13 +66,10 @@ def emissive_lights(mesh, n_points, seed=0):
     pdf_area = (power[t] / total) / area[t]
     intensity = radiance / (n * pdf_area)[:, None]
     normal = ng[t]
-    side = tri_sides[t]
-    # One light per emitting side of the sample.
-    front = side != -1
-    back = side != 1
-    pos_all = np.concatenate([pos[front], pos[back]])
-    nrm_all = np.concatenate([normal[front], -normal[back]])
-    int_all = np.concatenate([intensity[front], intensity[back]])
+    # One light per side of the sample.
+    pos_all = np.concatenate([pos, pos])
+    nrm_all = np.concatenate([normal, -normal])
+    int_all = np.concatenate([intensity, intensity])
     m = len(pos_all)
     return LightExport(
         kind=np.full(m, ORIENTED, np.uint8),
@@ -86,6 +81,6 @@ def emissive_lights(mesh, n_points, seed=0):
         cast_shadow=np.ones(m, bool),
         counts={'EMISSIVE_MESH': (int(len(np.unique(mesh.material[cand]))), m)},
         warnings=[],
-        source=np.concatenate([mesh.material[cand[t]][front], mesh.material[cand[t]][back]]).astype(np.int32),
+        source=np.tile(mesh.material[cand[t]], 2).astype(np.int32),
         source_names=[f"emissive material '{name}'" for name in mesh.material_names],
     )

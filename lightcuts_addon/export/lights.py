@@ -145,6 +145,14 @@ def light_color(light):
     return rgb * (2.0 ** compat.light_exposure(light))
 
 
+def spot_parameters(light):
+    """(cos_half, smooth_inv) of a spot light's cone, Cycles' smoothstep convention
+    (lights.rs `Spot`): smooth_inv = 1 / ((1 - cos_half) blend), infinite for a hard edge."""
+    cos_half = math.cos(light.spot_size / 2.0)
+    blend = light.spot_blend
+    return cos_half, (1.0 / ((1.0 - cos_half) * blend) if blend > 0 and cos_half < 1 else math.inf)
+
+
 def _light_problem(obj, light, m):
     """Why a light gives no light or cannot be rendered: (skip reason or None). Raises
     RenderError for what Lightcuts cannot render at all; everything Cycles renders as no
@@ -199,11 +207,7 @@ def export_lights(depsgraph, settings, seed=0):
             if getattr(light, "use_temperature", False):
                 tc = light.temperature_color
                 c = (c[0] * tc[0], c[1] * tc[1], c[2] * tc[2])
-            spot = light.type == 'SPOT'
-            cos_half = math.cos(light.spot_size / 2.0) if spot else NO_SPOT_COS
-            blend = light.spot_blend if spot else 0.0
-            smooth = (1.0 / ((1.0 - cos_half) * blend) if blend > 0 and cos_half < 1 else math.inf) if spot \
-                else NO_SPOT_SMOOTH
+            cos_half, smooth = spot_parameters(light) if light.type == 'SPOT' else (NO_SPOT_COS, NO_SPOT_SMOOTH)
             single.append((t[0], t[1], t[2], -z[0], -z[1], -z[2], e * c[0], e * c[1], e * c[2], cos_half, smooth,
                            bool(light.use_shadow) and bool(obj.visible_shadow)))
             single_names.append(f"light '{obj.name}'")
@@ -224,9 +228,7 @@ def export_lights(depsgraph, settings, seed=0):
             pts = pos + (fibonacci_sphere(n) * radius if n > 1 else np.zeros((1, 3)))
             if light.type == 'SPOT':
                 axis = -m[:3, 2] / np.linalg.norm(m[:3, 2])
-                cos_half = math.cos(light.spot_size / 2.0)
-                blend = light.spot_blend
-                smooth = 1.0 / ((1.0 - cos_half) * blend) if blend > 0 and cos_half < 1 else math.inf
+                cos_half, smooth = spot_parameters(light)
                 b.add(OMNI, pts, axis, intensity / n, cos_half, smooth, shadow, f"light '{obj.name}'")
             else:
                 b.add(OMNI, pts, (0.0, 0.0, -1.0), intensity / n, NO_SPOT_COS, NO_SPOT_SMOOTH, shadow,

@@ -48,7 +48,6 @@ class MaterialInfo:
     albedo_texture: object = None  # textures.Texture or None
     emission: tuple = (0.0, 0.0, 0.0)  # radiance = colour x strength (before texture)
     emission_texture: object = None
-    emission_sides: str = 'BOTH'  # 'FRONT' | 'BACK' | 'BOTH' (Cycles' emission sampling)
     warnings: list = field(default_factory=list)
 
     @property
@@ -110,8 +109,6 @@ def material_info(mat):
     if ntree is None:
         info.albedo = tuple(mat.diffuse_color[:3])
         return info
-    sides = getattr(getattr(mat, "cycles", None), "emission_sampling", 'AUTO')
-    info.emission_sides = {'FRONT': 'FRONT', 'BACK': 'BACK'}.get(sides, 'BOTH') if sides != 'NONE' else 'NONE'
     node = _output_surface_shader(ntree)
     if node is None:
         info.albedo = (0.0, 0.0, 0.0)  # nothing on Surface: Cycles renders black
@@ -162,9 +159,9 @@ def material_info(mat):
     else:
         info.warnings.append(f"material '{mat.name}': shader '{kind}' is not supported, "
                              f"using grey {FALLBACK_ALBEDO[0]}")
-    if info.emission_sides == 'NONE':
-        info.emission = (0.0, 0.0, 0.0)
-        info.emission_texture = None
+    # Cycles' emission sampling (Front, Back, None) chooses only how the light is sampled: the
+    # surface emits on both sides whatever it says (a side that is not sampled is still found
+    # by BSDF rays), so the emission is kept two-sided here.
     return info
 
 

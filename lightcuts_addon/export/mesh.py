@@ -208,8 +208,8 @@ def export_meshes(depsgraph):
             continue
         vis_cam = bool(obj.visible_camera)
         vis_shadow = bool(obj.visible_shadow)
-        if not vis_cam and not vis_shadow:
-            continue
+        if not vis_cam and not vis_shadow and not obj.visible_diffuse:
+            continue  # seen by no ray at all (an emitter hidden from camera and shadows still lights)
         m = np.array(inst.matrix_world, dtype=np.float64)
         if not np.isfinite(m).all():
             warnings.append(f"object '{obj.name}': its transform is not finite (NaN or infinite location, "

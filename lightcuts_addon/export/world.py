@@ -45,6 +45,8 @@ class WorldExport:
     warnings: list = field(default_factory=list)
     bake_seconds: float = 0.0
     cached: bool = False
+    name: str = ""  # the Blender world's name (messages)
+    patch: object = None  # Patch: the zoomed render of the map's hot spot (a sun disc), or None
 
     def radiance(self, directions):
         """Background radiance seen along unit `directions` (n, 3)."""
@@ -53,7 +55,14 @@ class WorldExport:
             return np.zeros((n, 3), np.float32)
         if self.kind == 'CONSTANT':
             return np.broadcast_to(self.constant.astype(np.float32), (n, 3)).copy()
-        return lookup(self.env_map, directions)
+        out = lookup(self.env_map, directions)
+        if self.patch is not None:
+            # The hot spot (a sun disc) at the resolution of its zoomed render, not the map's.
+            d = np.asarray(directions, np.float64)
+            inside = self.patch.covers(d)
+            if inside.any():
+                out[inside] = self.patch.lookup(d[inside])
+        return out
 
 
 def bpy_abspath(path):
@@ -129,7 +138,11 @@ def render(path, rx, ry, spp):
     img = bpy.data.images.load(path)
     a = np.empty(rx * ry * 4, np.float32)
     img.pixels.foreach_get(a)
-    return a.reshape(ry, rx, 4)[::-1, :, :3]  # row 0 = top
+    rgb = np.ascontiguousarray(a.reshape(ry, rx, 4)[::-1, :, :3])  # row 0 = top
+    # Handed to the engine as .npy: it never opens an EXR itself (with a distribution's Blender
+    # linked against the system OpenEXR, the OpenEXR wheel crashes Blender with SIGBUS).
+    np.save(path[:-4] + ".npy", rgb)
+    return rgb
 
 cam.type = 'PANO'
 cam.panorama_type = 'EQUIRECTANGULAR'
@@ -184,6 +197,16 @@ class Patch:
         omega = (2.0 * t / p) ** 2 / norm ** 3  # pixel area x cos^3 / f^2 with f = 1
         return d, omega
 
+    def lookup(self, directions):
+        """Radiance (k, 3) of the patch pixel each unit direction falls in (nearest)."""
+        p = self.radiance.shape[0]
+        t = math.tan(self.fov / 2.0)
+        local = np.asarray(directions, np.float64) @ self.matrix
+        z = np.maximum(-local[:, 2], 1e-12)
+        col = np.clip(((local[:, 0] / z) / (2.0 * t) + 0.5) * p, 0, p - 1).astype(np.int64)
+        row = np.clip((0.5 - (local[:, 1] / z) / (2.0 * t)) * p, 0, p - 1).astype(np.int64)
+        return self.radiance[row, col].astype(np.float32)
+
     def covers(self, directions):
         """Which unit directions fall inside the patch's view."""
         local = directions @ self.matrix  # world -> camera (orthonormal)
@@ -204,9 +227,9 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
 
     import bpy
 
-    from ..exr import read_rgb
 
-    key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov)
+    # "npy": the bake hands its maps over as .npy (older cache entries hold EXRs only).
+    key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov) + "-npy"
     cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
     t0 = time.perf_counter()
     cached = (cache / "info.json").exists()
@@ -232,11 +255,11 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
             cache.parent.mkdir(parents=True, exist_ok=True)
             shutil.rmtree(cache, ignore_errors=True)
             shutil.copytree(out, cache)
-    env_map = read_rgb(cache / "env.exr")
+    env_map = np.load(cache / "env.npy")
     info = json.loads((cache / "info.json").read_text())
     patch = None
     if info.get("patch"):
-        patch = Patch(read_rgb(cache / "patch.exr"), np.array(info["matrix"], np.float64), float(info["fov"]))
+        patch = Patch(np.load(cache / "patch.npy"), np.array(info["matrix"], np.float64), float(info["fov"]))
     return env_map, patch, time.perf_counter() - t0, cached
 
 
@@ -366,11 +389,28 @@ def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', 
     )
 
 
+#: Widest map a world is baked into (an 8K HDRI keeps its resolution).
+MAX_BAKE_WIDTH = 8192
+
+
+def environment_width(world, width):
+    """The width to bake a world at: at least `width`, and the full width of the widest
+    Environment Texture image it uses (the visible background keeps the image's resolution)."""
+    tree = compat.shader_tree(world)
+    widest = 0
+    if tree is not None:
+        for node in tree.nodes:
+            img = getattr(node, "image", None) if node.bl_idname == 'ShaderNodeTexEnvironment' else None
+            if img is not None and img.size[0] > 0:
+                widest = max(widest, int(img.size[0]))
+    return int(min(MAX_BAKE_WIDTH, max(width, widest)))
+
+
 def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
     """(WorldExport, LightExport of its directional lights)."""
     kind, constant, what = classify(world)
     if kind == 'BLACK':
-        we = WorldExport('BLACK', description=what)
+        we = WorldExport('BLACK', description=what, name=getattr(world, "name", ""))
         if "not a number" in what:
             we.warnings.append(f"world '{world.name}': {what}")
         return we, LightExport.empty()
@@ -378,8 +418,9 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
     if kind == 'CONSTANT':
         d = fibonacci_sphere(n)
         irr = np.broadcast_to(constant * (4.0 * math.pi / n), (n, 3))
-        return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what),
+        return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what, name=world.name),
                 directional_lights(d, irr, name=f"world '{world.name}'"))
+    bake_width = environment_width(world, bake_width)
     env, patch, secs, cached = bake_world(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
     # A node graph can evaluate to NaN or infinity somewhere (a division, a NaN input): no light there.
     env = np.nan_to_num(env, nan=0.0, posinf=0.0, neginf=0.0)
@@ -398,7 +439,8 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
         d2, i2 = median_cut(patch.radiance, n_patch, pdirs, pomega)
         d, irr = np.concatenate([d1, d2]), np.concatenate([i1, i2])
         note = f", its hot spot (a sun) from a {math.degrees(patch.fov):.0f} degree zoomed render"
-    we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached,
+    we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached, name=world.name,
+                     patch=patch,
                      warnings=[f"world ({what}) evaluated by Cycles into a {bake_width}x{bake_width // 2} "
                                f"equirectangular map{note}, split into {len(d)} directional lights"])
     return we, directional_lights(d, irr, name=f"world '{world.name}'")

@@ -1,0 +1,208 @@
+"""Stochastic lightcuts over the emitters themselves (issue 13), through the installed add-on:
+unbiased against the emitter reference, error falling as 1/sqrt(samples), exact in the near
+field against Lambert's closed form, deterministic per seed, and against Cycles for every
+kind of emitter."""
+import math
+
+import bpy
+import numpy as np
+import pytest
+import scenes as S
+
+
+def _stochastic(sc, **settings):
+    kw = dict(error_ratio=0.02, samples=1, adaptive_threshold=0.0)
+    kw.update(settings)
+    return S.render_lightcuts(sc, 'STOCHASTIC', **kw)
+
+
+def _emissive(name, strength, colour=(1.0, 1.0, 1.0), sides=None):
+    m = bpy.data.materials.new(name)
+    nt = S.blender_env.compat.ensure_shader_tree(m)
+    nt.nodes.clear()
+    e = nt.nodes.new('ShaderNodeEmission')
+    e.inputs['Strength'].default_value = strength
+    e.inputs['Color'].default_value = (*colour, 1.0)
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(e.outputs[0], out.inputs['Surface'])
+    if sides is not None and hasattr(m, "cycles"):
+        m.cycles.emission_sampling = sides
+    return m
+
+
+def _mixed_scene(res=(32, 24)):
+    """A plane with a box, seen from above, under a point light, a spot, a disk light, a
+    sphere light, a sun with an angle and an emissive panel (hidden from the camera): every
+    kind of emitter at once, every pixel on lit geometry."""
+    sc = S.new_scene(res)
+    white = S.diffuse_material("White", (0.8, 0.8, 0.8))
+    S.add_plane(10.0, white)
+    S.add_box("Box", (0.6, 0.6, 0.6), (0.3, 0.4, 0.3), white, rz=0.4)
+    S.add_camera((0.0, 0.0, 6.0), (0.0, 0.0, 0.0), ortho_scale=4.0)
+    S.add_light('POINT', (1.0, -0.5, 2.0), 60.0)
+    S.add_light('SPOT', (-1.0, -0.8, 2.5), 200.0, rotation=(0.3, 0, 0.2), spot_size=math.radians(60), spot_blend=0.3)
+    S.add_light('AREA', (0.0, 0.8, 1.8), 80.0, shape='DISK', size=0.8)
+    S.add_light('POINT', (-0.8, 0.9, 1.2), 40.0, shadow_soft_size=0.2)
+    S.add_light('SUN', (0, 0, 5), 1.0, rotation=(0.5, 0, 0.3), angle=math.radians(8))
+    panel = _emissive("Panel", 3.0, (1.0, 0.7, 0.4))
+    ob = S.add_mesh("Panel", [(1.2, 0.6, 1.0), (1.8, 0.6, 1.0), (1.8, 1.2, 1.4)], [(0, 1, 2)], panel)
+    ob.visible_camera = False
+    return sc
+
+
+def test_unbiased_against_the_emitter_reference(addon):
+    """The mean over many seeds (independent random numbers) of the stochastic estimate equals
+    the reference over the same emitters, within its standard error, per pixel."""
+    sc = _mixed_scene((16, 12))
+    ref = S.rgb(S.render_lightcuts(sc, 'REFERENCE', samples=1, reference_samples=256, adaptive_threshold=0.0))
+    # One sample per pixel: the pixel centre, as the reference (the seed changes only the light samples).
+    runs = np.stack([S.rgb(_stochastic(sc, seed=s, samples=1)) for s in range(24)])
+    mean = runs.mean(0)
+    stderr = runs.std(0, ddof=1) / np.sqrt(len(runs))
+    # The reference's own noise (256 points per emitter) is far below the stochastic one's.
+    z = np.abs(mean - ref) / np.maximum(stderr, 1e-4 * ref.mean())
+    assert np.mean(z < 3.0) > 0.97, np.mean(z < 3.0)
+    assert abs(mean.mean() / ref.mean() - 1.0) < 0.01, (mean.mean(), ref.mean())
+    assert addon.engine.LAST_STATS["integrator"] == "STOCHASTIC"
+
+
+def test_error_falls_as_one_over_sqrt_samples(addon):
+    sc = _mixed_scene((24, 18))
+    # Errors of the light samples only: n seeds of one pixel-centre sample, averaged (antialiasing
+    # would add the pixel footprint's own variation).
+    ref = S.rgb(S.render_lightcuts(sc, 'REFERENCE', samples=1, reference_samples=512, adaptive_threshold=0.0))
+    runs = [S.rgb(_stochastic(sc, samples=1, seed=s)) for s in range(32)]
+    rmse = {n: np.sqrt(np.mean((np.mean(runs[:n], 0) - ref) ** 2)) for n in (2, 8, 32)}
+    # x4 the samples: half the error (the reference's own noise is a floor far below).
+    for a, b in ((2, 8), (8, 32)):
+        assert 1.5 < rmse[a] / rmse[b] < 2.7, rmse
+
+
+def _lambert_irradiance(x, verts):
+    """Irradiance per unit radiance at the points x (n, 3) (normal +z) from a Lambertian
+    polygon (Lambert's formula): E/L = 1/2 |sum_i angle_i (z . normalize((v_i - x) x (v_{i+1} - x)))|."""
+    e = np.zeros(len(x))
+    k = len(verts)
+    for i in range(k):
+        a, b = verts[i] - x, verts[(i + 1) % k] - x
+        a /= np.linalg.norm(a, axis=1, keepdims=True)
+        b /= np.linalg.norm(b, axis=1, keepdims=True)
+        c = np.cross(a, b)
+        s = np.linalg.norm(c, axis=1)
+        e += np.arctan2(s, (a * b).sum(1)) * c[:, 2] / np.maximum(s, 1e-300)
+    return 0.5 * np.abs(e)
+
+
+def test_near_field_emissive_triangle_matches_lamberts_formula(addon):
+    """An emissive triangle 1 mm over a white plane: every pixel against the closed form
+    averaged over the pixel (a single point for the triangle would give a 1/d^2 spike)."""
+    n, side, sub = 24, 1.6, 32
+    sc = S.new_scene((n, n))
+    white = S.diffuse_material("White", (1.0, 1.0, 1.0))
+    S.add_plane(4.0, white)
+    h = 1e-3
+    tri = np.array([(-0.6, -0.5, h), (0.7, -0.4, h), (0.0, 0.6, h)])
+    # Both sides emit (as in Cycles): the upper side lights nothing, the lower one the plane.
+    S.add_mesh("Lamp", [tuple(v) for v in tri], [(0, 1, 2)], _emissive("Lamp", 2.0))
+    sc.objects["Lamp"].visible_camera = False
+    S.add_camera((0, 0, 2.0), (0, 0, 0), ortho_scale=side)
+    img = S.rgb(_stochastic(sc, samples=64, seed=1)).mean(-1)
+    # The expected pixel: radiance albedo/pi * L * E/L, averaged over a sub x sub grid in the
+    # pixel (our pixels are box-filtered); row 0 of the image is the top.
+    t = (np.arange(n * sub) + 0.5) / (n * sub) * side - side / 2
+    gx, gy = np.meshgrid(t, -t)
+    pts = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    fine = (2.0 / math.pi * _lambert_irradiance(pts, tri)).reshape(n * sub, n * sub)
+    want = fine.reshape(n, sub, n, sub).mean((1, 3))
+    # Inside the triangle's image every pixel is exact up to noise; on its edges the sub-pixel
+    # noise of 64 samples over a partly covered pixel dominates, so they are judged together.
+    inner = fine.reshape(n, sub, n, sub).min((1, 3)) > 0.9 * want.max()
+    edge = (want > 0.02 * want.max()) & ~inner
+    rel = np.abs(img[inner] - want[inner]) / want[inner]
+    assert inner.sum() > 100 and np.median(rel) < 0.01 and rel.max() < 0.05, (np.median(rel), rel.max())
+    assert abs(img[edge].sum() / want[edge].sum() - 1.0) < 0.02, img[edge].sum() / want[edge].sum()
+    assert img.max() < 1.1 * want.max()  # no spike
+
+
+def test_deterministic_per_seed_and_finite(addon):
+    sc = _mixed_scene((16, 12))
+    a = _stochastic(sc, samples=2, seed=3)
+    b = _stochastic(sc, samples=2, seed=3)
+    c = _stochastic(sc, samples=2, seed=4)
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+        assert np.isfinite(a[name]).all(), name
+    assert not np.array_equal(a["Combined"], c["Combined"])
+
+
+def test_tiles_do_not_change_the_pixels(addon):
+    """The random numbers are keyed by the pixel in the whole image: any tiling, same image."""
+    sc = _mixed_scene((40, 30))
+    a = _stochastic(sc, samples=2, tile_size=64)
+    b = _stochastic(sc, samples=2, tile_size=8)
+    np.testing.assert_array_equal(S.rgb(a), S.rgb(b))
+
+
+CYCLES_CASES = {
+    "point": dict(ltype='POINT', location=(0.5, -0.5, 2.0), energy=200.0),
+    "sphere": dict(ltype='POINT', location=(0.5, -0.5, 2.0), energy=200.0, shadow_soft_size=0.3),
+    "spot_sphere": dict(ltype='SPOT', location=(-0.5, -0.8, 2.5), energy=400.0, rotation=(0.3, 0, 0.2),
+                        spot_size=math.radians(70), spot_blend=0.4, shadow_soft_size=0.2),
+    "area_rectangle": dict(ltype='AREA', location=(0, 0, 2.0), energy=150.0, rotation=(0.3, 0, 0),
+                           shape='RECTANGLE', size=1.2, size_y=0.5),
+    "area_disk": dict(ltype='AREA', location=(0, 0, 1.2), energy=150.0, shape='DISK', size=1.5),
+    "sun_angle": dict(ltype='SUN', location=(0, 0, 5), energy=3.0, rotation=(0.5, 0, 0.3), angle=math.radians(20)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CYCLES_CASES))
+def test_each_emitter_kind_matches_cycles(empty_scene, name):
+    """No point discretisation any more: the converged stochastic image equals Cycles' per pixel."""
+    sc = S.plane_scene()
+    S.add_light(**CYCLES_CASES[name])
+    # 256 samples against 1024: the noise of both stays under 2.5% at the 95th percentile
+    # (measured with a third, 4096-sample Cycles image), so a 4% bound sees a real error.
+    ours = S.rgb(_stochastic(sc, samples=256, seed=0))
+    ref = S.rgb(S.render_cycles(sc, samples=1024, box_filter=True))
+    np.testing.assert_allclose(ours.mean((0, 1)), ref.mean((0, 1)), rtol=0.01)
+    rel = np.abs(ours.mean(-1) - ref.mean(-1)) / np.maximum(ref.mean(-1), 0.05 * ref.mean())
+    assert np.percentile(rel, 95) < 0.04, np.percentile(rel, 95)
+
+
+def test_emissive_mesh_matches_cycles(empty_scene):
+    sc = S.plane_scene()
+    m = _emissive("Glow", 6.0, (1.0, 0.8, 0.5))
+    bpy.ops.mesh.primitive_ico_sphere_add(radius=0.3, location=(0.6, -0.4, 0.9), subdivisions=2)
+    bpy.context.active_object.data.materials.append(m)
+    ours = S.rgb(_stochastic(sc, samples=64, seed=0))
+    ref = S.rgb(S.render_cycles(sc, samples=512, box_filter=True))
+    np.testing.assert_allclose(ours.mean((0, 1)), ref.mean((0, 1)), rtol=0.015)
+    rel = np.abs(ours.mean(-1) - ref.mean(-1)) / np.maximum(ref.mean(-1), 0.05 * ref.mean())
+    assert np.percentile(rel, 95) < 0.06, np.percentile(rel, 95)
+
+
+def test_adaptive_sampling_spends_samples_where_the_error_is(addon):
+    sc = _mixed_scene((32, 24))
+    p = _stochastic(sc, samples=64, adaptive_threshold=0.05, adaptive_min_samples=4)
+    n = p["LC Samples"][..., 0]
+    err = p["LC Error"][..., 0]
+    assert n.min() >= 4 and n.max() <= 64 and n.max() > n.min()
+    # Pixels that stopped early are below the threshold; the rest used every sample.
+    assert (err[n < 64] <= 0.05).all()
+    st = addon.engine.LAST_STATS
+    assert st["samples_per_pixel"] == 64
+
+
+def test_world_map_with_negative_and_nan_values_is_light_only_where_positive(addon):
+    # A Cycles bake holds tiny negatives (-9e-6 on hdri_objects); the core refuses negative
+    # radiance, so the export must clamp them (and NaN) to no light, as median_cut does.
+    from lightcuts_addon.export.emitters import world_emitters
+    from lightcuts_addon.export.world import WorldExport
+    env = np.full((8, 16, 3), 0.5, np.float32)
+    env[0, 0] = -9e-6
+    env[1, 1] = np.nan
+    out = world_emitters(WorldExport(kind='MAP', env_map=env, name="W"))
+    assert out.env.shape == env.shape and np.isfinite(out.env).all() and (out.env >= 0).all()
+    assert (out.env[0, 0] == 0).all() and (out.env[1, 1] == 0).all() and (out.env[2:] == 0.5).all()
+    from lightcuts_addon.errors import core_module
+    assert len(out.core(core_module())) > 0  # the core takes it
