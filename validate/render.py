@@ -1,0 +1,62 @@
+"""One render of one validation scene, in its own process (so that a crash is one failed
+entry of the report, not the end of the suite): the extension is installed as a user installs
+it, the .blend opened, Cycles or Lightcuts set up with the project's comparison code
+(lightcuts_addon.compare), and the render written as a multilayer EXR plus a JSON of its figures.
+
+    python validate/render.py BLEND ENGINE OUT.exr OUT.json [--samples N] [--seed S] [--world keep|off]
+
+ENGINE: cycles (direct light, compare's settings), reference or lightcuts (the scene's Lightcuts
+settings, i.e. the defaults, with only the integrator chosen).
+"""
+import argparse
+import importlib
+import json
+import pathlib
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+import blender_env  # noqa: E402
+
+import bpy  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("blend")
+    ap.add_argument("engine", choices=["cycles", "reference", "lightcuts"])
+    ap.add_argument("exr")
+    ap.add_argument("json")
+    ap.add_argument("--samples", type=int, default=1024)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--world", choices=["keep", "off"], default="off",
+                    help="Cycles: keep the scene's world (Lightcuts simulates it) or render without")
+    a = ap.parse_args()
+
+    addon = blender_env.install_extension()
+    compare = importlib.import_module(addon.__name__ + ".compare")
+    bpy.ops.wm.open_mainfile(filepath=str(pathlib.Path(a.blend).resolve()))
+    scene = bpy.context.scene
+    t0 = time.perf_counter()
+    if a.engine == "cycles":
+        world = scene.world if a.world == "keep" else None
+        _, wall = compare.render_cycles(scene, a.samples, a.seed, a.exr, world=world, bounces=0)
+        info = {"engine": "cycles", "samples": a.samples, "seed": a.seed, "world": a.world}
+    else:
+        _, stats, wall = compare.render_lightcuts(scene, a.exr, integrator=a.engine.upper())
+        info = {"engine": a.engine, **stats,
+                "settings": {k: getattr(scene.lightcuts, k) for k in scene.lightcuts.bl_rna.properties.keys()
+                             if k != "rna_type"}}
+    info["scene"] = {k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in scene.items()
+                     if k.startswith("validate_")}
+    info.update(wall_seconds=wall, process_seconds=time.perf_counter() - t0,
+                resolution=[scene.render.resolution_x, scene.render.resolution_y],
+                blender=bpy.app.version_string)
+    pathlib.Path(a.json).write_text(json.dumps(info, indent=2, default=str))
+    print(f"{pathlib.Path(a.blend).stem}: {a.engine} in {wall:.1f} s -> {a.exr}", flush=True)
+    blender_env.shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,495 @@
+"""The real-scene validation suite (`make validate`): scenes from public repositories, imported
+with Blender's own importers, rendered with Cycles (direct light, converged, its own noise
+measured), REFERENCE and LIGHTCUTS (defaults); figures, images and a report.
+
+    python validate/run.py [SCENE ...] [--out out/validate] [--readme README.md] [--no-cache]
+
+Per scene (validate/scenes/<name>/: import_scene.py + SOURCE):
+1. assets from the repository snapshots into $LC_CACHE/validate/<name>/src (fetch_assets.py),
+2. the .blend, rebuilt when the import script, the shared kit or SOURCE change,
+3. REFERENCE and LIGHTCUTS with the scene's (default) Lightcuts settings, each in its own process,
+4. Cycles at the scene's sample count N (seed 0) and at N/4 (seed 1), cached by scene and settings:
+   var_N = mse(c_N/4, c_N) / 5 (noise ~ 1/spp; NOTES.md "Measuring against Cycles honestly"),
+5. metrics against c_N: image mean ratio, relative RMSE (RMSE / mean of c_N) raw and with var_N
+   subtracted, the fraction of pixels more than 2x off among the pixels where Cycles is converged
+   enough to judge, render times; PNGs; out/validate/report.md, results.csv, results.json.
+"""
+import argparse
+import csv
+import hashlib
+import importlib.metadata
+import inspect
+import json
+import math
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = pathlib.Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+import fetch_assets  # noqa: E402
+import sources  # noqa: E402
+from lightcuts_addon import compare  # noqa: E402  (metrics, EXR and PNG I/O, Cycles set-up)
+
+PY = sys.executable
+KIT = [HERE / "scene_kit.py", HERE / "formats.py", ROOT / "tools" / "blender_env.py"]
+NOISE_FRACTION = 4       # the noise render has N / 4 samples, another seed
+MEAN_TARGET = 0.01       # |image mean ratio - 1|
+RMSE_TARGET = 0.02       # relative RMSE, on top of Cycles' own relative noise
+OFF_FACTOR = 2.0         # "more than 2x off"
+JUDGE_NOISE = 0.2        # a pixel is judged when Cycles' noise there is below 20% of its value
+DARK_FLOOR = 0.01        # of the image mean: values below count as this dark (no 0/0)
+TIMEOUT = 3600
+
+
+def log(msg):
+    print(f"[validate {time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def file_digest(paths, extra=""):
+    h = hashlib.sha256()
+    for p in paths:
+        h.update(pathlib.Path(p).read_bytes())
+    h.update(extra.encode())
+    return h.hexdigest()
+
+
+def bpy_version():
+    return importlib.metadata.version("bpy")
+
+
+# --------------------------------------------------------------------------------------------
+# Scenes: assets, .blend
+# --------------------------------------------------------------------------------------------
+
+def blend_path(name):
+    return sources.cache_root() / name / f"{name}.blend"
+
+
+def build_blend(name):
+    """The scene's .blend, built by its import script when missing or out of date."""
+    folder = sources.SCENES / name
+    key = file_digest([folder / "import_scene.py", folder / "SOURCE", *KIT], bpy_version())
+    blend = blend_path(name)
+    stamp = blend.with_suffix(".key")
+    if blend.exists() and stamp.exists() and stamp.read_text().strip() == key:
+        return blend, key
+    src = fetch_assets.extract(sources.read_source(name))
+    tmp = blend.with_name(blend.stem + ".tmp.blend")
+    log(f"{name}: importing (validate/scenes/{name}/import_scene.py)")
+    r = subprocess.run([PY, str(folder / "import_scene.py"), "--src", str(src), "--out", str(tmp)],
+                       capture_output=True, text=True, timeout=TIMEOUT)
+    if r.returncode != 0 or not tmp.exists():
+        raise RuntimeError(f"import script failed ({r.returncode}):\n{_tail(r.stdout + r.stderr)}")
+    print("\n".join(line for line in r.stdout.splitlines() if line.startswith("saved ")), flush=True)
+    tmp.replace(blend)
+    stamp.write_text(key + "\n")
+    return blend, key
+
+
+def _tail(text, n=25):
+    return "\n".join(text.strip().splitlines()[-n:])
+
+
+# --------------------------------------------------------------------------------------------
+# Renders (one process each)
+# --------------------------------------------------------------------------------------------
+
+def render(blend, engine, exr, info_json, **kw):
+    """Run validate/render.py; (info dict, None) or (None, error text)."""
+    args = [PY, str(HERE / "render.py"), str(blend), engine, str(exr), str(info_json)]
+    for k, v in kw.items():
+        args += [f"--{k}", str(v)]
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run(args, capture_output=True, text=True, timeout=TIMEOUT)
+    except subprocess.TimeoutExpired:
+        return None, f"{engine}: no result after {TIMEOUT} s"
+    if r.returncode != 0 or not pathlib.Path(info_json).exists():
+        return None, f"{engine}: process ended with code {r.returncode}:\n{_tail(r.stdout + r.stderr)}"
+    info = json.loads(pathlib.Path(info_json).read_text())
+    info["subprocess_seconds"] = time.perf_counter() - t0
+    return info, None
+
+
+def cycles_key(blend_key, samples, seed, world, resolution):
+    """Cycles renders are cached by the scene (its .blend's inputs), the render settings and
+    the code that sets Cycles up."""
+    settings = json.dumps(dict(samples=samples, seed=seed, world=world, resolution=resolution,
+                               bpy=bpy_version(), configure=inspect.getsource(compare.configure_cycles)),
+                          sort_keys=True)
+    return hashlib.sha256((blend_key + settings).encode()).hexdigest()[:24]
+
+
+def cycles_cached(name, blend, blend_key, samples, seed, world, resolution, use_cache=True):
+    folder = sources.cache_root() / "cycles" / name
+    folder.mkdir(parents=True, exist_ok=True)
+    key = cycles_key(blend_key, samples, seed, world, resolution)
+    exr, info_json = folder / f"{samples}spp_seed{seed}_{key}.exr", folder / f"{samples}spp_seed{seed}_{key}.json"
+    if use_cache and exr.exists() and info_json.exists():
+        info = json.loads(info_json.read_text())
+        info["cached"] = True
+        return exr, info, None
+    log(f"{name}: Cycles {samples} spp, seed {seed}")
+    info, err = render(blend, "cycles", exr, info_json, samples=samples, seed=seed, world=world)
+    if info is not None:
+        info["cached"] = False
+    return exr, info, err
+
+
+# --------------------------------------------------------------------------------------------
+# Metrics
+# --------------------------------------------------------------------------------------------
+
+def box_filter(img, radius=2):
+    """Mean over a (2r+1)^2 window (edges: the part of the window inside the image)."""
+    pad = np.pad(img, radius, mode="constant")
+    ones = np.pad(np.ones_like(img), radius, mode="constant")
+    k = 2 * radius + 1
+
+    def window_sum(a):
+        c = np.cumsum(np.cumsum(a, 0), 1)
+        c = np.pad(c, ((1, 0), (1, 0)))
+        return c[k:, k:] - c[:-k, k:] - c[k:, :-k] + c[:-k, :-k]
+
+    return window_sum(pad) / window_sum(ones)
+
+
+def cycles_noise(c_n, c_m, n, m):
+    """(variance of c_N per pixel and channel averaged over the image, per-pixel standard
+    deviation of c_N's channel mean): E[(c_M - c_N)^2] = var_M + var_N, var ~ 1/spp."""
+    factor = n / m + 1.0
+    var_n = float(np.mean((c_m - c_n) ** 2)) / factor
+    d = c_m.mean(-1) - c_n.mean(-1)
+    sigma = np.sqrt(np.maximum(box_filter(d * d), 0.0) / factor)
+    return var_n, sigma
+
+
+def image_figures(img, c_n, var_n, sigma):
+    """Figures of one image against the converged Cycles render."""
+    mean_c = float(np.mean(c_n))
+    mse = float(np.mean((img - c_n) ** 2))
+    a, b = img.mean(-1), c_n.mean(-1)
+    floor = DARK_FLOOR * float(b.mean())
+    judged = sigma <= JUDGE_NOISE * np.maximum(b, floor)
+    ratio = (a + floor) / (b + floor)
+    off = judged & ((ratio > OFF_FACTOR) | (ratio < 1.0 / OFF_FACTOR))
+    n_judged = int(judged.sum())
+    return {
+        "mean_ratio": float(np.mean(img)) / mean_c if mean_c > 0 else float("nan"),
+        "rel_rmse": math.sqrt(mse) / mean_c if mean_c > 0 else float("nan"),
+        "rel_rmse_corrected": math.sqrt(max(mse - var_n, 0.0)) / mean_c if mean_c > 0 else float("nan"),
+        "judged_fraction": n_judged / judged.size,
+        "off2x_fraction": (int(off.sum()) / n_judged) if n_judged else float("nan"),
+        "brighter_2x_fraction": (int((judged & (ratio > OFF_FACTOR)).sum()) / n_judged) if n_judged else float("nan"),
+    }
+
+
+def targets_met(fig, noise_rel):
+    return (abs(fig["mean_ratio"] - 1.0) <= MEAN_TARGET, fig["rel_rmse"] <= RMSE_TARGET + noise_rel)
+
+
+# --------------------------------------------------------------------------------------------
+# Images
+# --------------------------------------------------------------------------------------------
+
+def _labelled(rows, labels):
+    """Images (h, w, 3 in [0, 1]) side by side with a white gap; a label over each when
+    Pillow is there (it comes with matplotlib), none otherwise."""
+    gap = np.ones((rows[0].shape[0], 4, 3))
+    strip = np.concatenate(sum(([r, gap] for r in rows), [])[:-1], axis=1)
+    try:
+        from PIL import Image, ImageDraw
+    except ImportError:
+        return strip
+    im = Image.fromarray(compare.to_uint8(strip))
+    head = Image.new("RGB", (im.width, 14), (255, 255, 255))
+    draw = ImageDraw.Draw(head)
+    x = 0
+    for r, text in zip(rows, labels):
+        draw.text((x + 2, 1), text, fill=(0, 0, 0))
+        x += r.shape[1] + 4
+    out = Image.new("RGB", (im.width, im.height + 14), (255, 255, 255))
+    out.paste(head, (0, 0))
+    out.paste(im, (0, 14))
+    return np.asarray(out).astype(np.float64) / 255.0
+
+
+def ratio_colours(img, ref, floor):
+    """log2 of the per-pixel ratio of channel means, -1 (2x darker, blue) .. 0 (white) .. +1
+    (2x brighter, red), clipped."""
+    r = np.clip(np.log2((img.mean(-1) + floor) / (ref.mean(-1) + floor)), -1.0, 1.0)[..., None]
+    white = np.ones(r.shape[:2] + (3,))
+    red, blue = np.array([0.85, 0.1, 0.1]), np.array([0.1, 0.25, 0.85])
+    return np.where(r > 0, white * (1 - r) + red * r, white * (1 + r) - blue * r)
+
+
+def write_images(out, c_n, images):
+    """side_by_side.png (Cycles, REFERENCE, LIGHTCUTS), difference_x4.png (|X - Cycles| x 4),
+    ratio.png (log2 ratio to Cycles); one exposure for all, from Cycles' 95th percentile."""
+    lum = c_n.mean(-1)
+    p95 = float(np.percentile(lum, 95)) if lum.size else 0.0
+    k = 0.7 / p95 if p95 > 0 else 1.0
+    floor = DARK_FLOOR * float(lum.mean())
+    names = [n for n in ("reference", "lightcuts") if n in images]
+    compare.write_png(out / "side_by_side.png", _labelled(
+        [compare.srgb_encode(k * c_n)] + [compare.srgb_encode(k * images[n]) for n in names],
+        ["Cycles"] + [n.upper() for n in names]))
+    compare.write_png(out / "difference_x4.png", _labelled(
+        [compare.srgb_encode(4.0 * k * np.abs(images[n] - c_n)) for n in names],
+        [f"|{n.upper()} - Cycles| x4" for n in names]))
+    compare.write_png(out / "ratio.png", _labelled(
+        [ratio_colours(images[n], c_n, floor) for n in names],
+        [f"{n.upper()} / Cycles: blue 1/2 .. red 2" for n in names]))
+    return k
+
+
+# --------------------------------------------------------------------------------------------
+# One scene
+# --------------------------------------------------------------------------------------------
+
+def run_scene(name, out_root, use_cache=True):
+    out = out_root / name
+    out.mkdir(parents=True, exist_ok=True)
+    res = {"scene": name, "errors": []}
+    src = sources.read_source(name)
+    res["source"] = {"repository": src.repository, "commit": src.commit, "licence": src.get("licence"),
+                     "kind": src.get("kind")}
+    try:
+        blend, blend_key = build_blend(name)
+    except (RuntimeError, subprocess.TimeoutExpired) as e:
+        res["errors"].append(f"import: {e}")
+        return res
+    res["blend"] = str(blend)
+    images, infos = {}, {}
+    for engine in ("reference", "lightcuts"):
+        log(f"{name}: {engine.upper()}")
+        info, err = render(blend, engine, out / f"{engine}.exr", out / f"{engine}.json")
+        if err:
+            res["errors"].append(err)
+            continue
+        infos[engine] = info
+        images[engine] = compare.read_exr(out / f"{engine}.exr")["Combined"][..., :3]
+    first = infos.get("reference") or infos.get("lightcuts")
+    if first is None:
+        return res
+    props = first.get("scene", {})
+    res.update(kind=props.get("validate_kind", ""), triangles=props.get("validate_triangles"),
+               note=props.get("validate_note", ""), resolution=first["resolution"])
+    world_kind = (first.get("world") or {}).get("kind")
+    world = "keep" if world_kind in ("CONSTANT", "MAP") else "off"
+    n = int(props.get("validate_cycles_samples", 1024))
+    m = max(1, n // NOISE_FRACTION)
+    c = {}
+    for samples, seed in ((n, 0), (m, 1)):
+        exr, info, err = cycles_cached(name, blend, blend_key, samples, seed, world, first["resolution"], use_cache)
+        if err:
+            res["errors"].append(err)
+            return res
+        shutil.copyfile(exr, out / f"cycles_{samples}spp_seed{seed}.exr")
+        c[seed] = compare.read_exr(exr)["Combined"][..., :3]
+        infos[f"cycles_{seed}"] = info
+    var_n, sigma = cycles_noise(c[0], c[1], n, m)
+    mean_c = float(np.mean(c[0]))
+    res["cycles"] = {"samples": n, "noise_samples": m, "world": world, "mean": mean_c,
+                     "noise_rel": math.sqrt(var_n) / mean_c if mean_c > 0 else float("nan"),
+                     "seconds": infos["cycles_0"]["wall_seconds"], "cached": infos["cycles_0"]["cached"],
+                     "noise_seconds": infos["cycles_1"]["wall_seconds"], "noise_cached": infos["cycles_1"]["cached"]}
+    for engine, img in images.items():
+        fig = image_figures(img, c[0], var_n, sigma)
+        info = infos[engine]
+        fig.update(seconds=info["wall_seconds"], render_seconds=info.get("render_seconds"),
+                   point_lights=info.get("point_lights"), shadow_rays_per_pixel=info.get("shadow_rays_per_pixel"),
+                   warnings=info.get("warnings", []), simulated=info.get("simulated", {}))
+        fig["mean_ok"], fig["rmse_ok"] = targets_met(fig, res["cycles"]["noise_rel"])
+        res[engine] = fig
+    if "reference" in images and "lightcuts" in images:
+        ref = images["reference"]
+        mr = float(np.mean(ref))
+        res["lightcuts"]["vs_reference_rel_rmse"] = compare.rmse(images["lightcuts"], ref) / mr if mr > 0 else None
+        res["lightcuts"]["vs_reference_mean_ratio"] = float(np.mean(images["lightcuts"])) / mr if mr > 0 else None
+    res["exposure"] = write_images(out, c[0], images)
+    (out / "result.json").write_text(json.dumps(res, indent=2, default=str))
+    return res
+
+
+# --------------------------------------------------------------------------------------------
+# Report
+# --------------------------------------------------------------------------------------------
+
+def _pct(x, signed=False):
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    return f"{100 * x:+.1f}%" if signed else f"{100 * x:.1f}%"
+
+
+def _ratio(x):
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3f}"
+
+
+def _mark(ok):
+    return "" if ok else " **x**"
+
+
+HEADER = ["scene", "what it tests", "tris", "pixels", "Cycles spp (noise)", "REF mean ratio", "REF rel. RMSE (corr.)",
+          "REF >2x off", "LC mean ratio", "LC rel. RMSE (corr.)", "LC >2x off", "LC vs REF rel. RMSE",
+          "time Cy / REF / LC", "REF targets"]
+
+
+def table_row(r):
+    if "cycles" not in r or "reference" not in r:
+        return [r["scene"], r.get("kind", ""), "", "", "", "", "", "", "", "", "", "", "",
+                "failed: " + "; ".join(e.splitlines()[0] for e in r["errors"])]
+    cy, ref = r["cycles"], r["reference"]
+    lc = r.get("lightcuts", {})
+    met = ref["mean_ok"] and ref["rmse_ok"]
+
+    def rmse(f):
+        return f"{_pct(f.get('rel_rmse'))} ({_pct(f.get('rel_rmse_corrected'))})" if f else "-"
+    return [r["scene"], r.get("kind", ""), f"{r['triangles']:,}" if r.get("triangles") else "-",
+            f"{r['resolution'][0]}x{r['resolution'][1]}", f"{cy['samples']} ({_pct(cy['noise_rel'])})",
+            _ratio(ref["mean_ratio"]) + _mark(ref["mean_ok"]), rmse(ref) + _mark(ref["rmse_ok"]),
+            _pct(ref["off2x_fraction"]), _ratio(lc.get("mean_ratio")), rmse(lc), _pct(lc.get("off2x_fraction")),
+            _pct(lc.get("vs_reference_rel_rmse")),
+            f"{cy['seconds']:.0f}{' (cached)' if cy['cached'] else ''} / {ref['seconds']:.1f} / "
+            + (f"{lc['seconds']:.1f}" if lc else "-"),
+            "met" if met else "**not met**"]
+
+
+def markdown_table(results):
+    return compare.markdown_table(HEADER, [table_row(r) for r in results])
+
+
+def not_simulated(r):
+    """What the engine reported it does not simulate as Cycles does (its warnings)."""
+    seen = []
+    for engine in ("reference", "lightcuts"):
+        for w in r.get(engine, {}).get("warnings", []):
+            if w not in seen:
+                seen.append(w)
+    return seen
+
+
+def write_report(results, out_root, meta):
+    L = ["# Real-scene validation: Lightcuts against Cycles", "",
+         f"{meta['date']}; {meta['machine']}; Blender {meta['blender']}; command `{meta['command']}`; "
+         f"the suite took {meta['seconds'] / 60:.1f} min ({meta['cycles_cached']} of {meta['cycles_total']} "
+         "Cycles renders from the cache).", "",
+         "Cycles: direct light only, the settings of `lightcuts_addon/compare.py` (`configure_cycles`: all bounces "
+         "0, no denoising, adaptive sampling, guiding or clamping, light tree on, pixel filter width 0.01), seed 0 "
+         f"at N samples; its noise from a second render at N/{NOISE_FRACTION} samples with seed 1: "
+         f"var_N = mse(c_N/{NOISE_FRACTION}, c_N) / {NOISE_FRACTION + 1} (noise = sqrt(var_N) / mean). "
+         "REFERENCE and LIGHTCUTS: the engine's default settings. *rel. RMSE*: RMSE over Cycles' image mean, raw "
+         "and (in brackets) with var_N subtracted. *>2x off*: pixels whose channel mean differs from Cycles' by "
+         f"more than {OFF_FACTOR:g}x (values below {DARK_FLOOR:g} x the image mean count as that floor), among the "
+         f"pixels where Cycles' own noise (5x5 window) is below {100 * JUDGE_NOISE:.0f}% of its value. "
+         f"Targets (REFERENCE): mean ratio within {100 * MEAN_TARGET:g}% and raw relative RMSE within "
+         f"{100 * RMSE_TARGET:g}% plus Cycles' noise; **x** marks a miss. Times: wall seconds of the render "
+         "(scene export and EXR writing included).", "",
+         markdown_table(results), ""]
+    for r in results:
+        L += [f"## {r['scene']}", "",
+              f"{r.get('kind', '')}. Source: github.com/{r['source']['repository']} at {r['source']['commit'][:10]} "
+              f"({r['source']['licence']}); provenance and changes in `validate/scenes/{r['scene']}/SOURCE`."
+              + (f" {r['note']}" if r.get("note") else ""), ""]
+        for e in r["errors"]:
+            L += ["```", e, "```", ""]
+        if "cycles" in r:
+            L += ["Cycles | REFERENCE | LIGHTCUTS (one exposure: Cycles' 95th percentile at 0.7, plain sRGB):", "",
+                  f"![{r['scene']}]({r['scene']}/side_by_side.png)", "",
+                  f"![difference x4]({r['scene']}/difference_x4.png)", "",
+                  f"![ratio]({r['scene']}/ratio.png)", ""]
+        ns = not_simulated(r)
+        L += ["Not simulated as Cycles does (the engine's warnings): " + ("; ".join(ns) if ns else "nothing") + ".", ""]
+        sim = r.get("reference", {}).get("simulated") or {}
+        if sim:
+            L += ["Simulated (REFERENCE): " + "; ".join(f"{k}: {v}" for k, v in sim.items()) + ".", ""]
+        lsim = r.get("lightcuts", {}).get("simulated") or {}
+        if lsim.get("light trees"):
+            L += [f"LIGHTCUTS: light trees {lsim['light trees']}; {r['lightcuts'].get('shadow_rays_per_pixel', 0):.1f} "
+                  f"shadow rays per pixel (REFERENCE: {r['reference'].get('shadow_rays_per_pixel', 0):.1f}).", ""]
+    (out_root / "report.md").write_text("\n".join(L))
+
+
+CSV_FIELDS = ["scene", "kind", "triangles", "width", "height", "cycles_samples", "cycles_noise_rel", "cycles_seconds",
+              "engine", "mean_ratio", "rel_rmse", "rel_rmse_corrected", "off2x_fraction", "brighter_2x_fraction",
+              "judged_fraction", "seconds", "point_lights", "shadow_rays_per_pixel", "mean_ok", "rmse_ok",
+              "vs_reference_rel_rmse", "errors"]
+
+
+def write_csv(results, path):
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, CSV_FIELDS)
+        w.writeheader()
+        for r in results:
+            base = {"scene": r["scene"], "kind": r.get("kind"), "triangles": r.get("triangles"),
+                    "width": (r.get("resolution") or [None, None])[0], "height": (r.get("resolution") or [None, None])[1],
+                    "errors": " | ".join(e.splitlines()[0] for e in r["errors"])}
+            if "cycles" in r:
+                base.update(cycles_samples=r["cycles"]["samples"], cycles_noise_rel=r["cycles"]["noise_rel"],
+                            cycles_seconds=r["cycles"]["seconds"])
+            engines = [e for e in ("reference", "lightcuts") if e in r] or [None]
+            for e in engines:
+                row = dict(base, engine=e)
+                if e:
+                    row.update({k: r[e].get(k) for k in CSV_FIELDS if k in r[e]})
+                w.writerow(row)
+
+
+def update_readme(readme, results, meta):
+    a, b = "<!-- validate:begin -->", "<!-- validate:end -->"
+    p = pathlib.Path(readme)
+    text = p.read_text()
+    if a not in text or b not in text:
+        log(f"{readme} has no {a} ... {b} markers: not updated")
+        return
+    body = (f"Measured {meta['date']} on {meta['machine']}, Blender {meta['blender']}, `{meta['command']}` "
+            f"({meta['seconds'] / 60:.0f} min).\n\n" + markdown_table(results) + "\n")
+    head, rest = text.split(a, 1)
+    p.write_text(head + a + "\n" + body + b + rest.split(b, 1)[1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenes", nargs="*", help="scene names (default: all under validate/scenes)")
+    ap.add_argument("--out", default=str(ROOT / "out" / "validate"))
+    ap.add_argument("--readme", help="replace the table between the validate markers of this file")
+    ap.add_argument("--no-cache", action="store_true", help="render Cycles again even when cached")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    names = a.scenes or sources.scene_names()
+    out_root = pathlib.Path(a.out)
+    out_root.mkdir(parents=True, exist_ok=True)
+    try:  # every scene's assets first: a missing snapshot stops the suite before anything renders
+        for name in names:
+            fetch_assets.extract(sources.read_source(name), verbose=False)
+    except fetch_assets.MissingAsset as e:
+        print(f"validate: {e}", file=sys.stderr)
+        return 2
+    results = []
+    for name in names:
+        results.append(run_scene(name, out_root, use_cache=not a.no_cache))
+        print(compare.markdown_table(HEADER, [table_row(results[-1])]), flush=True)
+    cy = [r["cycles"] for r in results if "cycles" in r]
+    meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": compare._machine(), "blender": bpy_version(),
+            "command": "make validate" if os.environ.get("MAKELEVEL") else " ".join(["python validate/run.py", *sys.argv[1:]]),
+            "seconds": time.perf_counter() - t0, "cycles_cached": sum(int(c["cached"]) + int(c["noise_cached"]) for c in cy),
+            "cycles_total": 2 * len(cy)}
+    write_report(results, out_root, meta)
+    write_csv(results, out_root / "results.csv")
+    (out_root / "results.json").write_text(json.dumps({"meta": meta, "results": results}, indent=2, default=str))
+    if a.readme:
+        update_readme(a.readme, results, meta)
+    log(f"done in {meta['seconds'] / 60:.1f} min: {out_root / 'report.md'}")
+    return 1 if any(r["errors"] for r in results) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
