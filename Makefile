@@ -14,7 +14,7 @@ SCENES     := cornell_box spot_and_sun many_lights hdri_objects sun_sky
 BLENDS     := $(SCENES:%=sample_blends/%.blend)
 SCENE      ?= sample_blends/cornell_box.blend
 
-.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python lint golden bench clean \
+.PHONY: all venv core extension scenes render compare compare-all validate test test-rust test-python lint golden bench clean \
 	blender-cli compat-venvs test-compat
 
 all: extension
@@ -69,6 +69,12 @@ compare: $(ZIP) $(SCENE)
 # The README's "Lightcuts against Cycles" table and chart (bench/results/compare_cycles.*), all sample scenes.
 compare-all: $(ZIP) $(BLENDS)
 	$(PY) -m lightcuts_addon.compare $(BLENDS) --sweep --percent 50 --reference-samples 512 --out out/compare --summary bench/results --readme README.md
+
+# The real-scene suite (not part of `make test`): scenes from public repositories (validate/scenes/*:
+# import script + SOURCE; assets from the repository snapshots under /work/.mirror into LC_CACHE),
+# Cycles (cached), REFERENCE and LIGHTCUTS -> out/validate/report.md, results.csv.
+validate: $(ZIP)
+	$(PY) validate/run.py $(VALIDATE_ARGS)
 
 # Format, lints (with and without the Python bindings; clippy only where rustup installed it), tests.
 test-rust:

@@ -6,7 +6,7 @@ it, the .blend opened, Cycles or Lightcuts set up with the project's comparison 
     python validate/render.py BLEND ENGINE OUT.exr OUT.json [--samples N] [--seed S] [--world keep|off]
 
 ENGINE: cycles (direct light, compare's settings), reference or lightcuts (the scene's Lightcuts
-settings, i.e. the defaults, with only the integrator chosen).
+settings, i.e. the defaults, with only the integrator chosen; --set NAME=VALUE overrides one).
 """
 import argparse
 import importlib
@@ -32,6 +32,8 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--world", choices=["keep", "off"], default="off",
                     help="Cycles: keep the scene's world (Lightcuts simulates it) or render without")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="Lightcuts: override one scene.lightcuts setting (diagnosis; the suite uses none)")
     a = ap.parse_args()
 
     addon = blender_env.install_extension()
@@ -44,7 +46,12 @@ def main():
         _, wall = compare.render_cycles(scene, a.samples, a.seed, a.exr, world=world, bounces=0)
         info = {"engine": "cycles", "samples": a.samples, "seed": a.seed, "world": a.world}
     else:
-        _, stats, wall = compare.render_lightcuts(scene, a.exr, integrator=a.engine.upper())
+        overrides = {}
+        for item in a.set:
+            key, value = item.split("=", 1)
+            current = getattr(scene.lightcuts, key)
+            overrides[key] = value.lower() in ("1", "true", "on") if isinstance(current, bool) else type(current)(value)
+        _, stats, wall = compare.render_lightcuts(scene, a.exr, integrator=a.engine.upper(), **overrides)
         info = {"engine": a.engine, **stats,
                 "settings": {k: getattr(scene.lightcuts, k) for k in scene.lightcuts.bl_rna.properties.keys()
                              if k != "rna_type"}}

@@ -39,7 +39,7 @@ import sources  # noqa: E402
 from lightcuts_addon import compare  # noqa: E402  (metrics, EXR and PNG I/O, Cycles set-up)
 
 PY = sys.executable
-KIT = [HERE / "scene_kit.py", HERE / "formats.py", ROOT / "tools" / "blender_env.py"]
+KIT = [HERE / "scene_kit.py", HERE / "formats.py", HERE / "mitsuba_import.py", ROOT / "tools" / "blender_env.py"]
 NOISE_FRACTION = 4       # the noise render has N / 4 samples, another seed
 MEAN_TARGET = 0.01       # |image mean ratio - 1|
 RMSE_TARGET = 0.02       # relative RMSE, on top of Cycles' own relative noise
@@ -69,22 +69,24 @@ def bpy_version():
 # Scenes: assets, .blend
 # --------------------------------------------------------------------------------------------
 
-def blend_path(name):
-    return sources.cache_root() / name / f"{name}.blend"
-
-
-def build_blend(name):
-    """The scene's .blend, built by its import script when missing or out of date."""
+def build_blend(name, import_args=()):
+    """The scene's .blend, built by its import script when missing or out of date (the key:
+    the script, SOURCE, the shared kit, bpy's version and the script's arguments). With
+    `import_args` (a variant, for diagnosis) it goes to the scene's variants/ folder."""
     folder = sources.SCENES / name
-    key = file_digest([folder / "import_scene.py", folder / "SOURCE", *KIT], bpy_version())
-    blend = blend_path(name)
+    import_args = list(import_args)
+    key = file_digest([folder / "import_scene.py", folder / "SOURCE", *KIT], bpy_version() + repr(import_args))
+    blend = sources.cache_root() / name / f"{name}.blend"
+    if import_args:
+        blend = sources.cache_root() / name / "variants" / f"{key[:16]}.blend"
     stamp = blend.with_suffix(".key")
     if blend.exists() and stamp.exists() and stamp.read_text().strip() == key:
         return blend, key
     src = fetch_assets.extract(sources.read_source(name))
+    blend.parent.mkdir(parents=True, exist_ok=True)
     tmp = blend.with_name(blend.stem + ".tmp.blend")
-    log(f"{name}: importing (validate/scenes/{name}/import_scene.py)")
-    r = subprocess.run([PY, str(folder / "import_scene.py"), "--src", str(src), "--out", str(tmp)],
+    log(f"{name}: importing (validate/scenes/{name}/import_scene.py {' '.join(import_args)})")
+    r = subprocess.run([PY, str(folder / "import_scene.py"), "--src", str(src), "--out", str(tmp), *import_args],
                        capture_output=True, text=True, timeout=TIMEOUT)
     if r.returncode != 0 or not tmp.exists():
         raise RuntimeError(f"import script failed ({r.returncode}):\n{_tail(r.stdout + r.stderr)}")
@@ -102,11 +104,14 @@ def _tail(text, n=25):
 # Renders (one process each)
 # --------------------------------------------------------------------------------------------
 
-def render(blend, engine, exr, info_json, **kw):
-    """Run validate/render.py; (info dict, None) or (None, error text)."""
+def render(blend, engine, exr, info_json, sets=(), **kw):
+    """Run validate/render.py; (info dict, None) or (None, error text). `sets`: NAME=VALUE
+    overrides of Lightcuts settings (variants only)."""
     args = [PY, str(HERE / "render.py"), str(blend), engine, str(exr), str(info_json)]
     for k, v in kw.items():
         args += [f"--{k}", str(v)]
+    for item in sets:
+        args += ["--set", item]
     t0 = time.perf_counter()
     try:
         r = subprocess.run(args, capture_output=True, text=True, timeout=TIMEOUT)
