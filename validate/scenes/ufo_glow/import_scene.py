@@ -1,5 +1,7 @@
 """Sascha Willems' retro UFO, glow version (glTF), its glow parts emitting over a ground plane.
-See SOURCE for provenance and for what is changed."""
+See SOURCE for provenance and for what is changed. For diagnosis: `--sampling FRONT|BACK`
+sets the glow materials' Emission Sampling (default AUTO), `--emitters a,b` keeps the
+emission of those material indices only (0-6 in the file's order)."""
 import pathlib
 import sys
 
@@ -10,7 +12,8 @@ from mathutils import Vector  # noqa: E402
 
 STRENGTH = 12.0
 
-src, out = kit.start(__doc__)
+src, out, sampling, keep = kit.start(__doc__, [("--sampling", str, "AUTO", "Emission Sampling of the glow materials"),
+                                               ("--emitters", str, "", "material indices that keep emitting")])
 objects = [ob for ob in kit.import_gltf(src / "models/retroufo_glow.gltf") if ob.type == 'MESH']
 emissive = 0
 for mat in bpy.data.materials:
@@ -21,7 +24,8 @@ for mat in bpy.data.materials:
     base = tuple(bsdf.inputs['Base Color'].default_value[:3])
     if max(base) == 0.0:
         bsdf.inputs['Base Color'].default_value = (0.5, 0.5, 0.5, 1.0)
-    else:
+    elif not keep or str(int(mat.name.split("_")[1].split(".")[0])) in keep.split(","):
+        mat.cycles.emission_sampling = sampling
         kit.compat.node_input(bsdf, 'Emission Color').default_value = (*base, 1.0)
         kit.compat.node_input(bsdf, 'Emission Strength').default_value = STRENGTH
         emissive += sum(len(ob.data.polygons) for ob in objects if mat.name in ob.data.materials)
