@@ -3,10 +3,10 @@ OBJ through Blender's OBJ importer, each BSDF as a Diffuse BSDF (its constant re
 bitmap as an Image Texture on the UV map), each area emitter as an Emission material."""
 import pathlib
 
-import bpy
-
 import formats
-import scene_kit as kit
+import scene_kit as kit  # first: it starts bpy with the private user directory
+
+bpy = kit.bpy
 
 
 def diffuse_material(name, colour, image=None):

@@ -1,7 +1,7 @@
 """One render of one validation scene, in its own process (so that a crash is one failed
 entry of the report, not the end of the suite): the extension is installed as a user installs
 it, the .blend opened, Cycles or Lightcuts set up with the project's comparison code
-(lightcuts_addon.compare), and the render written as a multilayer EXR plus a JSON of its figures.
+(lightcuts_addon.compare.cycles), and the render written as a multilayer EXR plus a JSON of its figures.
 
     python validate/render.py BLEND ENGINE OUT.exr OUT.json [--samples N] [--seed S] [--world keep|off]
 
@@ -18,7 +18,6 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
 import blender_env  # noqa: E402
-
 import bpy  # noqa: E402
 
 
@@ -37,7 +36,7 @@ def main():
     a = ap.parse_args()
 
     addon = blender_env.install_extension()
-    compare = importlib.import_module(addon.__name__ + ".compare")
+    compare = importlib.import_module(addon.__name__ + ".compare.cycles")  # the installed copy
     bpy.ops.wm.open_mainfile(filepath=str(pathlib.Path(a.blend).resolve()))
     scene = bpy.context.scene
     t0 = time.perf_counter()

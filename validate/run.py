@@ -36,7 +36,12 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
 import fetch_assets  # noqa: E402
 import sources  # noqa: E402
-from lightcuts_addon import compare  # noqa: E402  (metrics, EXR and PNG I/O, Cycles set-up)
+
+from lightcuts_addon.compare import cycles as compare_cycles  # noqa: E402
+from lightcuts_addon.compare import images as pngs  # noqa: E402
+from lightcuts_addon.compare import metrics, report
+from lightcuts_addon.compare.run import _machine  # noqa: E402
+from lightcuts_addon.exr import read_exr  # noqa: E402
 
 PY = sys.executable
 KIT = [HERE / "scene_kit.py", HERE / "formats.py", HERE / "mitsuba_import.py", ROOT / "tools" / "blender_env.py"]
@@ -128,7 +133,7 @@ def cycles_key(blend_key, samples, seed, world, resolution):
     """Cycles renders are cached by the scene (its .blend's inputs), the render settings and
     the code that sets Cycles up."""
     settings = json.dumps(dict(samples=samples, seed=seed, world=world, resolution=resolution,
-                               bpy=bpy_version(), configure=inspect.getsource(compare.configure_cycles)),
+                               bpy=bpy_version(), configure=inspect.getsource(compare_cycles.configure_cycles)),
                           sort_keys=True)
     return hashlib.sha256((blend_key + settings).encode()).hexdigest()[:24]
 
@@ -171,7 +176,7 @@ def cycles_noise(c_n, c_m, n, m):
     """(variance of c_N per pixel and channel averaged over the image, per-pixel standard
     deviation of c_N's channel mean): E[(c_M - c_N)^2] = var_M + var_N, var ~ 1/spp."""
     factor = n / m + 1.0
-    var_n = float(np.mean((c_m - c_n) ** 2)) / factor
+    var_n = metrics.reference_noise_variance(c_n, c_m, n, m)
     d = c_m.mean(-1) - c_n.mean(-1)
     sigma = np.sqrt(np.maximum(box_filter(d * d), 0.0) / factor)
     return var_n, sigma
@@ -190,7 +195,7 @@ def image_figures(img, c_n, var_n, sigma):
     return {
         "mean_ratio": float(np.mean(img)) / mean_c if mean_c > 0 else float("nan"),
         "rel_rmse": math.sqrt(mse) / mean_c if mean_c > 0 else float("nan"),
-        "rel_rmse_corrected": math.sqrt(max(mse - var_n, 0.0)) / mean_c if mean_c > 0 else float("nan"),
+        "rel_rmse_corrected": metrics.relative_rmse_corrected(img, c_n, var_n),
         "judged_fraction": n_judged / judged.size,
         "off2x_fraction": (int(off.sum()) / n_judged) if n_judged else float("nan"),
         "brighter_2x_fraction": (int((judged & (ratio > OFF_FACTOR)).sum()) / n_judged) if n_judged else float("nan"),
@@ -214,7 +219,7 @@ def _labelled(rows, labels):
         from PIL import Image, ImageDraw
     except ImportError:
         return strip
-    im = Image.fromarray(compare.to_uint8(strip))
+    im = Image.fromarray(pngs.to_uint8(strip))
     head = Image.new("RGB", (im.width, 14), (255, 255, 255))
     draw = ImageDraw.Draw(head)
     x = 0
@@ -244,13 +249,13 @@ def write_images(out, c_n, images):
     k = 0.7 / p95 if p95 > 0 else 1.0
     floor = DARK_FLOOR * float(lum.mean())
     names = [n for n in ("reference", "lightcuts") if n in images]
-    compare.write_png(out / "side_by_side.png", _labelled(
-        [compare.srgb_encode(k * c_n)] + [compare.srgb_encode(k * images[n]) for n in names],
+    pngs.write_png(out / "side_by_side.png", _labelled(
+        [pngs.srgb_encode(k * c_n)] + [pngs.srgb_encode(k * images[n]) for n in names],
         ["Cycles"] + [n.upper() for n in names]))
-    compare.write_png(out / "difference_x4.png", _labelled(
-        [compare.srgb_encode(4.0 * k * np.abs(images[n] - c_n)) for n in names],
+    pngs.write_png(out / "difference_x4.png", _labelled(
+        [pngs.srgb_encode(4.0 * k * np.abs(images[n] - c_n)) for n in names],
         [f"|{n.upper()} - Cycles| x4" for n in names]))
-    compare.write_png(out / "ratio.png", _labelled(
+    pngs.write_png(out / "ratio.png", _labelled(
         [ratio_colours(images[n], c_n, floor) for n in names],
         [f"{n.upper()} / Cycles: blue 1/2 .. red 2" for n in names]))
     return k
@@ -281,7 +286,7 @@ def run_scene(name, out_root, use_cache=True):
             res["errors"].append(err)
             continue
         infos[engine] = info
-        images[engine] = compare.read_exr(out / f"{engine}.exr")["Combined"][..., :3]
+        images[engine] = read_exr(out / f"{engine}.exr")["Combined"][..., :3]
     first = infos.get("reference") or infos.get("lightcuts")
     if first is None:
         return res
@@ -299,7 +304,7 @@ def run_scene(name, out_root, use_cache=True):
             res["errors"].append(err)
             return res
         shutil.copyfile(exr, out / f"cycles_{samples}spp_seed{seed}.exr")
-        c[seed] = compare.read_exr(exr)["Combined"][..., :3]
+        c[seed] = read_exr(exr)["Combined"][..., :3]
         infos[f"cycles_{seed}"] = info
     var_n, sigma = cycles_noise(c[0], c[1], n, m)
     mean_c = float(np.mean(c[0]))
@@ -318,7 +323,7 @@ def run_scene(name, out_root, use_cache=True):
     if "reference" in images and "lightcuts" in images:
         ref = images["reference"]
         mr = float(np.mean(ref))
-        res["lightcuts"]["vs_reference_rel_rmse"] = compare.rmse(images["lightcuts"], ref) / mr if mr > 0 else None
+        res["lightcuts"]["vs_reference_rel_rmse"] = metrics.rmse(images["lightcuts"], ref) / mr if mr > 0 else None
         res["lightcuts"]["vs_reference_mean_ratio"] = float(np.mean(images["lightcuts"])) / mr if mr > 0 else None
     res["exposure"] = write_images(out, c[0], images)
     (out / "result.json").write_text(json.dumps(res, indent=2, default=str))
@@ -369,7 +374,7 @@ def table_row(r):
 
 
 def markdown_table(results):
-    return compare.markdown_table(HEADER, [table_row(r) for r in results])
+    return report.markdown_table(HEADER, [table_row(r) for r in results])
 
 
 def not_simulated(r):
@@ -387,9 +392,9 @@ def write_report(results, out_root, meta):
          f"{meta['date']}; {meta['machine']}; Blender {meta['blender']}; command `{meta['command']}`; "
          f"the suite took {meta['seconds'] / 60:.1f} min ({meta['cycles_cached']} of {meta['cycles_total']} "
          "Cycles renders from the cache).", "",
-         "Cycles: direct light only, the settings of `lightcuts_addon/compare.py` (`configure_cycles`: all bounces "
-         "0, no denoising, adaptive sampling, guiding or clamping, light tree on, pixel filter width 0.01), seed 0 "
-         f"at N samples; its noise from a second render at N/{NOISE_FRACTION} samples with seed 1: "
+         "Cycles: direct light only, the settings of `lightcuts_addon/compare/cycles.py` (`configure_cycles`: all "
+         "bounces 0, no denoising, adaptive sampling, guiding or clamping, light tree on, pixel filter width 0.01), "
+         f"seed 0 at N samples; its noise from a second render at N/{NOISE_FRACTION} samples with seed 1: "
          f"var_N = mse(c_N/{NOISE_FRACTION}, c_N) / {NOISE_FRACTION + 1} (noise = sqrt(var_N) / mean). "
          "REFERENCE and LIGHTCUTS: the engine's default settings. *rel. RMSE*: RMSE over Cycles' image mean, raw "
          "and (in brackets) with var_N subtracted. *>2x off*: pixels whose channel mean differs from Cycles' by "
@@ -434,8 +439,9 @@ def write_csv(results, path):
         w = csv.DictWriter(f, CSV_FIELDS)
         w.writeheader()
         for r in results:
+            width, height = r.get("resolution") or (None, None)
             base = {"scene": r["scene"], "kind": r.get("kind"), "triangles": r.get("triangles"),
-                    "width": (r.get("resolution") or [None, None])[0], "height": (r.get("resolution") or [None, None])[1],
+                    "width": width, "height": height,
                     "errors": " | ".join(e.splitlines()[0] for e in r["errors"])}
             if "cycles" in r:
                 base.update(cycles_samples=r["cycles"]["samples"], cycles_noise_rel=r["cycles"]["noise_rel"],
@@ -481,11 +487,13 @@ def main(argv=None):
     results = []
     for name in names:
         results.append(run_scene(name, out_root, use_cache=not a.no_cache))
-        print(compare.markdown_table(HEADER, [table_row(results[-1])]), flush=True)
+        print(report.markdown_table(HEADER, [table_row(results[-1])]), flush=True)
     cy = [r["cycles"] for r in results if "cycles" in r]
-    meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": compare._machine(), "blender": bpy_version(),
-            "command": "make validate" if os.environ.get("MAKELEVEL") else " ".join(["python validate/run.py", *sys.argv[1:]]),
-            "seconds": time.perf_counter() - t0, "cycles_cached": sum(int(c["cached"]) + int(c["noise_cached"]) for c in cy),
+    meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(), "blender": bpy_version(),
+            "command": ("make validate" if os.environ.get("MAKELEVEL")
+                        else " ".join(["python validate/run.py", *sys.argv[1:]])),
+            "seconds": time.perf_counter() - t0,
+            "cycles_cached": sum(int(c["cached"]) + int(c["noise_cached"]) for c in cy),
             "cycles_total": 2 * len(cy)}
     write_report(results, out_root, meta)
     write_csv(results, out_root / "results.csv")

@@ -12,7 +12,6 @@ import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "tools"))
 import blender_env  # noqa: E402,F401  (private user directory before bpy starts)
-
 import bpy  # noqa: E402
 from mathutils import Matrix, Vector  # noqa: E402
 
@@ -64,7 +63,10 @@ def import_gltf(path, **kw):
     return [o for o in bpy.data.objects if o not in before]
 
 
-def camera(eye, target, fov_deg, up=Vector((0, 0, 1)), sensor_fit='VERTICAL', name="Camera"):
+Z_UP = Vector((0, 0, 1))
+
+
+def camera(eye, target, fov_deg, up=Z_UP, sensor_fit='VERTICAL', name="Camera"):
     """A perspective camera at `eye` looking at `target`; `fov_deg` along `sensor_fit`."""
     cam = bpy.data.cameras.new(name)
     cam.sensor_fit = sensor_fit

@@ -60,7 +60,8 @@ def main(argv=None):
     print(f"{label}: mean ratio {fig['mean_ratio']:.4f}, rel. RMSE {100 * fig['rel_rmse']:.2f}% "
           f"(corrected {100 * fig['rel_rmse_corrected']:.2f}%, Cycles {n} spp noise "
           f"{100 * fig['cycles_noise_rel']:.2f}%), >2x off {100 * fig['off2x_fraction']:.2f}% of "
-          f"{100 * fig['judged_fraction']:.0f}% judged, {fig['point_lights']} point lights, {fig['seconds']:.1f} s; {out}")
+          f"{100 * fig['judged_fraction']:.0f}% judged, {fig['point_lights']} point lights, "
+          f"{fig['seconds']:.1f} s; {out}")
     return 0
 
 

@@ -6,9 +6,10 @@ import pathlib
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
-import mitsuba_import  # noqa: E402
+import mitsuba_import  # noqa: E402  (imports scene_kit, which starts bpy with the private user directory)
 import scene_kit as kit  # noqa: E402
-from mathutils import Vector  # noqa: E402
+
+Vector = kit.Vector
 
 MISSING = {"Material__25": (0.47, 0.47, 0.47), "fabric_c": (0.55, 0.1, 0.08),
            "fabric_f": (0.1, 0.4, 0.12), "fabric_g": (0.08, 0.15, 0.45)}

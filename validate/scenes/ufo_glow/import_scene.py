@@ -6,9 +6,9 @@ import pathlib
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
-import scene_kit as kit  # noqa: E402
-import bpy  # noqa: E402
-from mathutils import Vector  # noqa: E402
+import scene_kit as kit  # noqa: E402  (first: it starts bpy with the private user directory)
+
+bpy, Vector = kit.bpy, kit.Vector
 
 STRENGTH = 12.0
 
