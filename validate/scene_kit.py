@@ -66,6 +66,15 @@ def import_gltf(path, **kw):
 Z_UP = Vector((0, 0, 1))
 
 
+def shade_flat(objects):
+    """Drop custom (file) normals and shade every face flat: shading normal = geometric normal."""
+    for ob in objects:
+        if ob.data.has_custom_normals:
+            with bpy.context.temp_override(object=ob, active_object=ob, selected_objects=[ob]):
+                bpy.ops.mesh.customdata_custom_splitnormals_clear()
+        ob.data.shade_flat()
+
+
 def camera(eye, target, fov_deg, up=Z_UP, sensor_fit='VERTICAL', name="Camera"):
     """A perspective camera at `eye` looking at `target`; `fov_deg` along `sensor_fit`."""
     cam = bpy.data.cameras.new(name)

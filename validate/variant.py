@@ -38,7 +38,7 @@ def main(argv=None):
     if err:
         print(err, file=sys.stderr)
         return 1
-    img = run.compare.read_exr(out / f"{a.engine}.exr")["Combined"][..., :3]
+    img = run.read_exr(out / f"{a.engine}.exr")["Combined"][..., :3]
     world = "keep" if (info.get("world") or {}).get("kind") in ("CONSTANT", "MAP") else "off"
     n = a.samples or int(info.get("scene", {}).get("validate_cycles_samples", 1024))
     m = max(1, n // run.NOISE_FRACTION)
@@ -49,7 +49,7 @@ def main(argv=None):
         if err:
             print(err, file=sys.stderr)
             return 1
-        c[seed] = run.compare.read_exr(exr)["Combined"][..., :3]
+        c[seed] = run.read_exr(exr)["Combined"][..., :3]
     var_n, sigma = run.cycles_noise(c[0], c[1], n, m)
     fig = run.image_figures(img, c[0], var_n, sigma)
     fig.update(cycles_samples=n, cycles_noise_rel=float(np.sqrt(var_n) / np.mean(c[0])),

@@ -1,0 +1,143 @@
+"""The real-scene suite's own machinery (validate/): SOURCE files, asset extraction from a
+repository snapshot with checksums, and the figures of the report on synthetic images whose
+answers are known. (The suite itself, `make validate`, is not part of the tests.)"""
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "validate"))
+
+import fetch_assets  # noqa: E402
+import run  # noqa: E402
+import sources  # noqa: E402
+
+
+def _git(cwd, *args):
+    subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True)
+
+
+@pytest.fixture
+def snapshot(tmp_path, monkeypatch):
+    """A bare repository like the tool library's snapshots (mirror/<owner>+<name>/repo) with
+    one file and one folder, and a scene folder whose SOURCE names them."""
+    work = tmp_path / "work"
+    (work / "models").mkdir(parents=True)
+    (work / "scene.txt").write_bytes(b"scene description\n")
+    (work / "models" / "a.obj").write_bytes(b"v 0 0 0\n")
+    (work / "models" / "b.obj").write_bytes(b"v 1 0 0\n")
+    _git(work, "init", "-q")
+    _git(work, "add", ".")
+    _git(work, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "assets")
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=work, capture_output=True, text=True).stdout.strip()
+    mirror = tmp_path / "mirror"
+    subprocess.run(["git", "clone", "-q", "--bare", str(work), str(mirror / "someone+assets" / "repo")], check=True)
+    scenes = tmp_path / "scenes"
+    (scenes / "demo").mkdir(parents=True)
+    (scenes / "demo" / "import_scene.py").write_text("")
+    monkeypatch.setattr(sources, "SCENES", scenes)
+    monkeypatch.setenv("LC_MIRROR", str(mirror))
+    monkeypatch.setenv("LC_CACHE", str(tmp_path / "cache"))
+    folder = sources.folder_digest([("a.obj", sources.sha256_bytes(b"v 0 0 0\n")),
+                                    ("b.obj", sources.sha256_bytes(b"v 1 0 0\n"))])
+    text = (f"# demo\nrepository: someone/assets\ncommit: {commit}\nlicence: CC0\nchanges: none\nfiles:\n"
+            f"  {sources.sha256_bytes(b'scene description' + bytes([10]))}  scene.txt\n  {folder}  models/\n")
+    (scenes / "demo" / "SOURCE").write_text(text)
+    return scenes / "demo" / "SOURCE", commit, mirror
+
+
+def test_source_file_is_parsed(snapshot):
+    src = sources.read_source("demo")
+    assert src.repository == "someone/assets" and src.get("licence") == "CC0"
+    assert [e.path for e in src.files] == ["scene.txt", "models/"] and src.files[1].is_folder
+
+
+def test_extract_writes_and_verifies_every_file(snapshot):
+    out = fetch_assets.extract(sources.read_source("demo"), verbose=False)
+    assert (out / "scene.txt").read_bytes() == b"scene description\n"
+    assert (out / "models" / "b.obj").read_bytes() == b"v 1 0 0\n"
+    assert fetch_assets.checksum_lines("demo", ["scene.txt", "models/"]) == \
+        [line for line in snapshot[0].read_text().splitlines() if line.startswith("  ")]
+
+
+def test_a_wrong_checksum_stops_extraction(snapshot):
+    path = snapshot[0]
+    path.write_text(path.read_text().replace(sources.read_source("demo").files[0].sha256, "0" * 64))
+    with pytest.raises(fetch_assets.MissingAsset, match="checksum of scene.txt"):
+        fetch_assets.extract(sources.read_source("demo"), verbose=False)
+
+
+def test_a_missing_snapshot_says_what_to_fetch(snapshot, monkeypatch, tmp_path):
+    monkeypatch.setenv("LC_MIRROR", str(tmp_path / "elsewhere"))
+    with pytest.raises(fetch_assets.MissingAsset, match=r"github:someone/assets.*commit [0-9a-f]{40}"):
+        fetch_assets.extract(sources.read_source("demo"), verbose=False)
+
+
+def test_a_missing_commit_is_named(snapshot):
+    path, commit, _ = snapshot
+    path.write_text(path.read_text().replace(commit, "1" * 40))
+    with pytest.raises(fetch_assets.MissingAsset, match="lacks commit 1111"):
+        fetch_assets.extract(sources.read_source("demo"), verbose=False)
+
+
+def test_every_suite_scene_has_a_complete_source():
+    names = sources.scene_names()
+    assert len(names) >= 5
+    for name in names:
+        src = sources.read_source(name)
+        assert len(src.commit) == 40 and src.get("changes") and src.get("kind"), name
+
+
+def test_box_filter_equals_brute_force():
+    rng = np.random.default_rng(1)
+    img = rng.random((9, 13))
+    got = run.box_filter(img, radius=2)
+    for y in range(9):
+        for x in range(13):
+            win = img[max(0, y - 2):y + 3, max(0, x - 2):x + 3]
+            assert got[y, x] == pytest.approx(win.mean(), rel=1e-9)
+
+
+def test_cycles_noise_is_recovered_from_two_seeds():
+    """c_N and c_M: truth plus independent noise of variance s^2/N and s^2/M."""
+    rng = np.random.default_rng(2)
+    truth = np.full((200, 300, 3), 0.5)
+    s2, n, m = 4.0, 1024, 256
+    c_n = truth + rng.normal(0, np.sqrt(s2 / n), truth.shape)
+    c_m = truth + rng.normal(0, np.sqrt(s2 / m), truth.shape)
+    var_n, sigma = run.cycles_noise(c_n, c_m, n, m)
+    assert var_n == pytest.approx(s2 / n, rel=0.02)
+    # Per pixel, the channel mean's deviation: variance s^2 / (3 N).
+    assert float(np.median(sigma)) == pytest.approx(np.sqrt(s2 / (3 * n)), rel=0.1)
+
+
+def test_figures_of_a_known_image():
+    """An image equal to the reference except a block 3x brighter: mean ratio, the fraction of
+    pixels more than 2x off, and the noise-corrected RMSE (here without noise) are exact."""
+    ref = np.full((100, 100, 3), 0.2)
+    img = ref.copy()
+    img[:10, :20] *= 3.0
+    fig = run.image_figures(img, ref, 0.0, np.zeros((100, 100)))
+    assert fig["mean_ratio"] == pytest.approx(1.0 + 2.0 * 200 / 10000)
+    assert fig["off2x_fraction"] == pytest.approx(200 / 10000)
+    assert fig["brighter_2x_fraction"] == pytest.approx(200 / 10000)
+    assert fig["rel_rmse"] == pytest.approx(np.sqrt(200 / 10000 * 0.4 ** 2) / 0.2)
+    assert fig["rel_rmse_corrected"] == pytest.approx(fig["rel_rmse"])
+    # Pixels whose reference is too noisy are not judged.
+    sigma = np.zeros((100, 100))
+    sigma[:10, :10] = 1.0
+    fig = run.image_figures(img, ref, 0.0, sigma)
+    assert fig["judged_fraction"] == pytest.approx(0.99)
+    assert fig["off2x_fraction"] == pytest.approx(100 / 9900)
+
+
+def test_a_light_leak_into_black_counts_as_off():
+    """Cycles black where the image is lit (a leak): off, through the dark floor, not 0/0."""
+    ref = np.full((50, 50, 3), 0.1)
+    ref[:, :25] = 0.0
+    img = np.full((50, 50, 3), 0.1)
+    fig = run.image_figures(img, ref, 0.0, np.zeros((50, 50)))
+    assert fig["off2x_fraction"] == pytest.approx(0.5) and fig["brighter_2x_fraction"] == pytest.approx(0.5)
