@@ -223,6 +223,7 @@ def save(out, resolution, kind, cycles_samples, note=""):
     sc.render.resolution_percentage = 100
     sc.render.engine = 'CYCLES'
     out.parent.mkdir(parents=True, exist_ok=True)
+    bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backups in the cache
     bpy.ops.wm.save_as_mainfile(filepath=str(out), compress=False)
     try:
         bpy.ops.file.make_paths_relative()
