@@ -391,7 +391,8 @@ def write_report(results, out_root, meta):
     L = ["# Real-scene validation: Lightcuts against Cycles", "",
          f"{meta['date']}; {meta['machine']}; Blender {meta['blender']}; command `{meta['command']}`; "
          f"the suite took {meta['seconds'] / 60:.1f} min ({meta['cycles_cached']} of {meta['cycles_total']} "
-         "Cycles renders from the cache).", "",
+         f"Cycles renders from the cache; 5-minute load average {meta['load'][0]:.1f} at the start, "
+         f"{meta['load'][1]:.1f} at the end, on {os.cpu_count()} cores).", "",
          "Cycles: direct light only, the settings of `lightcuts_addon/compare/cycles.py` (`configure_cycles`: all "
          "bounces 0, no denoising, adaptive sampling, guiding or clamping, light tree on, pixel filter width 0.01), "
          f"seed 0 at N samples; its noise from a second render at N/{NOISE_FRACTION} samples with seed 1: "
@@ -475,6 +476,7 @@ def main(argv=None):
     ap.add_argument("--no-cache", action="store_true", help="render Cycles again even when cached")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
+    load0 = os.getloadavg()[1]
     names = a.scenes or sources.scene_names()
     out_root = pathlib.Path(a.out)
     out_root.mkdir(parents=True, exist_ok=True)
@@ -493,6 +495,7 @@ def main(argv=None):
             "command": ("make validate" if os.environ.get("MAKELEVEL")
                         else " ".join(["python validate/run.py", *sys.argv[1:]])),
             "seconds": time.perf_counter() - t0,
+            "load": (load0, os.getloadavg()[1]),  # 5-minute load averages at start and end (a shared machine)
             "cycles_cached": sum(int(c["cached"]) + int(c["noise_cached"]) for c in cy),
             "cycles_total": 2 * len(cy)}
     write_report(results, out_root, meta)
