@@ -14,7 +14,7 @@ SCENES     := cornell_box spot_and_sun many_lights hdri_objects sun_sky
 BLENDS     := $(SCENES:%=sample_blends/%.blend)
 SCENE      ?= sample_blends/cornell_box.blend
 
-.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python golden bench clean \
+.PHONY: all venv core extension scenes render compare compare-all test test-rust test-python golden bench convergence clean \
 	blender-cli compat-venvs test-compat
 
 all: extension
@@ -85,6 +85,13 @@ golden: $(ZIP) $(BLENDS)
 
 bench: $(ZIP) $(BLENDS)
 	$(PY) bench/throughput.py
+
+# Accuracy against time, against converged Cycles, on the sample scenes and the hard ones of
+# bench/convergence_scenes.py (about an hour on 2 cores; references cached under LC_CACHE):
+# bench/results/convergence.{csv,md,png} and the README table. CONVERGENCE_ARGS=--quick: a smoke run.
+CONVERGENCE_ARGS ?=
+convergence: $(ZIP) $(BLENDS)
+	LC_CACHE=$(LC_CACHE) $(PY) bench/convergence.py --readme README.md $(CONVERGENCE_ARGS)
 
 clean:
 	rm -rf build dist out core/target

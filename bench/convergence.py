@@ -1,0 +1,705 @@
+"""What accuracy costs in time, against the truth (issue 13, items 5 and 6): a benchmark.
+
+For every scene (the five sample scenes and the hard ones of bench/convergence_scenes.py):
+1. converged Cycles references, direct light only, set as compare/cycles.py's configure_cycles
+   sets Cycles (CPU, no denoising, adaptive sampling, guiding or clamping, light tree on, the
+   scene's world), one per pixel filter: "point" (width 0.01: pixel centres, the truth of a
+   1-sample Lightcuts render) and "box" (1 pixel: the truth of an anti-aliased render), each
+   N = 512 samples with seed 0, plus a second render of seed 1 at N/8 samples from which the
+   reference's own noise is estimated (compare/metrics.py: var_N = mse(c_M, c_N) / (N/M + 1));
+   cached under $LC_CACHE/convergence by a hash of the .blend file, these settings and the
+   Blender version;
+2. every engine configuration of CONFIGS over its grid of settings, each render in a worker
+   process (a crash or a timeout is reported and the benchmark goes on), with its wall time and
+   CPU time, relative RMSE against the matching truth raw and with the reference's noise
+   variance subtracted (compare/metrics.py relative_rmse_corrected), the relative error of the
+   image mean, the pixels above 3x their Cycles value where Cycles is converged, and for
+   Lightcuts the core's cost per shadow ray (engine stats core_seconds / shadow_rays);
+3. a CSV, one log-log chart per scene, and the time each engine needs to reach 10, 5, 2 and 1%
+   relative RMSE (bench/convergence_analysis.py), written to bench/results/ and, with --readme,
+   into README.md between the convergence markers.
+
+usage: .venv/bin/python bench/convergence.py [--quick] [--scenes a,b] [--engines a,b]
+                                             [--time-cap S] [--readme README.md]
+       make convergence [CONVERGENCE_ARGS=--quick]
+
+A new integrator or setting is one line in CONFIGS, e.g.
+    EngineConfig("stochastic", "LIGHTCUTS", {"integrator": "STOCHASTIC"}, grid(samples=(1, 4, 16, 64))),
+    EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC"}, grid(target_error=(0.05, 0.02, 0.01))),
+A setting the installed add-on does not have fails that run with a message naming it.
+"""
+import argparse
+import csv
+import dataclasses
+import hashlib
+import importlib.util
+import itertools
+import json
+import math
+import os
+import pathlib
+import queue
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
+import convergence_analysis as ana  # noqa: E402
+
+
+def _load(name, path):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+metrics = _load("lightcuts_compare_metrics", ROOT / "lightcuts_addon" / "compare" / "metrics.py")
+
+RESULTS = ROOT / "bench" / "results"
+SCENES_SCRIPT = ROOT / "bench" / "convergence_scenes.py"
+MARK = "@@LC-CONVERGENCE "  # prefix of the worker's protocol lines (Blender prints much else)
+
+
+# --- what is measured ---------------------------------------------------------------------------
+
+def grid(**axes):
+    """Every combination of the settings' values, the first axis varying slowest:
+    grid(samples=(1, 4), error_ratio=(0.1, 0.02)) -> 4 settings dicts."""
+    keys = list(axes)
+    return [dict(zip(keys, vals)) for vals in itertools.product(*(axes[k] for k in keys))]
+
+
+@dataclasses.dataclass
+class EngineConfig:
+    name: str
+    engine: str                # 'LIGHTCUTS' (scene.lightcuts settings) or 'CYCLES' (samples, filter)
+    base: dict                 # settings of every run
+    runs: list                 # settings dicts, cheap first (a run predicted over the time cap is skipped)
+    scenes: tuple = None       # None: every scene
+    quick_runs: list = None    # --quick: these instead of `runs` (None: the first of `runs`)
+
+
+CONFIGS = [
+    # The scene as saved: the add-on's defaults wherever the scene does not set a value (what a user gets).
+    EngineConfig("default", "LIGHTCUTS", {}, [{}], quick_runs=[{}]),
+    EngineConfig("lightcuts", "LIGHTCUTS", {"integrator": "LIGHTCUTS"},
+                 grid(samples=(1,), error_ratio=(0.1, 0.05, 0.02, 0.01, 0.005))
+                 + grid(samples=(4, 16), error_ratio=(0.1, 0.02, 0.005)),
+                 quick_runs=grid(samples=(1, 4), error_ratio=(0.1, 0.02))),
+    EngineConfig("reconstruction", "LIGHTCUTS", {"integrator": "RECONSTRUCTION"},
+                 grid(samples=(4, 16), error_ratio=(0.02,)), quick_runs=[{"samples": 4}]),
+    # Every point light with one shadow ray: the floor left by turning emitters into points.
+    EngineConfig("reference", "LIGHTCUTS", {"integrator": "REFERENCE"}, grid(samples=(1, 4)),
+                 quick_runs=[{"samples": 1}]),
+    EngineConfig("cycles", "CYCLES", {"filter": "box"}, grid(samples=(1, 4, 16, 64, 256)),
+                 quick_runs=grid(samples=(1, 4, 16))),
+]
+LIGHTCUTS_NAMES = [c.name for c in CONFIGS if c.engine == "LIGHTCUTS"]
+
+
+@dataclasses.dataclass
+class Scene:
+    name: str
+    path: pathlib.Path
+    reference_samples: int = 512
+    generated: bool = False
+
+
+SAMPLE_SCENES = ["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"]
+GENERATED_SCENES = ["emissive_cornell", "ceiling_strips", "area_by_wall", "hdri_courtyard", "hall_4096",
+                    "mixed_lights"]
+REFERENCE_SAMPLES = {}  # per-scene overrides of Scene.reference_samples
+QUICK_SCENES = ["cornell_box", "area_by_wall"]
+NOISE_DIVISOR = 8        # the noise render has N / 8 samples
+CYCLES_MAX_FRACTION = 2  # Cycles runs up to N / 2 samples (its noise and the reference's are independent and
+                         # the reference's is subtracted; closer to N the difference would be mostly noise)
+
+
+def truth_of(engine, settings):
+    """Which reference a run is measured against: 'point' for 1-sample Lightcuts (pixel centres)
+    and point-filtered Cycles, 'box' (the pixel's area) for everything else."""
+    if engine == "CYCLES":
+        return "point" if settings.get("filter") == "point" else "box"
+    return "point" if int(settings.get("samples", 1)) <= 1 else "box"
+
+
+# --- the worker: renders in a process of its own -------------------------------------------------
+
+def worker_main():
+    """Read one JSON job per line on stdin, render it, print one protocol line per job."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    import blender_env
+    import bpy
+    lc = blender_env.install_extension()
+    cycles = importlib.import_module(lc.__name__ + ".compare.cycles")
+    exr = importlib.import_module(lc.__name__ + ".exr")
+    print(MARK + json.dumps({"hello": bpy.app.version_string}), flush=True)
+    state = {"blend": None, "warm": set()}
+
+    def setup(job):
+        if state["blend"] != job["blend"]:
+            bpy.ops.wm.open_mainfile(filepath=job["blend"])
+            sc = bpy.context.scene
+            state["blend"], state["world"] = job["blend"], sc.world
+            state["saved"] = {p.identifier: getattr(sc.lightcuts, p.identifier)
+                              for p in sc.lightcuts.bl_rna.properties if p.identifier != "rna_type"}
+        sc = bpy.context.scene
+        for k, v in state["saved"].items():  # every run starts from the scene as saved
+            setattr(sc.lightcuts, k, v)
+        s = job["settings"]
+        if job["engine"] == "CYCLES":
+            cycles.configure_cycles(sc, int(s.get("samples", 1)), int(job.get("seed", 0)), world=state["world"])
+            c = sc.cycles
+            if s.get("filter", "box") == "point":
+                c.filter_width = 0.01   # point samples at pixel centres
+            else:
+                c.pixel_filter_type, c.filter_width = 'BOX', 1.0
+        else:
+            sc.render.engine = 'LIGHTCUTS'
+            sc.world = state["world"]
+            for k, v in s.items():
+                if not hasattr(sc.lightcuts, k):
+                    raise ValueError(f"setting '{k}' does not exist in this build of the add-on")
+                try:
+                    setattr(sc.lightcuts, k, v)
+                except TypeError as e:  # an enum item this build does not have, a wrong type
+                    raise ValueError(f"setting {k}={v!r}: {e}") from e
+        sc.render.resolution_percentage = int(job.get("percent") or 100)
+        return sc
+
+    def render(sc, path):
+        s = sc.render.image_settings
+        if hasattr(s, "media_type"):
+            s.media_type = 'MULTI_LAYER_IMAGE'
+        s.file_format, s.color_depth = 'OPEN_EXR_MULTILAYER', '32'
+        sc.render.filepath = str(path)
+        w0, c0 = time.perf_counter(), time.process_time()
+        bpy.ops.render.render(write_still=True)
+        return time.perf_counter() - w0, time.process_time() - c0
+
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="lc-convergence-"))
+    for line in sys.stdin:
+        job = json.loads(line)
+        out = {"id": job["id"]}
+        try:
+            sc = setup(job)
+            warm_key = (job["blend"], job["engine"])
+            if warm_key not in state["warm"]:
+                # The first render of a process pays one-off costs (kernels, imports, thread pools, the
+                # world bake's cache): a small untimed render of the same scene first.
+                pct = sc.render.resolution_percentage
+                sc.render.resolution_percentage = max(1, pct // 8)
+                if job["engine"] == "CYCLES":
+                    sc.cycles.samples = 1
+                render(sc, tmp / "warm.exr")
+                sc = setup(job)
+                state["warm"].add(warm_key)
+            load = os.getloadavg()[0]
+            wall, cpu = render(sc, tmp / "r.exr")
+            img = exr.read_exr(tmp / "r.exr", np.float32)["Combined"][..., :3]
+            np.save(job["out"], np.ascontiguousarray(img))
+            out.update(wall=wall, cpu=cpu, load=load, shape=list(img.shape))
+            if job["engine"] == "LIGHTCUTS":
+                st = dict(lc.engine.LAST_STATS)
+                if "error" in st:
+                    raise RuntimeError(st["error"])
+                out["stats"] = {k: st.get(k) for k in ("integrator", "point_lights", "shadow_rays",
+                                                       "shadow_rays_per_pixel", "core_seconds", "trace_seconds",
+                                                       "render_seconds", "samples_per_pixel", "error_ratio")}
+                out["warnings"] = st.get("warnings", [])[:5]
+        except Exception as e:  # noqa: BLE001 (reported in the results; the next job runs)
+            out["error"] = f"{type(e).__name__}: {e}"
+        print(MARK + json.dumps(out), flush=True)
+    shutil.rmtree(tmp, ignore_errors=True)
+    blender_env.shutdown()
+
+
+class Worker:
+    """A bpy process that renders jobs; restarted after a crash or a timeout."""
+
+    def __init__(self, log_path, user_dir):
+        self.log_path, self.user_dir = log_path, user_dir
+        self.proc = None
+        self.version = None
+        self._ids = itertools.count()
+
+    def _start(self):
+        env = dict(os.environ, BLENDER_USER_RESOURCES=str(self.user_dir), PYTHONUNBUFFERED="1")
+        self.log = open(self.log_path, "a")
+        self.proc = subprocess.Popen([sys.executable, str(pathlib.Path(__file__).resolve()), "--worker"], cwd=ROOT,
+                                     env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log,
+                                     text=True, bufsize=1)
+        self.lines = queue.Queue()
+
+        def pump(stream, q, log):
+            for line in stream:
+                if line.startswith(MARK):
+                    q.put(json.loads(line[len(MARK):]))
+                else:
+                    log.write(line)
+            q.put(None)
+
+        threading.Thread(target=pump, args=(self.proc.stdout, self.lines, self.log), daemon=True).start()
+        hello = self._read(300)
+        if not hello or "hello" not in hello:
+            self.stop()
+            raise RuntimeError(f"the render worker did not start (see {self.log_path})")
+        self.version = hello["hello"]
+
+    def _read(self, timeout):
+        try:
+            return self.lines.get(timeout=timeout)
+        except queue.Empty:
+            return "timeout"
+
+    def ensure(self):
+        if self.proc is None or self.proc.poll() is not None:
+            self._start()
+        return self.version
+
+    def run(self, job, timeout):
+        """The job's result dict; {'error': ...} when the worker crashed or timed out."""
+        self.ensure()
+        job = dict(job, id=next(self._ids))
+        self.proc.stdin.write(json.dumps(job) + "\n")
+        self.proc.stdin.flush()
+        r = self._read(timeout)
+        if r == "timeout":
+            self.stop()
+            return {"error": f"timeout after {timeout:.0f} s (worker stopped)", "status": "timeout"}
+        if r is None:
+            code = self.proc.wait()
+            self.proc = None
+            return {"error": f"the render process crashed (exit status {code}; log {self.log_path})",
+                    "status": "crashed"}
+        return r
+
+    def stop(self):
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.kill()  # our own child, by its handle
+            self.proc.wait()
+            self.proc = None
+
+    def close(self):
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.stop()
+        self.proc = None
+
+
+# --- references ---------------------------------------------------------------------------------
+
+def file_digest(path):
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
+
+
+def reference_key(scene, truth, samples, other_samples, percent, version):
+    """Hash of everything a reference depends on: the scene file, how Cycles is set
+    (compare/cycles.py), filter, samples, seeds, resolution and Blender's version."""
+    h = hashlib.sha256()
+    for part in (file_digest(scene.path), file_digest(ROOT / "lightcuts_addon" / "compare" / "cycles.py"),
+                 json.dumps(dict(truth=truth, samples=samples, other_samples=other_samples, seeds=[0, 1],
+                                 percent=percent, blender=version), sort_keys=True)):
+        h.update(part.encode())
+    return h.hexdigest()[:24]
+
+
+@dataclasses.dataclass
+class Reference:
+    truth: str
+    image: np.ndarray
+    samples: int
+    variance: float       # per pixel and channel, of `image` (its noise)
+    sigma: np.ndarray     # per-pixel noise of the channel mean
+    seconds: float
+    cached: bool
+    key: str
+
+    @property
+    def relative_noise(self):
+        return math.sqrt(self.variance) / float(np.mean(self.image))
+
+
+def reference(worker, scene, truth, samples, percent, cache_dir, timeout, log):
+    """The Cycles reference of `scene` for `truth`, from the cache or rendered (and cached)."""
+    other = max(1, samples // NOISE_DIVISOR)
+    key = reference_key(scene, truth, samples, other, percent, worker.ensure())
+    d = cache_dir / f"{scene.name}-{truth}-{key}"
+    if not (d / "info.json").exists():
+        tmp = cache_dir / f".{d.name}.partial"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        info = {"scene": scene.name, "blend": str(scene.path), "truth": truth, "samples": samples,
+                "other_samples": other, "percent": percent, "blender": worker.version}
+        for name, spp, seed in (("ref", samples, 0), ("other", other, 1)):
+            log(f"  {scene.name}: Cycles reference ({truth} filter) {spp} spp, seed {seed}")
+            r = worker.run(dict(blend=str(scene.path), engine="CYCLES", settings={"samples": spp, "filter": truth},
+                                seed=seed, percent=percent, out=str(tmp / f"{name}.npy")), timeout)
+            if "error" in r:
+                raise RuntimeError(f"Cycles reference of {scene.name} ({truth}, {spp} spp) failed: {r['error']}")
+            info[f"{name}_seconds"] = r["wall"]
+        ref, oth = np.load(tmp / "ref.npy"), np.load(tmp / "other.npy")
+        info["variance"] = metrics.reference_noise_variance(ref, oth, samples, other)
+        (tmp / "info.json").write_text(json.dumps(info, indent=1))
+        shutil.rmtree(d, ignore_errors=True)
+        tmp.rename(d)
+        cached = False
+    else:
+        cached = True
+    info = json.loads((d / "info.json").read_text())
+    ref, oth = np.load(d / "ref.npy").astype(np.float64), np.load(d / "other.npy").astype(np.float64)
+    return Reference(truth, ref, samples, info["variance"], ana.pixel_noise_sigma(ref, oth, samples, other),
+                     info["ref_seconds"], cached, key)
+
+
+# --- one scene ----------------------------------------------------------------------------------
+
+def predicted_seconds(done, config_name, settings):
+    """A run's time predicted from a finished run of the same configuration with the same
+    settings but fewer samples (time taken as proportional to samples), else None."""
+    s = int(settings.get("samples", 1))
+    rest = {k: v for k, v in settings.items() if k != "samples"}
+    best = None
+    for row in done:
+        if row["config"] != config_name or row["status"] != "ok":
+            continue
+        rs = json.loads(row["settings"])
+        if {k: v for k, v in rs.items() if k != "samples"} == rest and int(rs.get("samples", 1)) < s:
+            p = row["wall_s"] * s / int(rs.get("samples", 1))
+            best = p if best is None else max(best, p)
+    return best
+
+
+def measure(img, ref, other_truths):
+    """The metrics of one render against its truth (`ref`) and against the box truth."""
+    m = {
+        "rel_rmse": metrics.relative_rmse(img, ref.image),
+        "rel_rmse_corr": metrics.relative_rmse_corrected(img, ref.image, ref.variance),
+        "rel_mean_error": metrics.relative_mean_error(img, ref.image),
+        "ref_noise": ref.relative_noise,
+    }
+    count, frac, conv = ana.speckles(img, ref.image, ref.sigma)
+    m.update(speckles=count, speckle_fraction=frac, converged_fraction=conv)
+    box = other_truths.get("box")
+    if box is not None and box.image.shape == img.shape:
+        m["rel_rmse_corr_box"] = metrics.relative_rmse_corrected(img, box.image, box.variance)
+    return m
+
+
+def run_scene(scene, configs, opts, cache_dir, log):
+    logs = opts.out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    worker = Worker(logs / f"{scene.name}.log", opts.user_dir)
+    rows = []
+    renders = opts.out / "renders" / scene.name
+    renders.mkdir(parents=True, exist_ok=True)
+    base_row = dict(scene=scene.name)
+    try:
+        refs = {}
+        jobs = [(c, {**c.base, **s}) for c in configs if c.scenes is None or scene.name in c.scenes
+                for s in (c.quick_runs if opts.quick and c.quick_runs is not None else
+                          c.runs[:1] if opts.quick else c.runs)]
+        samples = opts.reference_samples or REFERENCE_SAMPLES.get(scene.name, scene.reference_samples)
+        for truth in ("point", "box"):
+            if any(truth_of(c.engine, s) == truth for c, s in jobs):
+                try:
+                    refs[truth] = reference(worker, scene, truth, samples, opts.percent, cache_dir,
+                                            opts.reference_timeout, log)
+                except RuntimeError as e:
+                    log(f"  {e}")
+                    rows.append(dict(base_row, config="cycles-reference", engine="CYCLES", truth=truth,
+                                     status="error", message=str(e)))
+        for ref in refs.values():
+            log(f"  reference {ref.truth}: {ref.samples} spp, {ref.seconds:.0f} s"
+                f"{' (cached)' if ref.cached else ''}, relative noise {100 * ref.relative_noise:.2f}%")
+        for config, settings in jobs:
+            truth = truth_of(config.engine, settings)
+            row = dict(base_row, config=config.name, engine=config.engine,
+                       settings=json.dumps(settings, sort_keys=True),
+                       samples=int(settings.get("samples", 1)), error_ratio=settings.get("error_ratio", ""),
+                       truth=truth)
+            label = f"{scene.name}: {config.name} {json.dumps(settings, sort_keys=True)}"
+            ref = refs.get(truth)
+            skip = None
+            if ref is None:
+                skip = f"no {truth} reference"
+            elif config.engine == "CYCLES" and row["samples"] * CYCLES_MAX_FRACTION > ref.samples:
+                skip = f"more than reference/{CYCLES_MAX_FRACTION} samples"
+            else:
+                p = predicted_seconds(rows, config.name, settings)
+                if p is not None and p > opts.time_cap:
+                    skip = f"predicted {p:.0f} s > time cap {opts.time_cap:.0f} s"
+            if skip:
+                rows.append(dict(row, status="skipped", message=skip))
+                log(f"  {label}: skipped ({skip})")
+                continue
+            out = renders / f"{len(rows):03d}_{config.name}.npy"
+            r = worker.run(dict(blend=str(scene.path), engine=config.engine, settings=settings, seed=2,
+                                percent=opts.percent, out=str(out)), opts.run_timeout)
+            if "error" in r:
+                rows.append(dict(row, status=r.get("status", "error"), message=r["error"]))
+                log(f"  {label}: FAILED {r['error']}")
+                continue
+            img = np.load(out).astype(np.float64)
+            if not opts.keep_renders:
+                out.unlink()
+            row.update(status="ok", message="; ".join(r.get("warnings", [])), wall_s=r["wall"], cpu_s=r["cpu"],
+                       load1=r["load"])
+            if img.shape != ref.image.shape:
+                row.update(status="error", message=f"image {img.shape} != reference {ref.image.shape}")
+                rows.append(row)
+                continue
+            row.update(measure(img, ref, refs))
+            st = r.get("stats")
+            if st:
+                rays = st.get("shadow_rays") or 0
+                row.update(point_lights=st.get("point_lights"), shadow_rays=rays,
+                           shadow_rays_per_pixel=st.get("shadow_rays_per_pixel"), core_s=st.get("core_seconds"),
+                           trace_s=st.get("trace_seconds"),
+                           core_us_per_ray=1e6 * st["core_seconds"] / rays if rays else None)
+            rows.append(row)
+            log(f"  {label}: {row['wall_s']:.2f} s, rel. RMSE {100 * row['rel_rmse']:.2f}% "
+                f"(noise subtracted {100 * row['rel_rmse_corr']:.2f}%), mean {100 * row['rel_mean_error']:+.2f}%, "
+                f"speckles {row['speckles']}"
+                + (f", core {row['core_us_per_ray']:.2f} us/ray" if row.get("core_us_per_ray") else ""))
+    finally:
+        worker.close()
+    return rows, refs
+
+
+# --- scenes -------------------------------------------------------------------------------------
+
+def generated_scenes(out_dir, names, log):
+    """The hard scenes, regenerated when bench/convergence_scenes.py or its helpers change."""
+    d = out_dir / "scenes"
+    stamp = hashlib.sha256(SCENES_SCRIPT.read_bytes() + (ROOT / "sample_blends" / "make_scenes.py").read_bytes())
+    stamp = stamp.hexdigest()
+    missing = [n for n in names if not (d / f"{n}.blend").exists()]
+    if (d / "stamp").exists() and (d / "stamp").read_text() == stamp and not missing:
+        return d
+    log(f"generating {', '.join(names)} (bench/convergence_scenes.py)")
+    shutil.rmtree(d, ignore_errors=True)
+    d.mkdir(parents=True)
+    r = subprocess.run([sys.executable, str(SCENES_SCRIPT), "--out", str(d), *GENERATED_SCENES], cwd=ROOT,
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"generating the scenes failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}")
+    (d / "stamp").write_text(stamp)
+    return d
+
+
+def scene_list(names, out_dir, log):
+    gen = [n for n in names if n in GENERATED_SCENES]
+    gdir = generated_scenes(out_dir, gen, log) if gen else None
+    out = []
+    for n in names:
+        if n in SAMPLE_SCENES:
+            out.append(Scene(n, ROOT / "sample_blends" / f"{n}.blend"))
+        elif n in GENERATED_SCENES:
+            out.append(Scene(n, gdir / f"{n}.blend", generated=True))
+        elif n.endswith(".blend") and pathlib.Path(n).exists():
+            out.append(Scene(pathlib.Path(n).stem, pathlib.Path(n).resolve()))
+        else:
+            raise SystemExit(f"unknown scene '{n}': one of {SAMPLE_SCENES + GENERATED_SCENES} or a .blend file")
+    return out
+
+
+# --- output -------------------------------------------------------------------------------------
+
+CSV_FIELDS = ["scene", "config", "engine", "settings", "samples", "error_ratio", "truth", "status", "wall_s", "cpu_s",
+              "load1", "rel_rmse", "rel_rmse_corr", "rel_rmse_corr_box", "rel_mean_error", "ref_noise", "speckles",
+              "speckle_fraction", "converged_fraction", "point_lights", "shadow_rays", "shadow_rays_per_pixel",
+              "core_s", "trace_s", "core_us_per_ray", "message"]
+
+
+def write_csv(rows, path):
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def points(rows, scene, config):
+    return [(r["wall_s"], r["rel_rmse_corr"]) for r in rows
+            if r["scene"] == scene and r["config"] == config and r.get("status") == "ok"]
+
+
+def run_label(r):
+    s = json.loads(r["settings"])
+    if r["engine"] == "CYCLES":
+        return f"{s.get('samples')}"
+    bits = [f"{s['error_ratio']:g}" if "error_ratio" in s else "",
+            f"x{s['samples']}" if s.get("samples", 1) > 1 else ""]
+    bits += [f"{k}={v}" for k, v in s.items() if k not in ("error_ratio", "samples", "integrator")]
+    return " ".join(b for b in bits if b)
+
+
+def default_rows_table(rows, scenes):
+    """The scene-as-saved Lightcuts render of each scene against its truth, and Cycles at equal time."""
+    head = ["scene", "point lights", "time", "rel. RMSE (raw)", "rel. RMSE (noise subtracted)", "mean error",
+            "pixels > 3x Cycles", "core us/shadow ray", "Cycles at equal time"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in scenes:
+        r = next((r for r in rows if r["scene"] == s and r["config"] == "default" and r.get("status") == "ok"), None)
+        if r is None:
+            continue
+        cy = ana.error_at_time(points(rows, s, "cycles"), r["wall_s"])
+        core = r.get("core_us_per_ray")
+        lines.append("| " + " | ".join([
+            s, f"{r.get('point_lights') or 0:,}", ana.fmt_seconds(r["wall_s"]), ana.fmt_error(r["rel_rmse"]),
+            ana.fmt_error(r["rel_rmse_corr"]), f"{100 * r['rel_mean_error']:+.1f}%",
+            f"{r['speckles']} ({100 * r['speckle_fraction']:.2f}%)", f"{core:.2f}" if core else "-",
+            ana.fmt_error(cy) if cy is not None else "outside Cycles' runs"]) + " |")
+    return "\n".join(lines)
+
+
+def write_outputs(rows, refs_by_scene, scenes, opts, machine, started, elapsed):
+    results = opts.results
+    results.mkdir(parents=True, exist_ok=True)
+    write_csv(rows, results / "convergence.csv")
+    charts = results / "convergence"
+    charts.mkdir(exist_ok=True)
+    names = [c.name for c in CONFIGS]
+    lc_names = LIGHTCUTS_NAMES
+    scene_points = {s: {n: points(rows, s, n) for n in names} for s in scenes}
+    noise = {s: (refs_by_scene[s]["box"].relative_noise if "box" in refs_by_scene.get(s, {}) else None)
+             for s in scenes}
+    noise_text = {s: " / ".join(ana.fmt_error(refs_by_scene[s][t].relative_noise) if t in refs_by_scene.get(s, {})
+                                else "-" for t in ("point", "box")) for s in scenes}
+    panels = {}
+    for s in scenes:
+        series = {n: [(r["wall_s"], r["rel_rmse_corr"], run_label(r)) for r in rows
+                      if r["scene"] == s and r["config"] == n and r.get("status") == "ok"] for n in names}
+        ana.plot_scene(charts / f"{s}.png", s, series, noise.get(s))
+        panels[s] = (series, noise.get(s))
+    ana.plot_grid(results / "convergence.png", panels)
+    failed = [r for r in rows if r.get("status") in ("crashed", "timeout", "error")]
+    skipped = [r for r in rows if r.get("status") == "skipped"]
+    md = [f"Measured {started} on {machine}; the whole run took {elapsed / 60:.0f} min.",
+          "",
+          f"Command: `{opts.command}`",
+          "",
+          "Time to reach a relative RMSE (noise of the Cycles reference subtracted; *LC*: the best of "
+          f"{', '.join(lc_names)}; *ratio*: Cycles' time over Lightcuts'; *ref. noise*: the box reference's own "
+          "relative noise, point / box filter):",
+          "",
+          ana.markdown_target_table(scene_points, lc_names, "cycles", noise_text),
+          "",
+          "Lightcuts with the scene's own settings (the add-on's defaults where the scene sets none), against the "
+          "truth of its pixel filter:",
+          "",
+          default_rows_table(rows, scenes),
+          "",
+          "Every engine configuration:",
+          "",
+          ana.markdown_engine_table(scene_points, names),
+          ""]
+    if failed:
+        md += ["Failed runs:", ""] + [f"- {r['scene']} {r['config']} {r.get('settings', '')}: {r['message']}"
+                                      for r in failed] + [""]
+    if skipped:
+        md += [f"{len(skipped)} runs skipped (over the time cap of {opts.time_cap:.0f} s, or Cycles above half "
+               "of the reference's samples); see the CSV.", ""]
+    text = "\n".join(md)
+    (results / "convergence.md").write_text(text)
+    if opts.readme and opts.quick:
+        print("--quick: README not updated")
+    elif opts.readme:
+        a, b = "<!-- convergence:begin -->", "<!-- convergence:end -->"
+        readme = pathlib.Path(opts.readme)
+        t = readme.read_text()
+        if a in t and b in t:
+            readme.write_text(t[:t.index(a) + len(a)] + "\n" + text + "\n" + t[t.index(b):])
+        else:
+            print(f"{readme} has no {a} ... {b} markers: not updated")
+    return text
+
+
+def machine_text():
+    cores = os.cpu_count()
+    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2 ** 30
+    model = ""
+    try:
+        model = next(x.split(":", 1)[1].strip() for x in open("/proc/cpuinfo") if x.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return (f"{cores} cores ({model}), {mem:.0f} GiB, CPU only, shared with other jobs "
+            "(load average at each run in the CSV)")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--quick", action="store_true", help="smoke run: two scenes at 25%%, 64-sample references, "
+                                                         "a few runs per engine; writes to out/convergence-quick")
+    ap.add_argument("--scenes", help="comma-separated scene names or .blend paths (default: all)")
+    ap.add_argument("--engines", help=f"comma-separated engine configurations (default: all of "
+                                      f"{','.join(c.name for c in CONFIGS)})")
+    ap.add_argument("--percent", type=int, default=None, help="resolution percentage (default: the scene's)")
+    ap.add_argument("--reference-samples", type=int, default=None, help="samples of every Cycles reference")
+    ap.add_argument("--time-cap", type=float, default=None, help="skip a run predicted to take longer (s)")
+    ap.add_argument("--run-timeout", type=float, default=1800.0)
+    ap.add_argument("--reference-timeout", type=float, default=3600.0)
+    ap.add_argument("--cache", type=pathlib.Path, default=None, help="reference cache (default $LC_CACHE/convergence)")
+    ap.add_argument("--out", type=pathlib.Path, default=None, help="logs, generated scenes (default out/convergence)")
+    ap.add_argument("--results", type=pathlib.Path, default=None, help="CSV, charts, table (default bench/results)")
+    ap.add_argument("--readme", help="update the table in this README between the convergence markers")
+    ap.add_argument("--keep-renders", action="store_true", help="keep every render as .npy under --out/renders")
+    a = ap.parse_args(argv)
+    if a.worker:
+        return worker_main()
+    a.command = "python bench/convergence.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    a.out = (a.out or ROOT / "out" / ("convergence-quick" if a.quick else "convergence")).resolve()
+    a.results = (a.results or (a.out / "results" if a.quick else RESULTS)).resolve()
+    if a.quick:
+        a.percent = a.percent or 25
+        a.reference_samples = a.reference_samples or 64
+        a.time_cap = a.time_cap or 20.0
+    a.time_cap = a.time_cap or 120.0
+    cache = (a.cache or pathlib.Path(os.environ.get("LC_CACHE", "/var/cache/lightcuts")) / "convergence").resolve()
+    cache.mkdir(parents=True, exist_ok=True)
+    names = a.scenes.split(",") if a.scenes else (QUICK_SCENES if a.quick else SAMPLE_SCENES + GENERATED_SCENES)
+    configs = CONFIGS
+    if a.engines:
+        wanted = a.engines.split(",")
+        unknown = set(wanted) - {c.name for c in CONFIGS}
+        if unknown:
+            ap.error(f"unknown engine configurations {sorted(unknown)}")
+        configs = [c for c in CONFIGS if c.name in wanted]
+    a.out.mkdir(parents=True, exist_ok=True)
+    a.user_dir = pathlib.Path(tempfile.mkdtemp(prefix="lc-convergence-user-"))
+    t0 = time.time()
+    started = time.strftime("%Y-%m-%d %H:%M")
+
+    def log(msg):
+        print(f"[{time.time() - t0:7.0f} s] {msg}", flush=True)
+
+    scenes = scene_list(names, a.out, log)
+    rows, refs = [], {}
+    try:
+        for sc in scenes:
+            log(f"{sc.name} ({sc.path})")
+            r, refs[sc.name] = run_scene(sc, configs, a, cache, log)
+            rows += r
+            write_csv(rows, a.out / "convergence-partial.csv")
+    finally:
+        shutil.rmtree(a.user_dir, ignore_errors=True)
+    text = write_outputs(rows, refs, [s.name for s in scenes], a, machine_text(), started, time.time() - t0)
+    print(text)
+    log(f"wrote {a.results / 'convergence.csv'}, {a.results / 'convergence.md'}, charts in {a.results / 'convergence'}")
+
+
+if __name__ == "__main__":
+    main()
