@@ -100,8 +100,12 @@ CONFIGS = [
                  quick_runs=[{"samples": 1}]),
     EngineConfig("cycles", "CYCLES", {"filter": "box"}, grid(samples=(1, 4, 16, 64, 256)),
                  quick_runs=grid(samples=(1, 4, 16))),
+    # Against the exact truth of the point-light scenes: Cycles' own error, and a check of that truth.
+    EngineConfig("cycles_point", "CYCLES", {"filter": "point"}, grid(samples=(1, 4, 16, 64, 256)),
+                 scenes=("many_lights", "hall_4096")),
 ]
 LIGHTCUTS_NAMES = [c.name for c in CONFIGS if c.engine == "LIGHTCUTS"]
+CYCLES_NAMES = [c.name for c in CONFIGS if c.engine == "CYCLES"]
 
 
 @dataclasses.dataclass
@@ -110,14 +114,22 @@ class Scene:
     path: pathlib.Path
     reference_samples: int = 512
     generated: bool = False
+    exact_point_truth: bool = False  # lit only by point and spot lights of radius 0: REFERENCE is exact
 
 
 SAMPLE_SCENES = ["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"]
 GENERATED_SCENES = ["emissive_cornell", "ceiling_strips", "area_by_wall", "hdri_courtyard", "hall_4096",
                     "mixed_lights"]
 REFERENCE_SAMPLES = {}  # per-scene overrides of Scene.reference_samples
+# Scenes lit only by point and spot lights of radius 0 (no area light, emission or world): their point truth is
+# the REFERENCE integrator, exact, where Cycles at 512 samples still has 10-13% noise.
+EXACT_POINT_TRUTH = {"many_lights", "hall_4096"}
 QUICK_SCENES = ["cornell_box", "area_by_wall"]
-NOISE_DIVISOR = 8        # the noise render has N / 8 samples
+# The noise render has N / 2 samples. var ~ 1/spp is an extrapolation, and Cycles' quasi-Monte Carlo sampling
+# converges faster than that: from N / 8 the reference's noise came out 6% (cornell_box) to 28% (spot_and_sun)
+# above the estimate from two renders of N samples, which would subtract more than the reference's noise.
+NOISE_DIVISOR = 2
+RESOLVE_FRACTION = 0.5  # errors below half the reference's relative noise count as unresolved
 CYCLES_MAX_FRACTION = 2  # Cycles runs up to N / 2 samples (its noise and the reference's are independent and
                          # the reference's is subtracted; closer to N the difference would be mostly noise)
 
@@ -304,27 +316,46 @@ def file_digest(path):
     return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
-def reference_key(scene, truth, samples, other_samples, percent, version):
-    """Hash of everything a reference depends on: the scene file, how Cycles is set
-    (compare/cycles.py), filter, samples, seeds, resolution and Blender's version."""
+def render_cache_path(cache_dir, scene, engine, settings, seed, percent, blender_version, depends=()):
     h = hashlib.sha256()
-    for part in (file_digest(scene.path), file_digest(ROOT / "lightcuts_addon" / "compare" / "cycles.py"),
-                 json.dumps(dict(truth=truth, samples=samples, other_samples=other_samples, seeds=[0, 1],
-                                 percent=percent, blender=version), sort_keys=True)):
-        h.update(part.encode())
-    return h.hexdigest()[:24]
+    for f in (scene.path, ROOT / "lightcuts_addon" / "compare" / "cycles.py", *depends):
+        h.update(file_digest(f).encode())
+    h.update(json.dumps(dict(engine=engine, settings=settings, seed=seed, percent=percent, blender=blender_version),
+                        sort_keys=True).encode())
+    stem = f"{scene.name}-{engine.lower()}-{'-'.join(f'{k}{v}' for k, v in sorted(settings.items()))}-seed{seed}"
+    return cache_dir / f"{stem}-{h.hexdigest()[:20]}.npy"
+
+
+def cached_render(worker, scene, engine, settings, seed, percent, cache_dir, timeout, log, what, depends=()):
+    """(image, seconds, cached) of one render, cached by a hash of everything it depends on: the
+    scene file, compare/cycles.py (how Cycles is set), `depends` (more files), the settings,
+    seed, resolution and Blender's version."""
+    path = render_cache_path(cache_dir, scene, engine, settings, seed, percent, worker.ensure(), depends)
+    meta = path.with_suffix(".json")
+    if path.exists() and meta.exists():
+        return np.load(path).astype(np.float64), json.loads(meta.read_text())["seconds"], True
+    log(f"  {scene.name}: {what}")
+    tmp = path.with_name(".partial-" + path.name)
+    r = worker.run(dict(blend=str(scene.path), engine=engine, settings=settings, seed=seed, percent=percent,
+                        out=str(tmp)), timeout)
+    if "error" in r:
+        raise RuntimeError(f"{what} of {scene.name} failed: {r['error']}")
+    meta.write_text(json.dumps({"scene": scene.name, "blend": str(scene.path), "engine": engine, "settings": settings,
+                                "seed": seed, "percent": percent, "blender": worker.version, "seconds": r["wall"]}))
+    tmp.rename(path)
+    return np.load(path).astype(np.float64), r["wall"], False
 
 
 @dataclasses.dataclass
 class Reference:
     truth: str
     image: np.ndarray
-    samples: int
+    samples: int          # 0: exact (the REFERENCE integrator on a scene of point lights)
     variance: float       # per pixel and channel, of `image` (its noise)
     sigma: np.ndarray     # per-pixel noise of the channel mean
     seconds: float
     cached: bool
-    key: str
+    source: str
 
     @property
     def relative_noise(self):
@@ -332,35 +363,32 @@ class Reference:
 
 
 def reference(worker, scene, truth, samples, percent, cache_dir, timeout, log):
-    """The Cycles reference of `scene` for `truth`, from the cache or rendered (and cached)."""
+    """The reference of `scene` for `truth` ('point' or 'box'), from the cache or rendered:
+    Cycles at `samples` (seed 0) with its noise from a second seed at samples / NOISE_DIVISOR;
+    for the point truth of a scene lit only by point and spot lights of radius 0, the REFERENCE
+    integrator (every light, one shadow ray each: exact at pixel centres, no noise)."""
+    if truth == "point" and scene.exact_point_truth:
+        img, secs, cached = cached_render(worker, scene, "LIGHTCUTS", {"integrator": "REFERENCE", "samples": 1}, 0,
+                                          percent, cache_dir, timeout, log, "exact reference (REFERENCE integrator)",
+                                          depends=[extension_zip()])
+        return Reference(truth, img, 0, 0.0, np.zeros(img.shape[:2]), secs, cached,
+                         "Lightcuts REFERENCE (exact: point lights of radius 0)")
     other = max(1, samples // NOISE_DIVISOR)
-    key = reference_key(scene, truth, samples, other, percent, worker.ensure())
-    d = cache_dir / f"{scene.name}-{truth}-{key}"
-    if not (d / "info.json").exists():
-        tmp = cache_dir / f".{d.name}.partial"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        info = {"scene": scene.name, "blend": str(scene.path), "truth": truth, "samples": samples,
-                "other_samples": other, "percent": percent, "blender": worker.version}
-        for name, spp, seed in (("ref", samples, 0), ("other", other, 1)):
-            log(f"  {scene.name}: Cycles reference ({truth} filter) {spp} spp, seed {seed}")
-            r = worker.run(dict(blend=str(scene.path), engine="CYCLES", settings={"samples": spp, "filter": truth},
-                                seed=seed, percent=percent, out=str(tmp / f"{name}.npy")), timeout)
-            if "error" in r:
-                raise RuntimeError(f"Cycles reference of {scene.name} ({truth}, {spp} spp) failed: {r['error']}")
-            info[f"{name}_seconds"] = r["wall"]
-        ref, oth = np.load(tmp / "ref.npy"), np.load(tmp / "other.npy")
-        info["variance"] = metrics.reference_noise_variance(ref, oth, samples, other)
-        (tmp / "info.json").write_text(json.dumps(info, indent=1))
-        shutil.rmtree(d, ignore_errors=True)
-        tmp.rename(d)
-        cached = False
-    else:
-        cached = True
-    info = json.loads((d / "info.json").read_text())
-    ref, oth = np.load(d / "ref.npy").astype(np.float64), np.load(d / "other.npy").astype(np.float64)
-    return Reference(truth, ref, samples, info["variance"], ana.pixel_noise_sigma(ref, oth, samples, other),
-                     info["ref_seconds"], cached, key)
+    imgs = {}
+    for name, spp, seed in (("ref", samples, 0), ("other", other, 1)):
+        imgs[name] = cached_render(worker, scene, "CYCLES", {"samples": spp, "filter": truth}, seed, percent,
+                                   cache_dir, timeout, log, f"Cycles reference ({truth} filter) {spp} spp, seed {seed}")
+    (ref, secs, c0), (oth, _, c1) = imgs["ref"], imgs["other"]
+    var = metrics.reference_noise_variance(ref, oth, samples, other)
+    return Reference(truth, ref, samples, var, ana.pixel_noise_sigma(ref, oth, samples, other), secs, c0 and c1,
+                     f"Cycles {samples} spp ({truth} filter), noise from {other} spp of another seed")
+
+
+def extension_zip():
+    zips = sorted((ROOT / "dist").glob("lightcuts-*.zip"), key=lambda p: p.stat().st_mtime)
+    if not zips:
+        raise SystemExit("no extension zip in dist/: run `make extension`")
+    return zips[-1]
 
 
 # --- one scene ----------------------------------------------------------------------------------
@@ -388,6 +416,7 @@ def measure(img, ref, other_truths):
         "rel_rmse_corr": metrics.relative_rmse_corrected(img, ref.image, ref.variance),
         "rel_mean_error": metrics.relative_mean_error(img, ref.image),
         "ref_noise": ref.relative_noise,
+        "resolve_floor": RESOLVE_FRACTION * ref.relative_noise,
     }
     count, frac, conv = ana.speckles(img, ref.image, ref.sigma)
     m.update(speckles=count, speckle_fraction=frac, converged_fraction=conv)
@@ -421,8 +450,8 @@ def run_scene(scene, configs, opts, cache_dir, log):
                     rows.append(dict(base_row, config="cycles-reference", engine="CYCLES", truth=truth,
                                      status="error", message=str(e)))
         for ref in refs.values():
-            log(f"  reference {ref.truth}: {ref.samples} spp, {ref.seconds:.0f} s"
-                f"{' (cached)' if ref.cached else ''}, relative noise {100 * ref.relative_noise:.2f}%")
+            log(f"  {ref.truth} truth: {ref.source}, {ref.seconds:.0f} s{' (cached)' if ref.cached else ''}, "
+                f"relative noise {100 * ref.relative_noise:.2f}%")
         for config, settings in jobs:
             truth = truth_of(config.engine, settings)
             row = dict(base_row, config=config.name, engine=config.engine,
@@ -434,7 +463,9 @@ def run_scene(scene, configs, opts, cache_dir, log):
             skip = None
             if ref is None:
                 skip = f"no {truth} reference"
-            elif config.engine == "CYCLES" and row["samples"] * CYCLES_MAX_FRACTION > ref.samples:
+            elif ref.samples == 0 and settings == {"integrator": "REFERENCE", "samples": 1}:
+                skip = "it is the truth here"
+            elif config.engine == "CYCLES" and ref.samples and row["samples"] * CYCLES_MAX_FRACTION > ref.samples:
                 skip = f"more than reference/{CYCLES_MAX_FRACTION} samples"
             else:
                 p = predicted_seconds(rows, config.name, settings)
@@ -505,9 +536,9 @@ def scene_list(names, out_dir, log):
     out = []
     for n in names:
         if n in SAMPLE_SCENES:
-            out.append(Scene(n, ROOT / "sample_blends" / f"{n}.blend"))
+            out.append(Scene(n, ROOT / "sample_blends" / f"{n}.blend", exact_point_truth=n in EXACT_POINT_TRUTH))
         elif n in GENERATED_SCENES:
-            out.append(Scene(n, gdir / f"{n}.blend", generated=True))
+            out.append(Scene(n, gdir / f"{n}.blend", generated=True, exact_point_truth=n in EXACT_POINT_TRUTH))
         elif n.endswith(".blend") and pathlib.Path(n).exists():
             out.append(Scene(pathlib.Path(n).stem, pathlib.Path(n).resolve()))
         else:
@@ -518,7 +549,8 @@ def scene_list(names, out_dir, log):
 # --- output -------------------------------------------------------------------------------------
 
 CSV_FIELDS = ["scene", "config", "engine", "settings", "samples", "error_ratio", "truth", "status", "wall_s", "cpu_s",
-              "load1", "rel_rmse", "rel_rmse_corr", "rel_rmse_corr_box", "rel_mean_error", "ref_noise", "speckles",
+              "load1", "rel_rmse", "rel_rmse_corr", "rel_rmse_corr_box", "rel_mean_error", "ref_noise", "resolve_floor",
+              "speckles",
               "speckle_fraction", "converged_fraction", "point_lights", "shadow_rays", "shadow_rays_per_pixel",
               "core_s", "trace_s", "core_us_per_ray", "message"]
 
@@ -532,7 +564,7 @@ def write_csv(rows, path):
 
 
 def points(rows, scene, config):
-    return [(r["wall_s"], r["rel_rmse_corr"]) for r in rows
+    return [(r["wall_s"], r["rel_rmse_corr"], r["resolve_floor"]) for r in rows
             if r["scene"] == scene and r["config"] == config and r.get("status") == "ok"]
 
 
@@ -555,7 +587,7 @@ def default_rows_table(rows, scenes):
         r = next((r for r in rows if r["scene"] == s and r["config"] == "default" and r.get("status") == "ok"), None)
         if r is None:
             continue
-        cy = ana.error_at_time(points(rows, s, "cycles"), r["wall_s"])
+        cy = ana.error_at_time([p for n in CYCLES_NAMES for p in points(rows, s, n)], r["wall_s"])
         core = r.get("core_us_per_ray")
         lines.append("| " + " | ".join([
             s, f"{r.get('point_lights') or 0:,}", ana.fmt_seconds(r["wall_s"]), ana.fmt_error(r["rel_rmse"]),
@@ -576,11 +608,13 @@ def write_outputs(rows, refs_by_scene, scenes, opts, machine, started, elapsed):
     scene_points = {s: {n: points(rows, s, n) for n in names} for s in scenes}
     noise = {s: (refs_by_scene[s]["box"].relative_noise if "box" in refs_by_scene.get(s, {}) else None)
              for s in scenes}
-    noise_text = {s: " / ".join(ana.fmt_error(refs_by_scene[s][t].relative_noise) if t in refs_by_scene.get(s, {})
-                                else "-" for t in ("point", "box")) for s in scenes}
+    def noise_cell(s, t):
+        ref = refs_by_scene.get(s, {}).get(t)
+        return "-" if ref is None else "exact" if ref.samples == 0 else ana.fmt_error(ref.relative_noise)
+    noise_text = {s: " / ".join(noise_cell(s, t) for t in ("point", "box")) for s in scenes}
     panels = {}
     for s in scenes:
-        series = {n: [(r["wall_s"], r["rel_rmse_corr"], run_label(r)) for r in rows
+        series = {n: [(r["wall_s"], r["rel_rmse_corr"], run_label(r), r["resolve_floor"]) for r in rows
                       if r["scene"] == s and r["config"] == n and r.get("status") == "ok"] for n in names}
         ana.plot_scene(charts / f"{s}.png", s, series, noise.get(s))
         panels[s] = (series, noise.get(s))
@@ -595,7 +629,7 @@ def write_outputs(rows, refs_by_scene, scenes, opts, machine, started, elapsed):
           f"{', '.join(lc_names)}; *ratio*: Cycles' time over Lightcuts'; *ref. noise*: the box reference's own "
           "relative noise, point / box filter):",
           "",
-          ana.markdown_target_table(scene_points, lc_names, "cycles", noise_text),
+          ana.markdown_target_table(scene_points, lc_names, CYCLES_NAMES, noise_text),
           "",
           "Lightcuts with the scene's own settings (the add-on's defaults where the scene sets none), against the "
           "truth of its pixel filter:",

@@ -12,6 +12,7 @@ TARGETS = (0.10, 0.05, 0.02, 1e-2)
 INTERPOLATED = "interpolated"  # between two measured points (or at one)
 AT_MOST = "at_most"            # the fastest measured point is already below the target
 NOT_REACHED = "not_reached"    # no measured point is below the target
+UNRESOLVED = "unresolved"      # none is below, but the best is below what the reference can resolve
 NO_DATA = "no_data"
 
 
@@ -44,41 +45,56 @@ def speckles(img, ref, sigma, factor=3.0, max_relative_noise=0.1, floor=0.01):
 
 # --- time to reach an error ---------------------------------------------------------------------
 
-def _finite(points):
-    return [(float(t), float(e)) for t, e in points
-            if t is not None and e is not None and math.isfinite(t) and math.isfinite(e) and t > 0]
+def _points(points):
+    """(seconds, error, unresolved) of (seconds, error[, floor]) points with a finite error and a
+    positive time. An error below its `floor` (what the reference's own noise lets one resolve)
+    counts as the floor, flagged unresolved: the true error is somewhere below it."""
+    out = []
+    for p in points:
+        t, e = p[0], p[1]
+        floor = float(p[2]) if len(p) > 2 and p[2] else 0.0
+        if t is None or e is None or not (math.isfinite(t) and math.isfinite(e)) or t <= 0:
+            continue
+        out.append((float(t), max(float(e), floor), float(e) < floor))
+    return out
+
+
+def _envelope(points):
+    front = []
+    for t, e, unresolved in sorted(_points(points)):
+        if not front or e < front[-1][1]:
+            front.append((t, e, unresolved))
+    return front
 
 
 def lower_envelope(points):
     """The measured (seconds, error) points that no faster point beats: sorted by time, each
     with a lower error than every faster one. Settings that cost more and give no less error
     are not on the way to any target."""
-    front = []
-    for t, e in sorted(_finite(points)):
-        if not front or e < front[-1][1]:
-            front.append((t, e))
-    return front
+    return [(t, e) for t, e, _ in _envelope(points)]
 
 
 def time_to_reach(points, target):
     """(seconds, kind, best) for an engine to reach relative error `target`, from its measured
-    (seconds, error) points: on the lower envelope, the first segment that crosses the target,
-    interpolated linearly in log(time)-log(error). `best` is the envelope's last (lowest-error)
-    point. kind AT_MOST: the fastest point is already below (the time is an upper bound);
-    NOT_REACHED: no point is below (seconds None); NO_DATA: no points."""
-    front = lower_envelope(points)
+    (seconds, error[, floor]) points: on the lower envelope, the first segment that crosses the
+    target, interpolated linearly in log(time)-log(error). `best` is the envelope's last
+    (lowest-error) point. kind AT_MOST: the fastest point is already below (the time is an upper
+    bound); NOT_REACHED: no point is below (seconds None); UNRESOLVED: not reached, but the best
+    point's error is below what the reference resolves (it may well be below the target);
+    NO_DATA: no points."""
+    front = _envelope(points)
     if not front:
         return None, NO_DATA, None
-    best = front[-1]
+    best = front[-1][:2]
     if front[0][1] <= target:
         return front[0][0], AT_MOST, best
-    for (t0, e0), (t1, e1) in zip(front, front[1:]):
+    for (t0, e0, _), (t1, e1, _) in zip(front, front[1:]):
         if e1 <= target:
             if e1 <= 0:  # an error measured as 0 (below the reference's noise): the point itself
                 return t1, INTERPOLATED, best
             f = (math.log(e0) - math.log(target)) / (math.log(e0) - math.log(e1))
             return math.exp(math.log(t0) + f * (math.log(t1) - math.log(t0))), INTERPOLATED, best
-    return None, NOT_REACHED, best
+    return None, (UNRESOLVED if front[-1][2] else NOT_REACHED), best
 
 
 def error_at_time(points, seconds):
@@ -136,6 +152,8 @@ def fmt_time_cell(result):
         return "<= " + fmt_seconds(t)
     if kind == NOT_REACHED:
         return f"not reached (best {fmt_error(best[1])})"
+    if kind == UNRESOLVED:
+        return f"unresolved (< {fmt_error(best[1])} at {fmt_seconds(best[0])})"
     return "-"
 
 
@@ -151,9 +169,9 @@ def target_rows(points_by_engine, lightcuts, cycles, targets=TARGETS):
     """Per target: (target, Lightcuts result, Cycles result, Cycles time over Lightcuts time).
     `points_by_engine`: {name: [(seconds, error)]}; `lightcuts` is a list of names whose points
     together make the Lightcuts curve (every integrator and setting: the user picks the best),
-    `cycles` one name."""
+    `cycles` likewise for Cycles."""
     lc_points = [p for name in lightcuts for p in points_by_engine.get(name, [])]
-    cy_points = points_by_engine.get(cycles, [])
+    cy_points = [p for name in cycles for p in points_by_engine.get(name, [])]
     out = []
     for target in targets:
         a = time_to_reach(lc_points, target)
@@ -164,7 +182,7 @@ def target_rows(points_by_engine, lightcuts, cycles, targets=TARGETS):
 
 def markdown_target_table(scene_points, lightcuts, cycles, ref_noise=None, targets=TARGETS):
     """The README table: one row per scene, for each target the time of Lightcuts (best of
-    `lightcuts` engine names), of Cycles, and Cycles' time over Lightcuts'. `scene_points`:
+    `lightcuts` engine names), of Cycles (best of `cycles`), and Cycles' time over Lightcuts'. `scene_points`:
     {scene: {engine name: [(seconds, error)]}}; `ref_noise`: {scene: relative noise of the
     reference} (a column, so that errors near it read as what they are)."""
     head = ["scene"] + (["ref. noise"] if ref_noise else [])  # noise: a number or a text per scene
@@ -189,8 +207,9 @@ def markdown_engine_table(scene_points, engines, targets=TARGETS):
         for name in engines:
             if not pts.get(name):
                 continue
-            front = lower_envelope(pts[name])
-            best = f"{fmt_error(front[-1][1])} ({fmt_seconds(front[-1][0])})" if front else "-"
+            front = _envelope(pts[name])
+            best = (f"{'< ' if front[-1][2] else ''}{fmt_error(front[-1][1])} ({fmt_seconds(front[-1][0])})"
+                    if front else "-")
             cells = [scene, name] + [fmt_time_cell(time_to_reach(pts[name], t)) for t in targets] + [best]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -211,7 +230,10 @@ def draw_scene(ax, scene, series, ref_noise=None, targets=TARGETS, labels=True):
     envelope as a line; the targets dotted, the reference's own noise dashed."""
     markers = "os^vDP*X"
     for k, (name, pts) in enumerate(series.items()):
-        pts = [p for p in pts if p[0] and p[1] is not None and p[1] > 0 and math.isfinite(p[1])]
+        # (seconds, error, label[, floor]): an error below its floor is drawn at the floor.
+        pts = [(p[0], max(p[1], p[3] if len(p) > 3 and p[3] else 0.0), p[2]) for p in pts
+               if p[0] and p[1] is not None and math.isfinite(p[1])]
+        pts = [p for p in pts if p[1] > 0]
         if not pts:
             continue
         colour = "tab:blue" if name.startswith("cycles") else f"C{(k % 9) + 1}"

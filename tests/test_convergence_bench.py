@@ -62,6 +62,20 @@ def test_time_to_reach_bounds_and_missing_data():
     assert ana.time_to_reach([(1.0, 0.2), (5.0, 0.0)], 0.01)[:2] == (5.0, ana.INTERPOLATED)
 
 
+def test_errors_below_the_reference_noise_are_unresolved():
+    # Floors (half the reference's noise) of 3%: 0.5% and 0% measured mean "below 3%".
+    pts = [(1.0, 0.2, 0.03), (4.0, 0.005, 0.03), (16.0, 0.0, 0.03)]
+    assert ana.lower_envelope(pts) == [(1.0, 0.2), (4.0, 0.03)]
+    t, kind, best = ana.time_to_reach(pts, 0.05)      # above the floor: reached, interpolated to the floor
+    assert kind == ana.INTERPOLATED and 1.0 < t < 4.0
+    t, kind, best = ana.time_to_reach(pts, 0.01)      # below it: nothing can be said
+    assert (t, kind, best) == (None, ana.UNRESOLVED, (4.0, 0.03))
+    assert ana.fmt_time_cell((t, kind, best)) == "unresolved (< 3.0% at 4.00 s)"
+    assert ana.time_ratio((2.0, ana.INTERPOLATED, None), (t, kind, best)) == (None, None)
+    # A resolved plateau is still "not reached".
+    assert ana.time_to_reach([(1.0, 0.2, 0.001), (4.0, 0.05, 0.001)], 0.01)[1] == ana.NOT_REACHED
+
+
 def test_error_at_time():
     pts = power_law(0.4, -0.5, [1, 4, 16])
     assert ana.error_at_time(pts, 4.0) == pytest.approx(0.2)
@@ -89,7 +103,7 @@ def test_target_table_cells():
                     "cycles": power_law(0.2, -0.5, [0.25, 1, 4, 16, 64])},
         "points": {"lightcuts": [(1.0, 0.012), (4.0, 0.004)], "cycles": power_law(0.5, -0.5, [1, 4, 16, 100])},
     }
-    table = ana.markdown_target_table(scene_points, ["lightcuts", "reference"], "cycles",
+    table = ana.markdown_target_table(scene_points, ["lightcuts", "reference"], ["cycles"],
                                       {"plateau": "1.0% / 0.9%", "points": 0.02})
     lines = table.splitlines()
     assert lines[0].startswith("| scene | ref. noise | LC 10% | Cycles 10% | ratio | LC 5% |")
