@@ -91,7 +91,7 @@ CONFIGS = [
     EngineConfig("default", "LIGHTCUTS", {}, [{}], quick_runs=[{}]),
     EngineConfig("lightcuts", "LIGHTCUTS", {"integrator": "LIGHTCUTS"},
                  grid(samples=(1,), error_ratio=(0.1, 0.05, 0.02, 0.01, 0.005))
-                 + grid(samples=(4, 16), error_ratio=(0.1, 0.02, 0.005)),
+                 + grid(samples=(4,), error_ratio=(0.1, 0.02, 0.005)) + grid(samples=(16,), error_ratio=(0.1, 0.02)),
                  quick_runs=grid(samples=(1, 4), error_ratio=(0.1, 0.02))),
     EngineConfig("reconstruction", "LIGHTCUTS", {"integrator": "RECONSTRUCTION"},
                  grid(samples=(4, 16), error_ratio=(0.02,)), quick_runs=[{"samples": 4}]),
@@ -394,19 +394,27 @@ def extension_zip():
 # --- one scene ----------------------------------------------------------------------------------
 
 def predicted_seconds(done, config_name, settings):
-    """A run's time predicted from a finished run of the same configuration with the same
-    settings but fewer samples (time taken as proportional to samples), else None."""
+    """A run's time predicted from finished runs of the same configuration with the same settings
+    but fewer samples: the line through the two with the most samples (a fixed part, export, sync,
+    BVH and light tree, plus a part per sample), or from one run, its time scaled by the samples
+    (an upper bound); None without such a run."""
     s = int(settings.get("samples", 1))
     rest = {k: v for k, v in settings.items() if k != "samples"}
-    best = None
+    pts = []
     for row in done:
-        if row["config"] != config_name or row["status"] != "ok":
+        if row["config"] != config_name or not (row["status"] == "ok" or row.get("is_truth")):
             continue
         rs = json.loads(row["settings"])
-        if {k: v for k, v in rs.items() if k != "samples"} == rest and int(rs.get("samples", 1)) < s:
-            p = row["wall_s"] * s / int(rs.get("samples", 1))
-            best = p if best is None else max(best, p)
-    return best
+        n = int(rs.get("samples", 1))
+        if {k: v for k, v in rs.items() if k != "samples"} == rest and n < s:
+            pts.append((n, row["wall_s"]))
+    if not pts:
+        return None
+    pts.sort()
+    (n1, t1), (n2, t2) = pts[-2] if len(pts) > 1 else (0, 0.0), pts[-1]
+    if len(pts) == 1:
+        return t2 * s / n2
+    return t2 + max(t2 - t1, 0.0) / (n2 - n1) * (s - n2)
 
 
 def measure(img, ref, other_truths):
@@ -473,6 +481,8 @@ def run_scene(scene, configs, opts, cache_dir, log):
                     skip = f"predicted {p:.0f} s > time cap {opts.time_cap:.0f} s"
             if skip:
                 rows.append(dict(row, status="skipped", message=skip))
+                if skip == "it is the truth here":  # its time still predicts the same settings at more samples
+                    rows[-1].update(wall_s=ref.seconds, is_truth=True)
                 log(f"  {label}: skipped ({skip})")
                 continue
             out = renders / f"{len(rows):03d}_{config.name}.npy"
@@ -563,8 +573,30 @@ def write_csv(rows, path):
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
-def points(rows, scene, config):
-    return [(r["wall_s"], r["rel_rmse_corr"], r["resolve_floor"]) for r in rows
+TIME_COLUMNS = {"wall": "wall_s", "cpu": "cpu_s"}
+
+
+NUMERIC = {"samples", "wall_s", "cpu_s", "load1", "rel_rmse", "rel_rmse_corr", "rel_rmse_corr_box", "rel_mean_error",
+           "ref_noise", "resolve_floor", "speckles", "speckle_fraction", "converged_fraction", "point_lights",
+           "shadow_rays", "shadow_rays_per_pixel", "core_s", "trace_s", "core_us_per_ray"}
+
+
+INTEGER = {"samples", "speckles", "point_lights", "shadow_rays"}
+
+
+def read_csv(path):
+    def value(k, v):
+        if k not in NUMERIC:
+            return v
+        if v in ("", None):
+            return None
+        return int(float(v)) if k in INTEGER else float(v)
+    with open(path) as f:
+        return [{k: value(k, v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def points(rows, scene, config, key="wall_s"):
+    return [(r[key], r["rel_rmse_corr"], r["resolve_floor"]) for r in rows
             if r["scene"] == scene and r["config"] == config and r.get("status") == "ok"]
 
 
@@ -578,7 +610,7 @@ def run_label(r):
     return " ".join(b for b in bits if b)
 
 
-def default_rows_table(rows, scenes):
+def default_rows_table(rows, scenes, key="wall_s"):
     """The scene-as-saved Lightcuts render of each scene against its truth, and Cycles at equal time."""
     head = ["scene", "point lights", "time", "rel. RMSE (raw)", "rel. RMSE (noise subtracted)", "mean error",
             "pixels > 3x Cycles", "core us/shadow ray", "Cycles at equal time"]
@@ -587,45 +619,55 @@ def default_rows_table(rows, scenes):
         r = next((r for r in rows if r["scene"] == s and r["config"] == "default" and r.get("status") == "ok"), None)
         if r is None:
             continue
-        cy = ana.error_at_time([p for n in CYCLES_NAMES for p in points(rows, s, n)], r["wall_s"])
+        cy = ana.error_at_time([p for n in CYCLES_NAMES for p in points(rows, s, n, key)], r[key])
         core = r.get("core_us_per_ray")
         lines.append("| " + " | ".join([
-            s, f"{r.get('point_lights') or 0:,}", ana.fmt_seconds(r["wall_s"]), ana.fmt_error(r["rel_rmse"]),
+            s, f"{r.get('point_lights') or 0:,}", ana.fmt_seconds(r[key]), ana.fmt_error(r["rel_rmse"]),
             ana.fmt_error(r["rel_rmse_corr"]), f"{100 * r['rel_mean_error']:+.1f}%",
             f"{r['speckles']} ({100 * r['speckle_fraction']:.2f}%)", f"{core:.2f}" if core else "-",
             ana.fmt_error(cy) if cy is not None else "outside Cycles' runs"]) + " |")
     return "\n".join(lines)
 
 
-def write_outputs(rows, refs_by_scene, scenes, opts, machine, started, elapsed):
+def write_outputs(rows, scenes, opts, run_info):
+    """CSV, charts, the Markdown tables and (with --readme) the README section, from the rows."""
     results = opts.results
     results.mkdir(parents=True, exist_ok=True)
     write_csv(rows, results / "convergence.csv")
+    (results / "convergence.json").write_text(json.dumps(run_info, indent=1))
     charts = results / "convergence"
     charts.mkdir(exist_ok=True)
     names = [c.name for c in CONFIGS]
     lc_names = LIGHTCUTS_NAMES
-    scene_points = {s: {n: points(rows, s, n) for n in names} for s in scenes}
-    noise = {s: (refs_by_scene[s]["box"].relative_noise if "box" in refs_by_scene.get(s, {}) else None)
-             for s in scenes}
+    key = TIME_COLUMNS[opts.time]
+    scene_points = {s: {n: points(rows, s, n, key) for n in names} for s in scenes}
+
+    def ref_noise(s, truth):
+        r = next((r for r in rows if r["scene"] == s and r.get("truth") == truth and r.get("status") == "ok"), None)
+        return None if r is None else r["ref_noise"]
+
     def noise_cell(s, t):
-        ref = refs_by_scene.get(s, {}).get(t)
-        return "-" if ref is None else "exact" if ref.samples == 0 else ana.fmt_error(ref.relative_noise)
+        n = ref_noise(s, t)
+        return "-" if n is None else "exact" if n == 0 else ana.fmt_error(n)
+    noise = {s: ref_noise(s, "box") for s in scenes}
     noise_text = {s: " / ".join(noise_cell(s, t) for t in ("point", "box")) for s in scenes}
     panels = {}
     for s in scenes:
-        series = {n: [(r["wall_s"], r["rel_rmse_corr"], run_label(r), r["resolve_floor"]) for r in rows
+        series = {n: [(r[key], r["rel_rmse_corr"], run_label(r), r["resolve_floor"]) for r in rows
                       if r["scene"] == s and r["config"] == n and r.get("status") == "ok"] for n in names}
         ana.plot_scene(charts / f"{s}.png", s, series, noise.get(s))
         panels[s] = (series, noise.get(s))
     ana.plot_grid(results / "convergence.png", panels)
     failed = [r for r in rows if r.get("status") in ("crashed", "timeout", "error")]
     skipped = [r for r in rows if r.get("status") == "skipped"]
-    md = [f"Measured {started} on {machine}; the whole run took {elapsed / 60:.0f} min.",
+    md = [f"Measured {run_info['started']} on {run_info['machine']}; the whole run took "
+          f"{run_info['elapsed'] / 60:.0f} min.",
           "",
-          f"Command: `{opts.command}`",
+          f"Command: `{run_info['command']}`" + ("" if opts.time == "wall" else
+                                                 f"; tables rebuilt with `--from-csv ... --time {opts.time}`"),
           "",
-          "Time to reach a relative RMSE (noise of the Cycles reference subtracted; *LC*: the best of "
+          f"{'Wall' if opts.time == 'wall' else 'CPU (process, all threads)'} time to reach a relative RMSE "
+          "(noise of the Cycles reference subtracted; *LC*: the best of "
           f"{', '.join(lc_names)}; *ratio*: Cycles' time over Lightcuts'; *ref. noise*: the box reference's own "
           "relative noise, point / box filter):",
           "",
@@ -634,7 +676,7 @@ def write_outputs(rows, refs_by_scene, scenes, opts, machine, started, elapsed):
           "Lightcuts with the scene's own settings (the add-on's defaults where the scene sets none), against the "
           "truth of its pixel filter:",
           "",
-          default_rows_table(rows, scenes),
+          default_rows_table(rows, scenes, key),
           "",
           "Every engine configuration:",
           "",
@@ -644,8 +686,8 @@ def write_outputs(rows, refs_by_scene, scenes, opts, machine, started, elapsed):
         md += ["Failed runs:", ""] + [f"- {r['scene']} {r['config']} {r.get('settings', '')}: {r['message']}"
                                       for r in failed] + [""]
     if skipped:
-        md += [f"{len(skipped)} runs skipped (over the time cap of {opts.time_cap:.0f} s, or Cycles above half "
-               "of the reference's samples); see the CSV.", ""]
+        md += [f"{len(skipped)} runs skipped (predicted over the time cap, Cycles above half the reference's samples, "
+               "or the run that is the truth itself); the CSV says which.", ""]
     text = "\n".join(md)
     (results / "convergence.md").write_text(text)
     if opts.readme and opts.quick:
@@ -691,10 +733,22 @@ def main(argv=None):
     ap.add_argument("--results", type=pathlib.Path, default=None, help="CSV, charts, table (default bench/results)")
     ap.add_argument("--readme", help="update the table in this README between the convergence markers")
     ap.add_argument("--keep-renders", action="store_true", help="keep every render as .npy under --out/renders")
+    ap.add_argument("--from-csv", type=pathlib.Path, help="no renders: rebuild tables, charts (and README) from "
+                                                          "this CSV (and the convergence.json next to it)")
+    ap.add_argument("--time", choices=sorted(TIME_COLUMNS), default="wall",
+                    help="the time of the tables and charts: wall (default) or the render process's CPU time")
     a = ap.parse_args(argv)
     if a.worker:
         return worker_main()
     a.command = "python bench/convergence.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    if a.from_csv:
+        a.results = (a.results or a.from_csv.parent).resolve()
+        rows = read_csv(a.from_csv)
+        info_path = a.from_csv.with_name("convergence.json")
+        info = json.loads(info_path.read_text()) if info_path.exists() else \
+            dict(started="?", machine=machine_text(), elapsed=float("nan"), command="?")
+        print(write_outputs(rows, list(dict.fromkeys(r["scene"] for r in rows)), a, info))
+        return
     a.out = (a.out or ROOT / "out" / ("convergence-quick" if a.quick else "convergence")).resolve()
     a.results = (a.results or (a.out / "results" if a.quick else RESULTS)).resolve()
     if a.quick:
@@ -721,16 +775,17 @@ def main(argv=None):
         print(f"[{time.time() - t0:7.0f} s] {msg}", flush=True)
 
     scenes = scene_list(names, a.out, log)
-    rows, refs = [], {}
+    rows = []
     try:
         for sc in scenes:
             log(f"{sc.name} ({sc.path})")
-            r, refs[sc.name] = run_scene(sc, configs, a, cache, log)
+            r, _ = run_scene(sc, configs, a, cache, log)
             rows += r
             write_csv(rows, a.out / "convergence-partial.csv")
     finally:
         shutil.rmtree(a.user_dir, ignore_errors=True)
-    text = write_outputs(rows, refs, [s.name for s in scenes], a, machine_text(), started, time.time() - t0)
+    info = dict(started=started, machine=machine_text(), elapsed=time.time() - t0, command=a.command)
+    text = write_outputs(rows, [s.name for s in scenes], a, info)
     print(text)
     log(f"wrote {a.results / 'convergence.csv'}, {a.results / 'convergence.md'}, charts in {a.results / 'convergence'}")
 

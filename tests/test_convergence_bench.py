@@ -157,6 +157,10 @@ def test_grid_truth_and_predicted_time():
     done = [dict(config="lc", status="ok", wall_s=2.0, settings=json.dumps({"samples": 4, "error_ratio": 0.02})),
             dict(config="lc", status="ok", wall_s=9.0, settings=json.dumps({"samples": 4, "error_ratio": 0.005}))]
     assert bench.predicted_seconds(done, "lc", {"samples": 16, "error_ratio": 0.02}) == pytest.approx(8.0)
+    # Two runs: a fixed part and a part per sample (Cycles syncing 10,000 lights: 9.5 s at 1 sample, 13.5 s at 4).
+    cy = [dict(config="cy", status="ok", wall_s=t, settings=json.dumps({"samples": n}))
+          for n, t in ((1, 9.5), (4, 13.5))]
+    assert bench.predicted_seconds(cy, "cy", {"samples": 16}) == pytest.approx(13.5 + 12 * 4 / 3)
     assert bench.predicted_seconds(done, "lc", {"samples": 16, "error_ratio": 0.1}) is None
     assert bench.predicted_seconds(done, "other", {"samples": 16, "error_ratio": 0.02}) is None
     # Every engine configuration names a known engine and runs something.
