@@ -5,7 +5,7 @@
 /// Layers, lowest first; modules of one layer may not use each other either.
 const LAYERS: &[&[&str]] = &[
     &["vec3"],
-    &["geometry"],
+    &["geometry", "shapes", "texture", "environment"],
     &["lights"],
     &["brdf"],
     &["shading"],

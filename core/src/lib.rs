@@ -5,7 +5,9 @@
 //! test `layers::modules_use_only_lower_layers`; unit tests may use anything):
 //!
 //! 1. `vec3`: `Vec3` (f32), `DVec3` (f64), RGB helpers.
-//! 2. `geometry`: `Aabb`, `Cone`, cosine bounds over boxes of vectors.
+//! 2. `geometry`: `Aabb`, `Cone`, cosine bounds over boxes of vectors; `shapes`: points
+//!    sampled on emitter shapes with their solid-angle pdf; `texture`: image textures;
+//!    `environment`: the world's map as regions for the light tree, sampled inside each.
 //! 3. `lights`: point lights and the light set.
 //! 4. `brdf`: materials and their bounds over a box.
 //! 5. `shading`: shading points, parameters, one light's term and shadow ray.
@@ -17,7 +19,10 @@
 
 pub mod vec3;
 
+pub mod environment;
 pub mod geometry;
+pub mod shapes;
+pub mod texture;
 
 pub mod lights;
 
