@@ -125,7 +125,7 @@ fn spherical_triangle_point(x: DVec3, a: DVec3, b: DVec3, c: DVec3, u: [f32; 2])
     let beta = angle_between(vb.cross(vc), vb.cross(va));
     let gamma = angle_between(vc.cross(va), vc.cross(vb));
     let area = alpha + beta + gamma - PI;
-    if !(area > 0.0) {
+    if area.is_nan() || area <= 0.0 {
         return None;
     }
     // Stage 1: the sub-triangle (A, B, C') of area u0 * area, C' on the arc AC; Arvo's
@@ -153,7 +153,7 @@ fn spherical_triangle_point(x: DVec3, a: DVec3, b: DVec3, c: DVec3, u: [f32; 2])
 pub fn sample_spherical_triangle(x: Vec3, a: Vec3, b: Vec3, c: Vec3, u: [f32; 2]) -> Option<ShapeSample> {
     let (x, a, b, c) = (dv(x), dv(a), dv(b), dv(c));
     let omega = solid_angle_f64(x, a, b, c);
-    if !(omega > 0.0) {
+    if omega.is_nan() || omega <= 0.0 {
         return None;
     }
     sample_or_none(spherical_triangle_point(x, a, b, c, u)?, pdf_of(1.0 / omega))
@@ -176,7 +176,7 @@ pub fn area_to_solid_angle(x: Vec3, y: Vec3, normal: Vec3, area: f32) -> f32 {
     let w = dv(x) - dv(y);
     let n = dv(normal);
     let cos_num = n.dot(w).abs(); // |n| d cos_y
-    if !(area > 0.0) || !(cos_num > 0.0) {
+    if area.is_nan() || area <= 0.0 || cos_num.is_nan() || cos_num <= 0.0 {
         return 0.0;
     }
     let d = w.length();
@@ -419,7 +419,7 @@ fn ellipse_near_field(x: Vec3, center: Vec3, ax: Vec3, ay: Vec3) -> Option<Spher
     let r = axd.length().max(ayd.length());
     let h = to_c.dot(axd.cross(ayd).normalized_recip()).abs();
     let rho = ((dc + r) / h.max(dc - r)).powi(3);
-    if !(rho > 3.0) {
+    if rho.is_nan() || rho <= 3.0 {
         return None;
     }
     // Grown by 1e-6 so that the ellipse stays inside it whatever the rounding.
@@ -511,7 +511,7 @@ pub fn sample_cone(axis: Vec3, cos_max: f32, u: [f32; 2]) -> (Vec3, f32) {
         return (Vec3::new(0.0, 0.0, 1.0), 0.0);
     }
     let h_max = 1.0 - (cos_max as f64).max(-1.0);
-    if !(h_max > 0.0) || cos_max.is_nan() {
+    if cos_max.is_nan() || h_max <= 0.0 {
         return (a.to_f32(), 0.0);
     }
     let w = cone_direction(a, unit(u[0]) * h_max, unit(u[1]));
@@ -523,7 +523,7 @@ pub fn sample_cone(axis: Vec3, cos_max: f32, u: [f32; 2]) -> (Vec3, f32) {
 pub fn cone_pdf(axis: Vec3, cos_max: f32, dir: Vec3) -> f32 {
     let (a, w) = (dv(axis).normalized_recip(), dv(dir).normalized_recip());
     let h_max = 1.0 - (cos_max as f64).max(-1.0);
-    if a == DVec3::ZERO || w == DVec3::ZERO || !(h_max > 0.0) || cos_max.is_nan() || !in_cone(a, h_max, w) {
+    if a == DVec3::ZERO || w == DVec3::ZERO || cos_max.is_nan() || h_max <= 0.0 || !in_cone(a, h_max, w) {
         return 0.0;
     }
     pdf_of(1.0 / (TAU * h_max))

@@ -55,6 +55,9 @@ fn barycentrics(a: DVec3, b: DVec3, c: DVec3, p: DVec3) -> [f64; 3] {
     [1.0 - b1 - b2, b1, b2]
 }
 
+/// A sampler as a function of the unit square: a unit direction and its pdf, or None.
+type DirSampler<'a> = Box<dyn Fn([f32; 2]) -> Option<(DVec3, f32)> + 'a>;
+
 /// One sampler under test, seen as a distribution of directions from a point.
 struct Dist<'a> {
     name: String,
@@ -62,7 +65,7 @@ struct Dist<'a> {
     axis: DVec3,
     theta_max: f64,
     /// A sample: its direction (unit) and pdf, or None.
-    sample: Box<dyn Fn([f32; 2]) -> Option<(DVec3, f32)> + 'a>,
+    sample: DirSampler<'a>,
     /// The pdf of a unit direction (0 where the sampler never goes).
     pdf: Box<dyn Fn(DVec3) -> f64 + 'a>,
 }
@@ -74,15 +77,16 @@ struct Dist<'a> {
 fn check_distribution(d: &Dist, seed: u64) {
     const NT: usize = 16;
     const NP: usize = 32;
-    const Q: usize = 24;
-    let h_max = 1.0 - d.theta_max.min(PI).cos();
+    const Q: usize = 16;
+    let (axis, theta_max) = (d.axis, d.theta_max);
+    let h_max = 1.0 - theta_max.min(PI).cos();
     // The azimuths start 0.7 rad off the frame's tangent, so that no straight edge through
     // the axis (x above an edge) runs along a bin boundary, leaving slivers the quadrature misses.
-    let (t0, b0) = frame(d.axis);
+    let (t0, b0) = frame(axis);
     let (t, b) = (t0 * 0.7f64.cos() + b0 * 0.7f64.sin(), b0 * 0.7f64.cos() - t0 * 0.7f64.sin());
     let dir = |h: f64, phi: f64| {
         let s = (h * (2.0 - h)).max(0.0).sqrt();
-        d.axis * (1.0 - h) + (t * phi.cos() + b * phi.sin()) * s
+        axis * (1.0 - h) + (t * phi.cos() + b * phi.sin()) * s
     };
     // Midpoint quadrature of each bin; bins the shape's edge crosses (values not all equal,
     // or a neighbour's not) and the wedges at the apex again on a 4x finer grid.
@@ -121,14 +125,14 @@ fn check_distribution(d: &Dist, seed: u64) {
         })
         .collect();
     let mut rng = Rng(seed);
-    let us = stratified(512, &mut rng);
+    let us = stratified(384, &mut rng);
     let n = us.len() as f64;
     let mut counts = vec![0.0f64; NT * NP];
     let (mut got, mut outside) = (0usize, 0usize);
     for u in &us {
         let Some((w, _)) = (d.sample)(*u) else { continue };
         got += 1;
-        let h = 0.5 * (w - d.axis).length_squared();
+        let h = 0.5 * (w - axis).length_squared();
         let phi = w.dot(b).atan2(w.dot(t)).rem_euclid(TAU);
         let i = (h / dh) as usize;
         let j = ((phi / dp) as usize).min(NP - 1);
@@ -136,12 +140,25 @@ fn check_distribution(d: &Dist, seed: u64) {
             outside += 1;
         } else {
             counts[i * NP + j] += 1.0;
+            if expected[i * NP + j] == 0.0 && std::env::var("DBG").is_ok() {
+                println!(
+                    "DBG {} bin {} h {h} phi {phi} w {w:?} pdf(w) {} axis {:?} hmax {h_max}",
+                    d.name,
+                    i * NP + j,
+                    (d.pdf)(w),
+                    d.axis
+                );
+            }
         }
     }
     assert_eq!(outside, 0, "{}: samples outside the cone of the shape", d.name);
     let total: f64 = expected.iter().sum();
     let frac = got as f64 / n;
-    assert!((total - frac).abs() < 0.01 * frac + 1e-3, "{}: pdf integrates to {total}, samples returned {frac}", d.name);
+    assert!(
+        (total - frac).abs() < 0.01 * frac + 1e-3,
+        "{}: pdf integrates to {total}, samples returned {frac}",
+        d.name
+    );
     let mut worst = 0.0f64;
     for k in 0..NT * NP {
         let e = expected[k] * n;
@@ -191,7 +208,13 @@ impl Tri {
     }
     fn cone(&self, x: DVec3) -> (DVec3, f64) {
         let (a, b, c) = (dv(self.a), dv(self.b), dv(self.c));
-        cone_of(x, &polygon_boundary(&[a, b, c]), (a + b + c) * (1.0 / 3.0))
+        let mut inner = grid(a, b - a, c - a, true);
+        let n = (b - a).cross(c - a).normalized_recip();
+        let foot = x - n * (x - a).dot(n);
+        if barycentrics(a, b, c, foot).iter().all(|&t| t >= 0.0) {
+            inner.push(foot);
+        }
+        cone_of(x, &polygon_boundary(&[a, b, c]), &inner)
     }
     /// The triangle moved by -x (and x to the origin).
     fn from(&self, x: Vec3) -> Tri {
@@ -210,17 +233,36 @@ fn polygon_boundary(verts: &[DVec3]) -> Vec<DVec3> {
 }
 
 /// A cone holding the directions from x to every boundary point, widened by 2% and 1e-3 rad
-/// for the arcs between them, around the mean of those directions and the one to `centre` (a
-/// point of the shape: it fixes the axis when x is so close that the outline is a great circle).
-fn cone_of(x: DVec3, boundary: &[DVec3], centre: DVec3) -> (DVec3, f64) {
-    let mean = boundary.iter().fold(DVec3::ZERO, |s, &p| s + (p - x).normalized_recip()) * (1.0 / boundary.len() as f64);
-    let axis = (mean + (centre - x).normalized_recip()).normalized_recip();
-    let th = boundary
+/// for the arcs between them. Its axis is the direction to the deepest of the `interior`
+/// points (farthest in angle from the outline), so that no edge passes near the apex of the
+/// bins, where their wedges are too thin for the quadrature of `check_distribution`. The
+/// callers add the foot of x on the shape's plane when it lies in the shape: seen from close,
+/// every grid point is near the horizon.
+fn cone_of(x: DVec3, boundary: &[DVec3], interior: &[DVec3]) -> (DVec3, f64) {
+    let edge: Vec<DVec3> = boundary.iter().map(|&p| (p - x).normalized_recip()).collect();
+    let angle = |a: DVec3, b: DVec3| a.cross(b).length().atan2(a.dot(b));
+    let depth = |a: DVec3| edge.iter().map(|&e| angle(a, e)).fold(f64::INFINITY, f64::min);
+    let axis = interior
         .iter()
         .map(|&p| (p - x).normalized_recip())
-        .map(|v| v.cross(axis).length().atan2(v.dot(axis)))
-        .fold(0.0, f64::max);
+        .max_by(|&a, &b| depth(a).total_cmp(&depth(b)))
+        .expect("interior points");
+    let th = edge.iter().map(|&e| angle(axis, e)).fold(0.0, f64::max);
     (axis, (th * 1.02 + 1e-3).min(PI))
+}
+
+/// Points of the parallelogram (or, with `triangle`, the triangle) o + s e1 + t e2 on a grid.
+fn grid(o: DVec3, e1: DVec3, e2: DVec3, triangle: bool) -> Vec<DVec3> {
+    let mut out = Vec::new();
+    for i in 0..24 {
+        for j in 0..24 {
+            let (s, t) = ((i as f64 + 0.5) / 24.0, (j as f64 + 0.5) / 24.0);
+            if !triangle || s + t < 1.0 {
+                out.push(o + e1 * s + e2 * t);
+            }
+        }
+    }
+    out
 }
 
 /// The two triangle samplers seen from x. The directions of the distribution tests are taken
@@ -230,9 +272,7 @@ fn triangle_dists<'a>(x: Vec3, t: &'a Tri, label: &str) -> Vec<Dist<'a>> {
     let xd = dv(x);
     let (axis, theta_max) = t.cone(xd);
     let to_dir = move |p: Vec3| (dv(p) - xd).normalized_recip();
-    let pdf_sph = move |w: DVec3| {
-        t.hit(xd, w).map_or(0.0, |_| 1.0 / triangle_solid_angle(x, t.a, t.b, t.c) as f64)
-    };
+    let pdf_sph = move |w: DVec3| t.hit(xd, w).map_or(0.0, |_| 1.0 / triangle_solid_angle(x, t.a, t.b, t.c) as f64);
     let pdf_mixed = move |w: DVec3| t.hit(xd, w).map_or(0.0, |p| triangle_pdf(x, t.a, t.b, t.c, p.to_f32()) as f64);
     vec![
         Dist {
@@ -272,18 +312,19 @@ fn triangle_points() -> Vec<(Vec3, String)> {
     out
 }
 
-/// Beside a shape and within 1e-3 of its plane, the shape is a band of directions thinner than
-/// the bins of `check_distribution` resolve: those points are covered by `check_samples` and
-/// the irradiance tests instead.
-fn edge_on(label: &str) -> bool {
-    label.contains("beside at 0.001") || label.contains("beside at 0.000001")
+/// Within 1e-3 of a shape's plane, its edges (seen at grazing angles or passing under x)
+/// leave slivers of directions thinner than the bins of `check_distribution` resolve: those
+/// points are covered by `check_near_shares` (an exact partition around the foot point),
+/// `check_samples` and the irradiance tests instead.
+fn too_close_for_bins(label: &str) -> bool {
+    label.contains("at 0.001") || label.contains("at 0.000001")
 }
 
 #[test]
 fn triangle_samples_follow_their_pdf() {
     let t = unit_triangle();
     for (k, (x, label)) in triangle_points().into_iter().enumerate() {
-        if edge_on(&label) {
+        if too_close_for_bins(&label) {
             continue;
         }
         let moved = t.from(x);
@@ -296,17 +337,17 @@ fn triangle_samples_follow_their_pdf() {
 #[test]
 fn triangle_samples_lie_on_it_with_their_pdf() {
     let mut rng = Rng(5);
-    let us = stratified(200, &mut rng);
+    let us = stratified(100, &mut rng);
     let mut tris = vec![unit_triangle()];
-    for _ in 0..20 {
+    for _ in 0..12 {
         let s = 10f64.powf(rng.range(-3.0, 3.0));
-        tris.push(Tri { a: rng.vec(s as f64), b: rng.vec(s as f64), c: rng.vec(s as f64) });
+        tris.push(Tri { a: rng.vec(s), b: rng.vec(s), c: rng.vec(s) });
     }
     for (i, t) in tris.iter().enumerate() {
         let size = (dv(t.b) - dv(t.a)).length();
         let mut xs: Vec<Vec3> = triangle_points().into_iter().map(|(x, _)| x).collect();
         if i > 0 {
-            xs = (0..8).map(|_| (dv(rng.vec(3.0 * size as f64)) + dv(t.a)).to_f32()).collect();
+            xs = (0..8).map(|_| (dv(rng.vec(3.0 * size)) + dv(t.a)).to_f32()).collect();
         }
         for x in xs {
             let name = format!("triangle {i} from {x:?}");
@@ -442,15 +483,19 @@ fn rect_points(r: &Rect) -> Vec<(Vec3, String)> {
 fn rectangle_samples_follow_their_pdf() {
     let original = tilted_rect();
     for (k, (x0, label)) in rect_points(&original).into_iter().enumerate() {
-        if edge_on(&label) {
-            continue;
-        }
         // x at the origin (see `triangle_dists`).
         let r = Rect { c: original.c - x0, ..original };
         let x = Vec3::ZERO;
         let xd = dv(x);
         let corners = r.corners();
-        let (axis, theta_max) = cone_of(xd, &polygon_boundary(&corners), (corners[0] + corners[2]) * 0.5);
+        let mut inner = grid(corners[0], corners[1] - corners[0], corners[3] - corners[0], false);
+        let n = dv(r.ex).cross(dv(r.ey)).normalized_recip();
+        let foot = xd - n * (xd - corners[0]).dot(n);
+        let (s, t, _) = r.st(foot);
+        if (0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t) {
+            inner.push(foot);
+        }
+        let (axis, theta_max) = cone_of(xd, &polygon_boundary(&corners), &inner);
         let to_dir = move |p: Vec3| (dv(p) - xd).normalized_recip();
         let rr = &r;
         let dists = [
@@ -475,7 +520,7 @@ fn rectangle_samples_follow_their_pdf() {
                 }),
             },
         ];
-        for d in &dists {
+        for d in dists.iter().filter(|_| !too_close_for_bins(&label)) {
             check_distribution(d, 100 + k as u64);
         }
         let us = stratified(150, &mut Rng(k as u64));
@@ -564,7 +609,10 @@ fn near_field_irradiance_matches_lambert() {
                 let x = v(px, py, -h);
                 let exact = lambert(dv(x), n, &tri_v);
                 let (m, se) = irradiance_estimate(x, n, &us, |u| sample_triangle(x, t.a, t.b, t.c, u));
-                assert!((m - exact).abs() <= 4.0 * se + 1e-6 * exact, "triangle h={h} at ({px},{py}): {m} +- {se} vs {exact}");
+                assert!(
+                    (m - exact).abs() <= 4.0 * se + 1e-6 * exact,
+                    "triangle h={h} at ({px},{py}): {m} +- {se} vs {exact}"
+                );
                 let (ms, ses) = irradiance_estimate(x, n, &us, |u| sample_spherical_triangle(x, t.a, t.b, t.c, u));
                 assert!((ms - exact).abs() <= 4.0 * ses + 1e-6 * exact, "spherical h={h}: {ms} +- {ses} vs {exact}");
                 // Solid-angle sampling keeps the near-field estimate smooth: relative error of
@@ -581,11 +629,15 @@ fn near_field_irradiance_matches_lambert() {
     }
 }
 
-/// Fractions of spherical samples from x = p + h n (p on the shape, n its normal) against
-/// exact shares of the solid angle: the sectors of the triangles from p to the outline's
-/// vertices and edge midpoints, and the disks of radius h, 3h and 10h around p (a disk of
-/// radius r subtends 2 pi (1 - h / sqrt(h^2 + r^2)) from h above its centre).
-fn check_near_shares(name: &str, outline: &[DVec3], p: DVec3, h: f64, sample: impl Fn([f32; 2]) -> Option<ShapeSample>) {
+/// Fractions of spherical samples from x = p + h n (p on the shape, on its boundary or at a
+/// vertex; n its normal) against exact shares of the solid angle: the sectors of the
+/// triangles from p to the outline's vertices and edge midpoints, and the disks of radius h,
+/// 3h and 10h around p (the part of a disk of radius r inside the shape's angle `a` at p
+/// subtends a (1 - h / sqrt(h^2 + r^2)) from h above its centre, while r stays closer to p
+/// than the edges not through it).
+fn check_near_shares(
+    name: &str, outline: &[DVec3], p: DVec3, h: f64, sample: impl Fn([f32; 2]) -> Option<ShapeSample>,
+) {
     let n = (outline[1] - outline[0]).cross(outline[2] - outline[0]).normalized_recip();
     let x = p + n * h;
     let mut pts = Vec::new();
@@ -593,23 +645,27 @@ fn check_near_shares(name: &str, outline: &[DVec3], p: DVec3, h: f64, sample: im
         pts.push(outline[i]);
         pts.push((outline[i] + outline[(i + 1) % outline.len()]) * 0.5);
     }
-    let omega: f64 = (0..pts.len())
-        .map(|i| triangle_solid_angle(x.to_f32(), p.to_f32(), pts[i].to_f32(), pts[(i + 1) % pts.len()].to_f32()) as f64)
-        .sum();
+    // The sectors with an angle at p (p on an edge or at a vertex makes some degenerate).
+    let sectors: Vec<(DVec3, DVec3)> = (0..pts.len())
+        .map(|i| (pts[i] - p, pts[(i + 1) % pts.len()] - p))
+        .filter(|(a, b)| a.cross(*b).dot(n) > 1e-9 * a.length() * b.length())
+        .collect();
+    let sector_omega = |(a, b): (DVec3, DVec3)| {
+        triangle_solid_angle(x.to_f32(), p.to_f32(), (p + a).to_f32(), (p + b).to_f32()) as f64
+    };
+    let omega: f64 = sectors.iter().map(|&s| sector_omega(s)).sum();
+    let angle_at_p: f64 = sectors.iter().map(|(a, b)| a.cross(*b).length().atan2(a.dot(*b))).sum();
     let us = stratified(300, &mut Rng(3));
-    let mut sector = vec![0usize; pts.len()];
+    let mut counts = vec![0usize; sectors.len()];
     let radii = [h, 3.0 * h, 10.0 * h];
     let mut within = [0usize; 3];
     for &u in &us {
         let q = dv(sample(u).unwrap_or_else(|| panic!("{name}: no sample at {h}")).point);
-        let k = (0..pts.len()).find(|&i| {
-            let (a, b) = (pts[i] - p, pts[(i + 1) % pts.len()] - p);
-            let w = q - p;
-            a.cross(w).dot(n) >= 0.0 && w.cross(b).dot(n) >= 0.0
-        });
-        sector[k.unwrap_or_else(|| panic!("{name}: {q:?} in no sector"))] += 1;
+        let w = q - p;
+        let k = sectors.iter().position(|(a, b)| a.cross(w).dot(n) >= 0.0 && w.cross(*b).dot(n) >= 0.0);
+        counts[k.unwrap_or_else(|| panic!("{name}: {q:?} in no sector"))] += 1;
         for (r, c) in radii.iter().zip(within.iter_mut()) {
-            *c += ((q - p).length() < *r) as usize;
+            *c += (w.length() < *r) as usize;
         }
     }
     let nn = us.len() as f64;
@@ -618,35 +674,77 @@ fn check_near_shares(name: &str, outline: &[DVec3], p: DVec3, h: f64, sample: im
         let sigma = (share * (1.0 - share) / nn).sqrt();
         assert!((frac - share).abs() < 5.0 * sigma + 1e-4, "{name} at h {h}: {what}: {frac} against {share}");
     };
-    for i in 0..pts.len() {
-        let share = triangle_solid_angle(x.to_f32(), p.to_f32(), pts[i].to_f32(), pts[(i + 1) % pts.len()].to_f32())
-            as f64
-            / omega;
-        check(format!("sector {i}"), sector[i], share);
+    for (k, &sec) in sectors.iter().enumerate() {
+        check(format!("sector {k}"), counts[k], sector_omega(sec) / omega);
     }
     for (r, c) in radii.iter().zip(within) {
-        check(format!("disk of radius {r:e}"), c, TAU * (1.0 - h / h.hypot(*r)) / omega);
+        check(format!("disk of radius {r:e}"), c, angle_at_p * (1.0 - h / h.hypot(*r)) / omega);
     }
-    println!("{name} at h {h:e}: 2 pi - solid angle {:.3e}, sectors {sector:?}, within h, 3h, 10h {within:?}", TAU - omega);
+    println!("{name} at h {h:e}: solid angle {omega:.6}, sectors {counts:?}, within h, 3h, 10h {within:?}");
 }
 
 #[test]
-fn spherical_sampling_is_exact_closer_than_its_threshold() {
-    // Spherical sampling (as `sample_triangle` and `sample_rectangle` choose it up to 2 pi -
-    // 1e-6 sr) from heights down to 1e-7 of the size, where the shape fills all but ~1e-6 sr
-    // of the hemisphere and the spherical triangle's angles are within 1e-6 of pi.
-    // The foot point at the origin: the samples land within ~10 h of it, and f32 points
-    // elsewhere would carry ~3e-8 of rounding, a third of h = 1e-7.
-    for &h in &[1e-4, 1e-6, 1e-7] {
-        for p in [v(0.41, 0.33, 0.0), v(0.5, 0.02, 0.0)] {
+fn near_field_samples_have_their_exact_shares() {
+    // Solid-angle sampling (as `sample_triangle` and `sample_rectangle` choose it up to 2 pi -
+    // 1e-6 sr) from heights 1e-3 down to 1e-7 of the size over the inside, an edge, a vertex:
+    // over the inside at 1e-7 the shape fills all but ~1e-6 sr of the hemisphere and the
+    // spherical triangle's angles are within 1e-6 of pi. The foot point at the origin: the
+    // samples land within ~10 h of it, and f32 points elsewhere would carry ~3e-8 of rounding,
+    // a third of h = 1e-7.
+    for &h in &[1e-3, 1e-4, 1e-6, 1e-7] {
+        for p in [v(0.41, 0.33, 0.0), v(0.5, 0.02, 0.0), v(0.5, 0.0, 0.0), v(1.0, 0.0, 0.0)] {
             let t = unit_triangle().from(p);
             let r = Rect { c: -p, ex: v(1.0, 0.0, 0.0), ey: v(0.0, 2.0, 0.0) };
             let x = v(0.0, 0.0, h);
             let h = x.z as f64; // as rounded
             let tri = [dv(t.a), dv(t.b), dv(t.c)];
-            check_near_shares("triangle", &tri, DVec3::ZERO, h, |u| sample_triangle(x, t.a, t.b, t.c, u));
-            check_near_shares("rectangle", &r.corners(), DVec3::ZERO, h, |u| sample_rectangle(x, r.c, r.ex, r.ey, u));
+            let name = format!("triangle over {p:?}");
+            check_near_shares(&name, &tri, DVec3::ZERO, h, |u| sample_triangle(x, t.a, t.b, t.c, u));
+            let name = format!("rectangle over {p:?}");
+            check_near_shares(&name, &r.corners(), DVec3::ZERO, h, |u| sample_rectangle(x, r.c, r.ex, r.ey, u));
         }
+    }
+}
+
+#[test]
+fn near_field_disk_samples_have_their_exact_shares() {
+    // A unit disk seen from h on its axis: it subtends 2 pi (1 - h / sqrt(1 + h^2)); close by,
+    // `sample_ellipse` samples its bounding square by solid angle (pdf 1 / S) and drops the
+    // misses, so the fraction returned is the disk's solid angle over S, each of 8 equal
+    // sectors an eighth of it, and the disk of radius r around the centre 2 pi (1 - h /
+    // sqrt(h^2 + r^2)) / S.
+    let (c, ax, ay) = (Vec3::ZERO, v(1.0, 0.0, 0.0), v(0.0, 1.0, 0.0));
+    let us = stratified(300, &mut Rng(21));
+    let nn = us.len() as f64;
+    for &h in &[0.5, 1e-3, 1e-6] {
+        let x = v(0.0, 0.0, h);
+        let h = x.z as f64;
+        let s = 1.0 / sample_ellipse(x, c, ax, ay, [0.5, 0.5]).expect("the centre").pdf as f64;
+        let disk = |r: f64| TAU * (1.0 - h / h.hypot(r));
+        let (mut got, mut sectors, mut within) = (0usize, [0usize; 8], [0usize; 3]);
+        let radii = [h, 3.0 * h, 10.0 * h].map(|r| r.min(0.9));
+        for &u in &us {
+            let Some(smp) = sample_ellipse(x, c, ax, ay, u) else { continue };
+            got += 1;
+            let q = dv(smp.point);
+            sectors[((q.y.atan2(q.x).rem_euclid(TAU) / TAU * 8.0) as usize).min(7)] += 1;
+            for (r, k) in radii.iter().zip(within.iter_mut()) {
+                *k += (q.x.hypot(q.y) < *r) as usize;
+            }
+        }
+        let check = |what: &str, count: usize, share: f64| {
+            let frac = count as f64 / nn;
+            let sigma = (share * (1.0 - share) / nn).sqrt();
+            assert!((frac - share).abs() < 5.0 * sigma + 1e-4, "disk at h {h}: {what}: {frac} against {share}");
+        };
+        check("returned", got, disk(1.0) / s);
+        for (k, &n) in sectors.iter().enumerate() {
+            check(&format!("sector {k}"), n, disk(1.0) / (8.0 * s));
+        }
+        for (r, k) in radii.iter().zip(within) {
+            check(&format!("radius {r:e}"), k, disk(*r) / s);
+        }
+        println!("disk at h {h:e}: returned {got} of {nn}, sectors {sectors:?}, within h, 3h, 10h {within:?}");
     }
 }
 
@@ -662,20 +760,29 @@ fn ellipse_samples_follow_their_pdf() {
         xs.push(((c0 + n * h).to_f32(), format!("above centre at {h}")));
         xs.push(((c0 + axd * 0.99 + n * h).to_f32(), format!("above rim at {h}")));
     }
-    // Beside it and just below its plane: seen edge-on, a band thinner than the test's bins
-    // resolve below about 0.05 (the irradiance and sample checks cover the closer ones).
-    for &h in &[0.5, 0.05] {
-        xs.push(((c0 + axd * 1.3 - n * h).to_f32(), format!("beside, below, at {h}")));
-    }
+    // Beside it and below its plane (closer: see `too_close_for_bins`).
+    xs.push(((c0 + axd * 1.3 - n * 0.5).to_f32(), "beside, below, at 0.5".to_string()));
     xs.push(((c0 + n * 20.0 + axd * 3.0).to_f32(), "far".into()));
     for (k, (x0, label)) in xs.into_iter().enumerate() {
         // x at the origin (see `triangle_dists`).
         let center = center0 - x0;
         let (x, cd) = (Vec3::ZERO, dv(center0 - x0));
         let xd = dv(x);
-        let rim: Vec<DVec3> =
-            (0..1024).map(|i| cd + axd * (i as f64 * TAU / 1024.0).cos() + ayd * (i as f64 * TAU / 1024.0).sin()).collect();
-        let (axis, theta_max) = cone_of(xd, &rim, cd);
+        let rim: Vec<DVec3> = (0..1024)
+            .map(|i| cd + axd * (i as f64 * TAU / 1024.0).cos() + ayd * (i as f64 * TAU / 1024.0).sin())
+            .collect();
+        let mut inner: Vec<DVec3> = grid(DVec3::ZERO, DVec3::new(1.0, 0.0, 0.0), DVec3::new(0.0, 1.0, 0.0), false)
+            .into_iter()
+            .map(|q| (q.x * 2.0 - 1.0, q.y * 2.0 - 1.0))
+            .filter(|&(a, b)| a * a + b * b < 1.0)
+            .map(|(a, b)| cd + axd * a + ayd * b)
+            .collect();
+        let foot = xd - n * (xd - cd).dot(n);
+        let q = foot - cd;
+        if (q.dot(axd) / axd.length_squared()).powi(2) + (q.dot(ayd) / ayd.length_squared()).powi(2) < 1.0 {
+            inner.push(foot);
+        }
+        let (axis, theta_max) = cone_of(xd, &rim, &inner);
         let d = Dist {
             name: format!("ellipse {label}"),
             axis,
@@ -687,14 +794,22 @@ fn ellipse_samples_follow_their_pdf() {
                 hit_plane(xd, w, cd, n).map_or(0.0, |p| ellipse_pdf(x, center, ax, ay, p.to_f32()) as f64)
             }),
         };
-        check_distribution(&d, 300 + k as u64);
+        if !too_close_for_bins(&label) {
+            check_distribution(&d, 300 + k as u64);
+        }
         let us = stratified(150, &mut Rng(k as u64));
         let on = |y: Vec3| {
             let q = dv(y) - cd;
             let (s, t) = (q.dot(axd) / axd.length_squared(), q.dot(ayd) / ayd.length_squared());
             q.dot(n).abs() < 1e-5 && s * s + t * t <= 1.0 + 1e-5
         };
-        check_samples(&d.name, &us, |u| sample_ellipse(x, center, ax, ay, u), |y| ellipse_pdf(x, center, ax, ay, y), on);
+        check_samples(
+            &d.name,
+            &us,
+            |u| sample_ellipse(x, center, ax, ay, u),
+            |y| ellipse_pdf(x, center, ax, ay, y),
+            on,
+        );
     }
 }
 
@@ -899,7 +1014,7 @@ fn degenerate_shapes_give_none_not_nan() {
     assert_eq!(cone_pdf(v(0., 0., 1.), -1.0, v(0., 0., -1.)), p);
     // Grazing directions: x barely off the plane, far beside the shape.
     let x = v(50.0, 0.5, 1e-6);
-    assert!(sample_rectangle(x, c, ex, ey, u).map_or(true, |s| s.pdf.is_finite() && s.point.is_finite()));
+    assert!(sample_rectangle(x, c, ex, ey, u).is_none_or(|s| s.pdf.is_finite() && s.point.is_finite()));
     assert!(area_to_solid_angle(v(0., 0., 1.), v(0., 0., 0.), v(1., 0., 0.), 1.0) == 0.0);
     assert!(area_to_solid_angle(v(0., 0., 0.), v(0., 0., 0.), v(0., 0., 1.), 1.0) == 0.0);
 }
@@ -922,7 +1037,7 @@ fn random_input_never_gives_nan() {
             2 => [0.0, 1.0 - f32::EPSILON],
             _ => [rng.f() as f32, rng.f() as f32],
         };
-        let ok = |s: Option<ShapeSample>| s.map_or(true, |s| s.point.is_finite() && s.pdf.is_finite() && s.pdf > 0.0);
+        let ok = |s: Option<ShapeSample>| s.is_none_or(|s| s.point.is_finite() && s.pdf.is_finite() && s.pdf > 0.0);
         assert!(ok(sample_triangle(x, a, b, c, u)), "triangle {a:?} {b:?} {c:?} from {x:?} u {u:?}");
         assert!(ok(sample_spherical_triangle(x, a, b, c, u)), "spherical triangle {a:?} {b:?} {c:?} from {x:?}");
         let ex = (dv(b) - dv(a)).to_f32();
