@@ -27,11 +27,11 @@ pub struct ShapeSample {
 /// Solid angles (sr) inside which triangles and rectangles are sampled by solid angle.
 /// Below the lower bound a shape is small and far: area sampling is nearly as good and the
 /// spherical formulas lose precision (pbrt-v4 uses 3e-4 too). pbrt-v4's upper bound, 6.22 sr,
-/// protects its f32 arithmetic; computed in f64, Arvo's and Urena's maps stay accurate much
-/// closer to a hemisphere (the tests measure the mean and the distribution at 1e-6 of the
-/// size), and it is precisely there, a shading point on a wall next to an emitter, that area
-/// sampling spikes. Above the upper bound (x within about 1e-7 of the size above the shape)
-/// area sampling takes over.
+/// protects its f32 arithmetic; computed in f64, Arvo's and Urena's maps stay exact much
+/// closer to a hemisphere (the tests measure their distribution from 1e-7 of the size above
+/// the inside, an edge and a vertex; Arvo's degrades from about 1e-9), and it is precisely
+/// there, a shading point on a wall next to an emitter, that area sampling spikes. Above the
+/// upper bound (x within about 5e-8 of the size over the shape) area sampling takes over.
 const MIN_SPHERICAL: f64 = 3e-4;
 const MAX_SPHERICAL: f64 = TAU - 1e-6;
 
