@@ -9,6 +9,7 @@ import bpy
 import numpy as np
 
 from . import passes as passes_mod
+from . import preview, viewport
 from .errors import RenderError, core_module
 from .export import lights as lights_mod
 from .export.camera import camera_rays, render_region
@@ -95,9 +96,23 @@ def simulation_report(lights, world, renderer, wanted, settings):
 class LightcutsRenderEngine(bpy.types.RenderEngine):
     bl_idname = "LIGHTCUTS"
     bl_label = "Lightcuts"
-    bl_use_preview = False
+    bl_use_preview = True  # material, light and world thumbnails (preview.py)
+    bl_use_eevee_viewport = True  # Material Preview shading draws with EEVEE
     bl_use_postprocess = True
     bl_use_shading_nodes_custom = False
+
+    # Rendered shading in the 3D viewport (viewport/).
+    def view_update(self, context, depsgraph):
+        viewport.view_update(self, context, depsgraph)
+
+    def view_draw(self, context, depsgraph):
+        viewport.view_draw(self, context, depsgraph)
+
+    def __del__(self):
+        try:
+            viewport.free(self)
+        except ReferenceError:
+            pass
 
     def update_render_passes(self, scene=None, renderlayer=None):
         for name, (ch, chanid, typ) in passes_mod.enabled_passes(renderlayer).items():
@@ -144,10 +159,14 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             raise RenderError(f"the active camera '{scene.camera.name}' must be a Perspective or Orthographic camera")
         core_module()
         settings = Settings.from_scene(scene)
+        if self.is_preview:
+            settings = preview.thumbnail_settings(settings)
         t_start = time.perf_counter()
         size_x, size_y = self.resolution_x, self.resolution_y
         region = render_region(scene, size_x, size_y)
         wanted = passes_mod.enabled_passes(view_layer)
+        if self.is_preview:  # a thumbnail shows Combined only
+            wanted = {"Combined": wanted["Combined"]}
         for name, (ch, chanid, _typ) in wanted.items():
             if name != "Combined":
                 self.add_pass(name, ch, chanid, layer=view_layer.name)
@@ -160,7 +179,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         self.update_stats("Lightcuts", "Exporting world")
         try:
             world, world_lights = export_world(scene.world, scene.frame_current, settings.environment_lights,
-                                               settings.environment_resolution)
+                                               settings.environment_resolution,
+                                               bake=preview.bake if self.is_preview else None)
         except RuntimeError as e:
             raise RenderError(f"world '{scene.world.name}': {e}") from e
         lights = lights_mod.concatenate([blender_lights, emitters, world_lights])

@@ -7,7 +7,7 @@ batches traced by `tracer.Tracer` -> pass arrays handed back to the engine.
 import re
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -79,10 +79,19 @@ class Renderer:
         else:
             self.shadow_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow, threads, self.pool)
         self.driver = Driver(self.shadow_tracer, self._dispatch, self.stats, settings.rays_per_batch)
-        lx = scene.lights
-        core = _core()
         #: Threads the core and Embree use (Blender's Performance > Threads, `blender -t N`).
-        self.threads = int(core.thread_count(settings.threads))
+        self.threads = int(_core().thread_count(settings.threads))
+        self.rebuild_lights(scene.lights)
+        self.stats.build_seconds = time.perf_counter() - t0
+
+    def rebuild_lights(self, lights):
+        """Everything that depends on the lights, from `lights` (export.lights.LightExport): the scene
+        scale, the VPLs, the core's lights and the light trees. The constructor calls it; the viewport
+        calls it alone when only lights changed (the Embree scenes stay)."""
+        self.scene = replace(self.scene, lights=lights)
+        self.warnings = []
+        mesh, settings, lx = self.scene.mesh, self.settings, lights
+        core = _core()
         # Scene scale sets the ray offsets and the 1/d^2 clamp (from the robust extent of the
         # geometry: one stray vertex far away must not make them 10^6 times too large), and the
         # length of rays to infinity (from everything). VPLs lie on the geometry.
@@ -125,7 +134,12 @@ class Renderer:
             self.stats.tree_seconds = self.tree.build_seconds
             self.stats.tree_nodes = self.tree.node_count
             self.stats.tree_bytes_per_light = self.tree.bytes_per_light
-        self.stats.build_seconds = time.perf_counter() - t0
+
+    def update_materials(self, mesh):
+        """The same triangles with other materials (the viewport after a material edit): shading reads
+        them from `self.scene`, the Embree scenes stay. Emitters and VPLs follow materials: call
+        `rebuild_lights` after it when the scene has either."""
+        self.scene = replace(self.scene, mesh=mesh)
 
     def _touching(self, lx):
         """Which Blender light points lie on geometry that is not their own (contact.py), with

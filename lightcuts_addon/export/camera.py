@@ -84,3 +84,45 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
         view_z=zcos.astype(np.float32),
         forward=forward,
     )
+
+
+def view_rays(view_matrix, window_matrix, width, height, region, spp=1, seed=0, pixel_size=1):
+    """Eye rays of a 3D viewport (Rendered shading) in the layout of `camera_rays`.
+
+    `view_matrix` (world to view) and `window_matrix` (view to clip space) are the region's
+    (`RegionView3D`), which covers every kind of view: perspective, orthographic and the camera
+    view with its zoom and offset; the clip planes are in the window matrix. `width` x `height`
+    is the region in screen pixels. A coarse image of the same view has pixels of `pixel_size`
+    screen pixels; `region` (x0, y0, w, h) counts in those pixels (bottom row first).
+
+    Each ray runs from the near plane to the far plane through the pixel's sample positions:
+    the inverse projection of the sample at clip depth -1 and +1."""
+    inv = np.linalg.inv(np.asarray(window_matrix, np.float64) @ np.asarray(view_matrix, np.float64))
+    x0, y0, w, h = region
+    offs = stratified_offsets(spp, seed)
+    px, py = np.meshgrid(np.arange(x0, x0 + w, dtype=np.float64), np.arange(y0, y0 + h, dtype=np.float64))
+    sx = ((px.ravel()[:, None] + offs[None, :, 0]) * pixel_size / width).ravel() * 2.0 - 1.0
+    sy = ((py.ravel()[:, None] + offs[None, :, 1]) * pixel_size / height).ravel() * 2.0 - 1.0
+
+    def unproject(z):
+        p = np.column_stack([sx, sy, np.full(len(sx), z), np.ones(len(sx))]) @ inv.T
+        return p[:, :3] / p[:, 3:4]
+
+    near, far = unproject(-1.0), unproject(1.0)
+    seg = far - near
+    tfar = np.linalg.norm(seg, axis=1)
+    dirs = seg / np.maximum(tfar, 1e-300)[:, None]
+    view_inv = np.linalg.inv(np.asarray(view_matrix, np.float64))
+    forward = -view_inv[:3, 2] / np.linalg.norm(view_inv[:3, 2])
+    zcos = dirs @ forward
+    # Distance from the eye (or the view plane) to the near plane along the ray, as camera_rays.
+    t_offset = ((near - view_inv[:3, 3]) @ forward) / np.maximum(zcos, 1e-30)
+    return CameraExport(
+        origins=np.ascontiguousarray(near, dtype=np.float32),
+        directions=np.ascontiguousarray(dirs, dtype=np.float32),
+        tfar=np.ascontiguousarray(tfar, dtype=np.float32),
+        t_offset=t_offset.astype(np.float32),
+        pixel=np.repeat(np.arange(w * h), len(offs)),
+        view_z=zcos.astype(np.float32),
+        forward=forward,
+    )

@@ -173,8 +173,11 @@ def _local_arrays(obj):
         arrays = _curves_arrays(obj)
     else:
         arrays = _mesh_arrays(obj)
-    slots = [s.material for s in obj.material_slots] if obj.material_slots else [None]
-    return arrays + (slots,)
+    return arrays + (_material_slots(obj),)
+
+
+def _material_slots(obj):
+    return [s.material for s in obj.material_slots] if obj.material_slots else [None]
 
 
 def _normal_matrix(m3):
@@ -188,9 +191,19 @@ def _normal_matrix(m3):
     return cof * (-1.0 if det < 0 else 1.0), det
 
 
-def export_meshes(depsgraph):
+def forget_objects(cache, names):
+    """Drop the geometry of the objects `names` from an `export_meshes` cache (their geometry changed)."""
+    for key in [k for k in cache if k[0] in names]:
+        del cache[key]
+
+
+def export_meshes(depsgraph, cache=None):
     """Every mesh-like instance of the evaluated depsgraph (instances, modifiers and
     render visibility already applied by Blender).
+
+    `cache`: a dict kept by the caller between exports of one scene (the viewport): an object's
+    local geometry is converted once and reused until `forget_objects` drops it; its materials
+    are read again every time.
 
     Robust to what users can build: objects whose geometry cannot be read, non-finite
     transforms or vertices (their faces are dropped, with one warning naming the object),
@@ -198,7 +211,7 @@ def export_meshes(depsgraph):
     winding is reversed so that geometric and shading normals agree)."""
     table = MaterialTable()
     parts = []
-    cache = {}
+    cache = {} if cache is None else cache
     offset = 0
     objects = 0
     warnings = []
@@ -217,20 +230,25 @@ def export_meshes(depsgraph):
             continue
         # Instances of one object share its evaluated geometry: convert it once.
         key = (obj.name_full, obj.data.as_pointer() if obj.data is not None else 0)
-        local = cache.get(key)
-        if local is None:
+        if key not in cache:
+            read_warnings = []
             try:
                 local = _local_arrays(obj)
             except RuntimeError as e:
-                warnings.append(f"object '{obj.name}' ({obj.type.lower()}): its geometry cannot be read ({e}), "
-                                f"not rendered")
+                read_warnings.append(f"object '{obj.name}' ({obj.type.lower()}): its geometry cannot be read ({e}), "
+                                     f"not rendered")
                 local = None
             if local is not None:
-                local = _drop_non_finite(obj, local, warnings)
-            cache[key] = local
+                local = _drop_non_finite(obj, local, read_warnings)[:5]
+            cache[key] = (local, read_warnings)
+        local, read_warnings = cache[key]
+        warnings += read_warnings
         if local is None:
             continue
-        verts, tris, normals, uvs, mat_idx, slots = local
+        verts, tris, normals, uvs, mat_idx = local
+        # Material slots are read every time: a cached geometry must not keep data-blocks that a
+        # later evaluation of the scene frees.
+        slots = _material_slots(obj)
         if len(tris) == 0:
             continue
         nmat, det = _normal_matrix(m[:3, :3])

@@ -193,6 +193,75 @@ class Patch:
             return (z > 0) & (np.abs(local[..., 0] / z) < t) & (np.abs(local[..., 1] / z) < t)
 
 
+class BakeJob:
+    """One Cycles bake of a world into its equirectangular map (see `bake_world`), in two halves:
+    the constructor reads Blender (the world's fingerprint, the cache look-up, and on a miss the
+    world written to a temporary .blend), so it runs on Blender's main thread; `run()` starts the
+    child Blender process when the cache missed and may run on any thread (the viewport bakes
+    while it renders); `load()` reads the cached result."""
+
+    def __init__(self, world, frame, width=1024, height=512, samples=8, patch_res=96, patch_fov=3.0,
+                 cache_dir=None, prepare=True):
+        """`prepare=False`: only look the bake up in the cache (`run` then does nothing)."""
+        import bpy
+        key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov)
+        self.cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
+        self.name = world.name
+        self._tmp = None
+        self._cmd = None
+        if prepare and not self.cached:
+            self._tmp = tempfile.mkdtemp(prefix="lightcuts-world-")
+            src = os.path.join(self._tmp, "world.blend")
+            bpy.data.libraries.write(src, {world}, path_remap='ABSOLUTE', fake_user=True)
+            script = os.path.join(self._tmp, "bake.py")
+            with open(script, "w") as f:
+                f.write(_BAKE_SCRIPT)
+            os.makedirs(os.path.join(self._tmp, "out"))
+            self._cmd = _blender_command(script, [src, world.name, os.path.join(self._tmp, "out"), str(width),
+                                                  str(height), str(samples), str(frame), str(patch_res),
+                                                  str(patch_fov), working_space()])
+
+    @property
+    def cached(self):
+        return (self.cache / "info.json").exists()
+
+    def run(self):
+        """Bake now unless the cache has it (a child Blender process, seconds). Raises RuntimeError."""
+        if self._cmd is None or self.cached:
+            return
+        try:
+            out = os.path.join(self._tmp, "out")
+            # The child gets a user directory of its own: starting Blender with factory settings
+            # in the user's directory would make it tidy away the wheels of extensions it does
+            # not have enabled, this one included.
+            env = dict(os.environ, BLENDER_USER_RESOURCES=os.path.join(self._tmp, "user"))
+            r = subprocess.run(self._cmd, capture_output=True, text=True, env=env, timeout=900)
+            if r.returncode != 0 or not os.path.exists(os.path.join(out, "info.json")):
+                tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
+                raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
+            self.cache.parent.mkdir(parents=True, exist_ok=True)
+            shutil.rmtree(self.cache, ignore_errors=True)
+            shutil.copytree(out, self.cache)
+        finally:
+            self.discard()
+
+    def discard(self):
+        """Remove the temporary files of a bake that will not run."""
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp, self._cmd = None, None
+
+    def load(self):
+        """(equirectangular map (h, w, 3) row 0 = top, Patch or None) from the cache."""
+        from ..exr import read_rgb
+        env_map = read_rgb(self.cache / "env.exr")
+        info = json.loads((self.cache / "info.json").read_text())
+        patch = None
+        if info.get("patch"):
+            patch = Patch(read_rgb(self.cache / "patch.exr"), np.array(info["matrix"], np.float64), float(info["fov"]))
+        return env_map, patch
+
+
 def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, patch_fov=3.0, cache_dir=None):
     """(equirectangular radiance map (h, w, 3) row 0 = top, Patch or None, seconds, cached)
     of `world` as rendered by Cycles.
@@ -201,42 +270,11 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
     cached under `cache_dir` by what the map depends on (world_key.py: the frame only for an
     animated world)."""
     import time
-
-    import bpy
-
-    from ..exr import read_rgb
-
-    key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov)
-    cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
     t0 = time.perf_counter()
-    cached = (cache / "info.json").exists()
-    if not cached:
-        with tempfile.TemporaryDirectory(prefix="lightcuts-world-") as tmp:
-            src = os.path.join(tmp, "world.blend")
-            bpy.data.libraries.write(src, {world}, path_remap='ABSOLUTE', fake_user=True)
-            script = os.path.join(tmp, "bake.py")
-            with open(script, "w") as f:
-                f.write(_BAKE_SCRIPT)
-            out = os.path.join(tmp, "out")
-            os.makedirs(out)
-            cmd = _blender_command(script, [src, world.name, out, str(width), str(height), str(samples), str(frame),
-                                            str(patch_res), str(patch_fov), working_space()])
-            # The child gets a user directory of its own: starting Blender with factory settings
-            # in the user's directory would make it tidy away the wheels of extensions it does
-            # not have enabled, this one included.
-            env = dict(os.environ, BLENDER_USER_RESOURCES=os.path.join(tmp, "user"))
-            r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
-            if r.returncode != 0 or not os.path.exists(os.path.join(out, "info.json")):
-                tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
-                raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            shutil.rmtree(cache, ignore_errors=True)
-            shutil.copytree(out, cache)
-    env_map = read_rgb(cache / "env.exr")
-    info = json.loads((cache / "info.json").read_text())
-    patch = None
-    if info.get("patch"):
-        patch = Patch(read_rgb(cache / "patch.exr"), np.array(info["matrix"], np.float64), float(info["fov"]))
+    job = BakeJob(world, frame, width, height, samples, patch_res, patch_fov, cache_dir)
+    cached = job.cached
+    job.run()
+    env_map, patch = job.load()
     return env_map, patch, time.perf_counter() - t0, cached
 
 
@@ -366,8 +404,12 @@ def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', 
     )
 
 
-def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
-    """(WorldExport, LightExport of its directional lights)."""
+def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None, bake=None):
+    """(WorldExport, LightExport of its directional lights).
+
+    `bake(world, frame, width, height, cache_dir=...)` evaluates a world that is not constant into
+    its map, as `bake_world` does (the default: Cycles in a child process); thumbnails and the
+    viewport's first image pass an in-process stand-in."""
     kind, constant, what = classify(world)
     if kind == 'BLACK':
         we = WorldExport('BLACK', description=what)
@@ -380,7 +422,7 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
         irr = np.broadcast_to(constant * (4.0 * math.pi / n), (n, 3))
         return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what),
                 directional_lights(d, irr, name=f"world '{world.name}'"))
-    env, patch, secs, cached = bake_world(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
+    env, patch, secs, cached = (bake or bake_world)(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
     # A node graph can evaluate to NaN or infinity somewhere (a division, a NaN input): no light there.
     env = np.nan_to_num(env, nan=0.0, posinf=0.0, neginf=0.0)
     if patch is not None:

@@ -1,0 +1,222 @@
+"""Rendered shading in the 3D viewport: the engine's `view_update` and `view_draw`.
+
+- `sync.py` keeps the exported scene up to date from the depsgraph's updates (main thread);
+- `session.py` renders progressively on a thread of its own (no bpy);
+- `display.py` draws the newest image with the `gpu` module through Blender's colour management.
+
+`view_update` (main thread, on every depsgraph change) exports what changed and posts a snapshot;
+`view_draw` (main thread, on every redraw) posts the view when it moved and draws the newest
+image; the render thread calls the engine's `tag_redraw` whenever an image is ready. A world that
+needs the Cycles bake is baked on a thread of its own; `tag_update` then brings it in.
+
+`status()` reports the newest viewport's progress and timings (the `make test-viewport` run and
+bench/viewport.py read it)."""
+import threading
+import time
+import traceback
+import weakref
+
+from ..errors import RenderError
+from ..settings import Settings
+from .session import Session, View
+from .sync import SceneSync
+
+#: The viewports alive, newest last (weak: an engine's state goes with it).
+_STATES = []
+
+
+class _EngineRef:
+    """Calls into the engine from other threads. Blender invalidates an engine's Python object when
+    it frees the engine (a call then raises ReferenceError); a weak reference, where the class
+    allows it, also lets the engine go and its `__del__` stop the session."""
+
+    def __init__(self, engine):
+        try:
+            self._ref = weakref.ref(engine)
+        except TypeError:
+            self._ref = lambda: engine
+        self.gone = False
+
+    def call(self, name):
+        e = self._ref()
+        if e is None or self.gone:
+            self.gone = True
+            return False
+        try:
+            getattr(e, name)()
+            return True
+        except ReferenceError:
+            self.gone = True
+            return False
+
+
+class ViewportState:
+    """Everything one viewport keeps between calls."""
+
+    def __init__(self, engine):
+        self.engine = _EngineRef(engine)
+        self.sync = SceneSync()
+        self.session = Session(self._notify)
+        self.display = None
+        self.view = None
+        self.world_thread = None
+        self.world_done = None  # the BakeJob whose bake finished (the main thread brings it in)
+        self.world_error = None
+        self.updates = 0
+        self.last_update_seconds = 0.0
+        _STATES.append(weakref.ref(self))
+
+    def _notify(self):
+        if not self.engine.call("tag_redraw"):
+            self.session.close(wait=False)
+
+    # -- main thread ----------------------------------------------------------------------
+    def update(self, depsgraph, updates=None):
+        t0 = time.perf_counter()
+        what = "scene"
+        try:
+            if self.world_done is not None:
+                self.world_done = None
+                self.sync.world_baked(depsgraph.scene)
+                changed, what = True, "world baked"
+            if self.sync.mesh is None:
+                self.sync.full(depsgraph)
+                changed, what = True, "first sync"
+            else:
+                changed = self.sync.update(depsgraph, updates) or what == "world baked"
+            self.sync.error = None
+        except Exception as e:  # noqa: BLE001 (the viewport must not take Blender down)
+            if not isinstance(e, RenderError):
+                traceback.print_exc()
+            self.sync.error = str(e) if isinstance(e, RenderError) else \
+                f"internal error ({type(e).__name__}: {e}); the traceback is in the console"
+            self.sync.mesh, changed = None, True  # export everything again at the next change
+        self.updates += 1
+        self.last_update_seconds = time.perf_counter() - t0
+        if changed and self.sync.mesh is not None:
+            self.session.post(snapshot=self.sync.snapshot(), what=what)
+        elif changed:
+            self.session.post(snapshot=_error_snapshot(self.sync.error), what=what)
+        self._start_world_bake()
+
+    def _start_world_bake(self):
+        job = self.sync.world_job
+        if job is None or (self.world_thread is not None and self.world_thread.is_alive()):
+            return
+
+        def bake():
+            try:
+                job.run()
+            except RuntimeError as e:
+                self.world_error = str(e)
+                return
+            if self.sync.world_job is job:
+                self.world_done = job
+                self.engine.call("tag_update")
+                self.engine.call("tag_redraw")
+
+        self.world_thread = threading.Thread(target=bake, name="lightcuts-world-bake", daemon=True)
+        self.world_thread.start()
+
+    def draw(self, engine, context, depsgraph):
+        scene = depsgraph.scene
+        if self.world_done is not None:
+            self.update(depsgraph, ())  # in case Blender did not call view_update after tag_update
+        elif self.sync.settings is not None and Settings.from_scene(scene) != self.sync.settings:
+            self.update(depsgraph, ())  # a setting changed without a depsgraph update
+        region, rv3d = context.region, context.region_data
+        view = View(tuple(map(tuple, rv3d.view_matrix)), tuple(map(tuple, rv3d.window_matrix)), region.width,
+                    region.height, max(1, int(engine.get_preview_pixel_size(scene))))
+        if view != self.view:
+            self.view = view
+            self.session.post(view=view, what="view")
+        frame = self.session.frame
+        if self.display is None:
+            from .display import Display  # gpu exists only where there is a window
+            self.display = Display()
+        self.display.draw(engine, scene, frame)
+        if frame is not None:
+            self.session.drawn(frame)
+        engine.update_stats("", self.status_line(frame))
+
+    def status_line(self, frame):
+        error = self.sync.error or self.session.error
+        if error:
+            return f"Lightcuts error: {error}"
+        if frame is None:
+            return "Lightcuts | exporting" if self.sync.mesh is None else "Lightcuts | rendering"
+        text = "Lightcuts | " + frame.status
+        if frame.final:
+            text += f" | done in {frame.seconds:.2f} s"
+        if self.sync.world_job is not None:
+            text += " | baking the world with Cycles"
+        return text
+
+    def free(self):
+        self.session.close(wait=False)
+        if self.sync.world_job is not None and (self.world_thread is None or not self.world_thread.is_alive()):
+            self.sync.world_job.discard()
+        self.display = None
+
+
+def _error_snapshot(message):
+    from .sync import Snapshot
+    return Snapshot(None, None, 0, 0, 0, 0, 0, error=message)
+
+
+def _state(engine):
+    st = getattr(engine, "_lc_viewport", None)
+    if st is None:
+        st = ViewportState(engine)
+        engine._lc_viewport = st
+    return st
+
+
+def view_update(engine, context, depsgraph):
+    _state(engine).update(depsgraph)
+
+
+def view_draw(engine, context, depsgraph):
+    try:
+        _state(engine).draw(engine, context, depsgraph)
+    except Exception:  # noqa: BLE001 (an exception here would repeat on every redraw; say it once)
+        st = _state(engine)
+        if not getattr(st, "_draw_failed", False):
+            traceback.print_exc()
+            st._draw_failed = True
+
+
+def free(engine):
+    st = getattr(engine, "_lc_viewport", None)
+    if st is not None:
+        st.free()
+        engine._lc_viewport = None
+
+
+def states():
+    """The live viewport states, oldest first."""
+    return [s for s in (r() for r in _STATES) if s is not None]
+
+
+def status():
+    """The newest viewport's progress and timings, as plain data (None without a viewport)."""
+    live = states()
+    if not live:
+        return None
+    st = live[-1]
+    s = st.session
+    f = s.frame
+    return {
+        "generation": s.generation,
+        "frame": None if f is None else {"generation": f.generation, "level": f.level, "levels": f.levels,
+                                         "final": f.final, "complete": f.complete, "pixel_size": f.pixel_size,
+                                         "size": [f.width, f.height], "seconds": f.seconds},
+        "error": st.sync.error or s.error,
+        "timings": {g: vars(t) for g, t in s.timings.items()},
+        "rebuilds": dict(s.rebuilds),
+        "work": dict(st.sync.work),
+        "updates": st.updates,
+        "last_update_seconds": st.last_update_seconds,
+        "world_baking": st.sync.world_job is not None,
+        "world_error": st.world_error,
+    }
