@@ -15,7 +15,7 @@ BLENDS     := $(SCENES:%=sample_blends/%.blend)
 SCENE      ?= sample_blends/cornell_box.blend
 
 .PHONY: all venv core extension scenes render compare compare-all test test-rust test-python lint golden bench clean \
-	blender-cli compat-venvs test-compat flamenco test-farm
+	blender-cli compat-venvs test-compat flamenco test-farm test-viewport
 
 all: extension
 
@@ -144,3 +144,8 @@ flamenco:
 
 test-farm: $(ZIP) blender-cli flamenco
 	LC_CACHE=$(LC_CACHE) $(PY) farm/test_farm.py --cache $(LC_CACHE) --out out/farm
+
+# Rendered shading, Material Preview and thumbnails in the trixie binary's real window (Xvfb, Mesa's
+# llvmpipe): screenshots against final renders, timings (out/viewport/report.md).
+test-viewport: $(ZIP) blender-cli
+	LC_CACHE=$(LC_CACHE) $(PY) tools/viewport_run.py --cache $(LC_CACHE) --out out/viewport $(VIEWPORT_ARGS)

@@ -3,7 +3,10 @@
 # system numpy 2.x) in a minbase chroot cached outside git (LC_CACHE, default /var/cache/lightcuts).
 #
 #   tools/blender_cli.sh setup            debootstrap + apt-get install blender (skipped when done)
+#   tools/blender_cli.sh setup-x          + Xvfb and xwd (Debian's xvfb, xauth, x11-apps; skipped when done)
 #   tools/blender_cli.sh run ARGS...      run `blender ARGS...` inside the chroot (private mounts)
+#   tools/blender_cli.sh xrun WxH ARGS... run `blender ARGS...` in a real window: under Xvfb (screen WxH),
+#                                         OpenGL by Mesa's llvmpipe (software), in the chroot
 #   tools/blender_cli.sh sh CMD           run a shell command inside the chroot
 #
 # Paths under /work (this checkout, LC_CACHE) are bind-mounted at the same place inside the chroot,
@@ -29,6 +32,16 @@ setup() {
   touch "$ROOT/.lightcuts-ready"
 }
 
+# An X server for real windows: Xvfb, with Mesa's software OpenGL (llvmpipe: libgl1-mesa-dri, already
+# there as a dependency of blender), xauth for xvfb-run, xwd to read the framebuffer.
+setup_x() {
+  [ -f "$ROOT/.lightcuts-ready" ] || setup
+  if [ -f "$ROOT/.lightcuts-x-ready" ]; then echo "chroot X ready: $ROOT"; return; fi
+  in_chroot sh -c 'export DEBIAN_FRONTEND=noninteractive; apt-get update -qq &&
+    apt-get install -y -qq --no-install-recommends xvfb xauth x11-apps libgl1-mesa-dri >/dev/null && apt-get clean'
+  touch "$ROOT/.lightcuts-x-ready"
+}
+
 # Run a command in the chroot in a private mount namespace: the mounts vanish with the process.
 # `run` and `sh` exec into unshare, whose --kill-child takes Blender down with it: a farm Worker
 # that aborts a task (or is killed) kills the process it started, and the render stops.
@@ -51,7 +64,9 @@ while [ "$1" != "--" ]; do
 done
 shift
 exec chroot "$root" /usr/bin/env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin HOME=/root LANG=C.UTF-8 \
-  ${BLENDER_USER_RESOURCES:+BLENDER_USER_RESOURCES=$BLENDER_USER_RESOURCES} "$@"
+  ${BLENDER_USER_RESOURCES:+BLENDER_USER_RESOURCES=$BLENDER_USER_RESOURCES} \
+  ${LIBGL_ALWAYS_SOFTWARE:+LIBGL_ALWAYS_SOFTWARE=$LIBGL_ALWAYS_SOFTWARE} ${GALLIUM_DRIVER:+GALLIUM_DRIVER=$GALLIUM_DRIVER} \
+  "$@"
 SH
 }
 
@@ -59,6 +74,10 @@ cmd=${1:-setup}; shift || true
 case "$cmd" in
   setup) setup ;;
   run) [ -f "$ROOT/.lightcuts-ready" ] || setup; EXEC=exec; in_chroot blender "$@" ;;
+  setup-x) setup_x ;;
+  xrun) [ -f "$ROOT/.lightcuts-x-ready" ] || setup_x; size=$1; shift
+        EXEC=exec LIBGL_ALWAYS_SOFTWARE=1 GALLIUM_DRIVER=llvmpipe \
+          in_chroot xvfb-run -a -s "-screen 0 ${size}x24 -nolisten tcp" blender "$@" ;;
   sh) [ -f "$ROOT/.lightcuts-ready" ] || setup; EXEC=exec; in_chroot sh -c "$*" ;;
-  *) echo "usage: $0 setup | run ARGS... | sh CMD" >&2; exit 2 ;;
+  *) echo "usage: $0 setup | setup-x | run ARGS... | xrun WxH ARGS... | sh CMD" >&2; exit 2 ;;
 esac

@@ -135,6 +135,9 @@ cam.type = 'PANO'
 cam.panorama_type = 'EQUIRECTANGULAR'
 ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)  # Blender's equirectangular convention
 env = render(out_dir + "/env.exr", w, h, samples)
+# The parent reads these .npy files, not the EXRs: an OpenEXR module loaded into a Blender built
+# against another OpenEXR library crashes (Debian's Blender 4.3: SIGBUS).
+np.save(out_dir + "/env.npy", np.ascontiguousarray(env, np.float32))
 # A hot spot (a sun disc, a bright lamp in an HDRI) is smaller than a map pixel and its
 # energy would be at the mercy of pixel sampling: render it again, zoomed in.
 lum = env.sum(-1)
@@ -149,7 +152,8 @@ if lum[r, col] > 100.0 * max(float(np.median(lum)), 1e-12):
     cam.angle = math.radians(patch_fov)
     ob.rotation_euler = d.to_track_quat('-Z', 'Y').to_euler()
     bpy.context.view_layer.update()
-    render(out_dir + "/patch.exr", patch_res, patch_res, max(samples, 16))
+    np.save(out_dir + "/patch.npy", np.ascontiguousarray(render(out_dir + "/patch.exr", patch_res, patch_res,
+                                                               max(samples, 16)), np.float32))
     info = {"patch": True, "fov": math.radians(patch_fov), "matrix": [list(v) for v in ob.matrix_world.to_3x3()]}
 with open(out_dir + "/info.json", "w") as f:
     json.dump(info, f)
@@ -193,6 +197,10 @@ class Patch:
             return (z > 0) & (np.abs(local[..., 0] / z) < t) & (np.abs(local[..., 1] / z) < t)
 
 
+#: Changes when the bake cache's files change (2: the maps as .npy beside the EXRs).
+BAKE_FORMAT = 2
+
+
 class BakeJob:
     """One Cycles bake of a world into its equirectangular map (see `bake_world`), in two halves:
     the constructor reads Blender (the world's fingerprint, the cache look-up, and on a miss the
@@ -204,7 +212,7 @@ class BakeJob:
                  cache_dir=None, prepare=True):
         """`prepare=False`: only look the bake up in the cache (`run` then does nothing)."""
         import bpy
-        key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov)
+        key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov, BAKE_FORMAT)
         self.cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
         self.name = world.name
         self._tmp = None
@@ -225,8 +233,9 @@ class BakeJob:
     def cached(self):
         return (self.cache / "info.json").exists()
 
-    def run(self):
-        """Bake now unless the cache has it (a child Blender process, seconds). Raises RuntimeError."""
+    def run(self, nice=0):
+        """Bake now unless the cache has it (a child Blender process, seconds; `nice` lowers its
+        priority, so that it leaves the cores to a viewport rendering meanwhile). Raises RuntimeError."""
         if self._cmd is None or self.cached:
             return
         try:
@@ -235,7 +244,8 @@ class BakeJob:
             # in the user's directory would make it tidy away the wheels of extensions it does
             # not have enabled, this one included.
             env = dict(os.environ, BLENDER_USER_RESOURCES=os.path.join(self._tmp, "user"))
-            r = subprocess.run(self._cmd, capture_output=True, text=True, env=env, timeout=900)
+            r = subprocess.run(self._cmd, capture_output=True, text=True, env=env, timeout=900,
+                               preexec_fn=(lambda: os.nice(nice)) if nice and hasattr(os, "nice") else None)
             if r.returncode != 0 or not os.path.exists(os.path.join(out, "info.json")):
                 tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
                 raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
@@ -252,13 +262,13 @@ class BakeJob:
             self._tmp, self._cmd = None, None
 
     def load(self):
-        """(equirectangular map (h, w, 3) row 0 = top, Patch or None) from the cache."""
-        from ..exr import read_rgb
-        env_map = read_rgb(self.cache / "env.exr")
+        """(equirectangular map (h, w, 3) row 0 = top, Patch or None) from the cache (the child's
+        arrays: no EXR reader in Blender's process, see _BAKE_SCRIPT)."""
+        env_map = np.load(self.cache / "env.npy")
         info = json.loads((self.cache / "info.json").read_text())
         patch = None
         if info.get("patch"):
-            patch = Patch(read_rgb(self.cache / "patch.exr"), np.array(info["matrix"], np.float64), float(info["fov"]))
+            patch = Patch(np.load(self.cache / "patch.npy"), np.array(info["matrix"], np.float64), float(info["fov"]))
         return env_map, patch
 
 

@@ -105,8 +105,9 @@ def _image(env):
     return tex
 
 
-def environment_map(world, width, height):
-    """(map (height, width, 3) row 0 = top, description) evaluated here, or (None, why not)."""
+def environment_map(world, width, height, samples=4):
+    """(map (height, width, 3) row 0 = top, description) evaluated here, or (None, why not);
+    `samples` per map pixel: 4 (2x2) or 1."""
     graph = _environment_graph(world)
     if graph is None:
         return None, "not an environment texture"
@@ -116,14 +117,16 @@ def environment_map(world, width, height):
         return None, f"image '{env.image.name}' could not be read"
     # A map pixel averages the image over its footprint, as Cycles' bake does with its samples and
     # pixel filter: the image box-filtered down to about twice the map's resolution, then 2x2
-    # samples per map pixel.
+    # samples per map pixel (or to the map's resolution, then one sample).
     h0, w0, _ = tex.pixels.shape
-    k = max(1, min(w0 // (2 * width), h0 // (2 * height)))
+    over = 2 if samples > 1 else 1
+    k = max(1, min(w0 // (over * width), h0 // (over * height)))
     if k > 1:
         px = tex.pixels[:h0 // k * k, :w0 // k * k]
         tex = replace(tex, pixels=px.reshape(h0 // k, k, w0 // k, k, 3).mean((1, 3)).astype(np.float32))
     rgb = np.zeros((height * width, 3), np.float32)
-    for oy, ox in ((0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75)):
+    offsets = ((0.5, 0.5),) if samples == 1 else ((0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75))
+    for oy, ox in offsets:
         d = _directions(height, width, ox, oy)
         if mapping is not None:
             d = _mapping(mapping, d)
@@ -131,7 +134,7 @@ def environment_map(world, width, height):
         u = 0.5 - np.arctan2(d[:, 1], d[:, 0]) / (2.0 * math.pi)
         v = 0.5 + np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1])) / math.pi
         rgb += tex.sample(np.column_stack([u, v]))
-    rgb *= np.float32(strength / 4.0)
+    rgb *= np.float32(strength / len(offsets))
     return rgb.reshape(height, width, 3), f"environment texture '{env.image.name}' sampled in Blender's process"
 
 
@@ -155,15 +158,15 @@ def cached_bake(world, frame, width, height):
     return None
 
 
-def quick_bake(world, frame, width=1024, height=512, cache_dir=None):
-    """`world.bake_world` without a child process (module docstring): (map, patch, seconds, cached)."""
+def quick_bake(world, frame, width=1024, height=512, cache_dir=None, max_width=512, samples=4):
+    """`world.bake_world` without a child process (module docstring): (map, patch, seconds, cached).
+    The map is at most `max_width` wide (plenty for the median cut and a small image's background)."""
     t0 = time.perf_counter()
     hit = cached_bake(world, frame, width, height)
     if hit is not None:
         return hit[0], hit[1], time.perf_counter() - t0, True
-    # A thumbnail-sized map is plenty for the median cut and the background of a small image.
-    w = min(int(width), 512)
-    env, _why = environment_map(world, w, w // 2)
+    w = min(int(width), int(max_width))
+    env, _why = environment_map(world, w, w // 2, samples)
     if env is None:
         rgb = np.nan_to_num(np.array(world.color[:3], np.float32), nan=0.0)
         env = np.broadcast_to(np.maximum(rgb, 0.0), (w // 2, w, 3)).copy()

@@ -64,6 +64,11 @@ class ViewportState:
         self.world_error = None
         self.updates = 0
         self.last_update_seconds = 0.0
+        self.created = time.perf_counter()  # when Blender first called the engine for this viewport
+        self.closed = False
+        #: Longest view_update / view_draw so far (seconds of Blender's main thread), and draws.
+        self.main_thread = {"update_max": 0.0, "draw_max": 0.0, "draws": 0}
+        self.first_update = None  # (start, end) of the first view_update
         _STATES.append(weakref.ref(self))
 
     def _notify(self):
@@ -71,9 +76,11 @@ class ViewportState:
             self.session.close(wait=False)
 
     # -- main thread ----------------------------------------------------------------------
-    def update(self, depsgraph, updates=None):
+    def update(self, depsgraph, updates=None, engine=None, context=None):
         t0 = time.perf_counter()
         what = "scene"
+        if self.updates == 0:
+            _warm_up_gpu()
         try:
             if self.world_done is not None:
                 self.world_done = None
@@ -93,8 +100,16 @@ class ViewportState:
             self.sync.mesh, changed = None, True  # export everything again at the next change
         self.updates += 1
         self.last_update_seconds = time.perf_counter() - t0
+        self.main_thread["update_max"] = max(self.main_thread["update_max"], self.last_update_seconds)
+        if self.first_update is None:
+            self.first_update = (t0, time.perf_counter())
         if changed and self.sync.mesh is not None:
-            self.session.post(snapshot=self.sync.snapshot(), what=what)
+            # The view too when Blender gives it here (it does in view_update): the first image need
+            # not wait for the first view_draw.
+            view = self._view(engine, context, depsgraph.scene) if context is not None else None
+            if view is not None:
+                self.view = view
+            self.session.post(snapshot=self.sync.snapshot(), view=view, what=what)
         elif changed:
             self.session.post(snapshot=_error_snapshot(self.sync.error), what=what)
         self._start_world_bake()
@@ -106,7 +121,7 @@ class ViewportState:
 
         def bake():
             try:
-                job.run()
+                job.run(nice=10)  # the render thread's first images come first
             except RuntimeError as e:
                 self.world_error = str(e)
                 return
@@ -119,18 +134,27 @@ class ViewportState:
         self.world_thread.start()
 
     def draw(self, engine, context, depsgraph):
+        t0 = time.perf_counter()
+        try:
+            self._draw(engine, context, depsgraph)
+        finally:
+            m = self.main_thread
+            m["draws"] += 1
+            m["draw_max"] = max(m["draw_max"], time.perf_counter() - t0)
+
+    def _draw(self, engine, context, depsgraph):
         scene = depsgraph.scene
         if self.world_done is not None:
             self.update(depsgraph, ())  # in case Blender did not call view_update after tag_update
         elif self.sync.settings is not None and Settings.from_scene(scene) != self.sync.settings:
             self.update(depsgraph, ())  # a setting changed without a depsgraph update
-        region, rv3d = context.region, context.region_data
-        view = View(tuple(map(tuple, rv3d.view_matrix)), tuple(map(tuple, rv3d.window_matrix)), region.width,
-                    region.height, max(1, int(engine.get_preview_pixel_size(scene))))
-        if view != self.view:
+        view = self._view(engine, context, scene)
+        if view is not None and view != self.view:
             self.view = view
             self.session.post(view=view, what="view")
         frame = self.session.frame
+        if frame is not None and self.sync.visible is None:
+            self.sync.settle(depsgraph)  # the incremental updates' bookkeeping, once the first image is out
         if self.display is None:
             from .display import Display  # gpu exists only where there is a window
             self.display = Display()
@@ -138,6 +162,14 @@ class ViewportState:
         if frame is not None:
             self.session.drawn(frame)
         engine.update_stats("", self.status_line(frame))
+
+    @staticmethod
+    def _view(engine, context, scene):
+        region, rv3d = getattr(context, "region", None), getattr(context, "region_data", None)
+        if region is None or rv3d is None:
+            return None
+        return View(tuple(map(tuple, rv3d.view_matrix)), tuple(map(tuple, rv3d.window_matrix)), region.width,
+                    region.height, max(1, int(engine.get_preview_pixel_size(scene))))
 
     def status_line(self, frame):
         error = self.sync.error or self.session.error
@@ -153,10 +185,21 @@ class ViewportState:
         return text
 
     def free(self):
+        self.closed = True
         self.session.close(wait=False)
         if self.sync.world_job is not None and (self.world_thread is None or not self.world_thread.is_alive()):
             self.sync.world_job.discard()
         self.display = None
+
+
+def _warm_up_gpu():
+    """Compile the image shader now, while the render thread makes the first image, rather than at
+    its first draw (in software OpenGL the compilation takes a noticeable fraction of a second)."""
+    try:
+        import gpu
+        gpu.shader.from_builtin('IMAGE')
+    except Exception:  # noqa: BLE001 (no GPU context here: it compiles at the first draw instead)
+        pass
 
 
 def _error_snapshot(message):
@@ -173,7 +216,7 @@ def _state(engine):
 
 
 def view_update(engine, context, depsgraph):
-    _state(engine).update(depsgraph)
+    _state(engine).update(depsgraph, engine=engine, context=context)
 
 
 def view_draw(engine, context, depsgraph):
@@ -194,8 +237,9 @@ def free(engine):
 
 
 def states():
-    """The live viewport states, oldest first."""
-    return [s for s in (r() for r in _STATES) if s is not None]
+    """The viewports alive (engines not freed), oldest first."""
+    _STATES[:] = [r for r in _STATES if r() is not None and not r().closed]
+    return [r() for r in _STATES]
 
 
 def status():
@@ -217,6 +261,9 @@ def status():
         "work": dict(st.sync.work),
         "updates": st.updates,
         "last_update_seconds": st.last_update_seconds,
+        "created": st.created,
+        "main_thread": dict(st.main_thread),
+        "first_update": st.first_update,
         "world_baking": st.sync.world_job is not None,
         "world_error": st.world_error,
     }

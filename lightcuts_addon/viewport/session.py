@@ -43,6 +43,9 @@ CHUNK_PIXELS = 8192
 PUBLISH_INTERVAL = 0.1
 #: Timings kept (one per posted change).
 TIMINGS_KEPT = 256
+#: After the first image of a change the thread waits this long at most for Blender to draw it: the
+#: main thread needs a core (and the GIL) to draw, and the first image is the one the user waits for.
+FIRST_DRAW_WAIT = 0.05
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,7 @@ class Timing:
     first_image: float = None
     final_image: float = None
     first_drawn: float = None
+    final_drawn: float = None
     levels: list = field(default_factory=list)  # (level, pixel size, seconds after posted, complete)
 
 
@@ -130,6 +134,7 @@ class Session:
         self.timings = {}  # generation -> Timing of the change it shows (the newest TIMINGS_KEPT)
         self.renderer = None
         self._built = None  # the snapshot versions the renderer was built from
+        self._drawn = threading.Event()
         self.rebuilds = {"renderer": 0, "lights": 0, "materials": 0, "view": 0}
         self._thread = threading.Thread(target=self._run, name="lightcuts-viewport", daemon=True)
         self._thread.start()
@@ -157,8 +162,13 @@ class Session:
     def drawn(self, frame):
         """The main thread drew `frame` (for the time to the first image on screen)."""
         t = self._timing(frame.generation)
-        if t is not None and t.first_drawn is None:
-            t.first_drawn = time.perf_counter()
+        if t is not None:
+            now = time.perf_counter()
+            if t.first_drawn is None:
+                t.first_drawn = now
+            if frame.final and t.final_drawn is None:
+                t.final_drawn = now
+        self._drawn.set()
 
     def close(self, wait=True):
         with self._cond:
@@ -279,16 +289,20 @@ class Session:
     def _publish(self, frame, gen):
         if self._generation != gen:
             return  # abandoned: a newer change is on its way
+        self._drawn.clear()
         self.frame = frame
         t = self._timing(gen)
+        first = t is not None and t.first_image is None
         if t is not None:
-            if t.first_image is None:
+            if first:
                 t.first_image = time.perf_counter()
             if frame.complete:
                 t.levels.append((frame.level, frame.pixel_size, frame.seconds, True))
             if frame.final:
                 t.final_image = time.perf_counter()
         self._notify()
+        if first:
+            self._drawn.wait(FIRST_DRAW_WAIT)
 
     def _publish_error(self, gen, message):
         self.frame = None

@@ -23,6 +23,7 @@ of that part.
 import json
 from collections import Counter
 from dataclasses import dataclass, replace
+from functools import partial
 from types import SimpleNamespace
 
 import bpy
@@ -45,6 +46,9 @@ POINT_COLUMNS = ("kind", "position", "normal", "intensity", "spot_cos_half", "sp
 LIGHT_SETTINGS = ("area_light_samples", "soft_light_samples", "seed")
 EMISSION_SETTINGS = ("emission_samples", "seed")
 WORLD_SETTINGS = ("environment_lights", "environment_resolution")
+#: Width of the in-process world map a viewport shows until Cycles has baked the world (one sample
+#: per pixel of the image box-filtered to it: tens of milliseconds for a 2k HDRI).
+STAND_IN_WIDTH = 256
 
 
 @dataclass(frozen=True)
@@ -125,9 +129,11 @@ class LightLayout:
     `export_lights` writes every light that draws from the random sequence (area lights, suns,
     points and spots with a radius: the "sequenced" lights) in scene order, then one point per
     point or spot light without a radius (the "single" lights). A label of `source_names` is
-    one light (or one instance of it)."""
+    one light (or one instance of it). `singles`: the names export_lights wrote as single, or None
+    to take the trailing one-point omni lights (without reading Blender: a one-point omni light
+    draws nothing from the random sequence, so either block gives it the same point)."""
 
-    def __init__(self, lx, singles):
+    def __init__(self, lx, singles=None):
         names = lx.source_names
         src = lx.source if lx.source is not None else np.zeros(len(lx), np.int32)
         order = np.argsort(src, kind='stable')
@@ -144,7 +150,8 @@ class LightLayout:
             j = int(src[start - 1])
             label = names[j] if j < len(names) else ""
             name = label[7:-1] if label.startswith("light '") else None
-            if name not in singles or len(self.points.get(name, ())) != 1:
+            single = (name in singles) if singles is not None else (name is not None and lx.kind[start - 1] == 0)
+            if not single or len(self.points.get(name, ())) != 1:
                 break
             start -= 1
         self.single_start = start
@@ -188,19 +195,27 @@ class SceneSync:
         """Export everything (the first sync, or when the incremental path cannot)."""
         scene = depsgraph.scene
         self.settings = Settings.from_scene(scene)
-        self.visible = _visible(depsgraph)
-        self._export_mesh(depsgraph)
+        self.visible = None  # the visible objects: read after the first image is on its way (`settle`)
+        self._export_mesh(depsgraph, prune=False)
         self._export_lights_full(depsgraph)
         self._export_world(scene, force=True)
         self.work["full"] += 1
         for k in ("geometry", "materials", "lights", "world", "settings"):
             self.versions[k] += 1
 
-    def _export_mesh(self, depsgraph):
+    def settle(self, depsgraph):
+        """What the incremental updates need but the first image does not (call after posting it)."""
+        if self.visible is None:
+            self.visible = _visible(depsgraph)
+
+    def _export_mesh(self, depsgraph, prune=True):
         before = set(self.mesh_cache)
         self.mesh = export_meshes(depsgraph, cache=self.mesh_cache)
         self.work["mesh_exports"] += 1
         self.work["objects_read"] += len(set(self.mesh_cache) - before)
+        if not prune:
+            self._export_emitters()
+            return
         # Drop geometry no longer in the scene (renamed, deleted, re-evaluated to new data).
         live = {(o.name_full, o.data.as_pointer() if o.data is not None else 0)
                 for o in depsgraph.objects if o.type in MESH_TYPES}
@@ -219,8 +234,7 @@ class SceneSync:
     def _export_lights_full(self, depsgraph):
         s = self.settings
         self.blender_lights = export_lights(depsgraph, s, seed=s.seed)
-        singles = {o.name for o in depsgraph.objects if o.type == 'LIGHT' and _is_single(o)}
-        self.layout = LightLayout(self.blender_lights, singles)
+        self.layout = LightLayout(self.blender_lights)
         self.work["light_exports_full"] += 1
         self.work["light_points_exported"] += len(self.blender_lights)
         self.versions["lights"] += 1
@@ -242,7 +256,7 @@ class SceneSync:
             job = world_mod.BakeJob(world, scene.frame_current, res, res // 2)
             if not job.cached:
                 # The first image cannot wait for Cycles: a stand-in now, the bake on a thread.
-                self.world_job, bake = job, world_preview.quick_bake
+                self.world_job, bake = job, partial(world_preview.quick_bake, max_width=STAND_IN_WIDTH, samples=1)
         try:
             self.world, self.world_lights = world_mod.export_world(world, scene.frame_current, s.environment_lights,
                                                                    s.environment_resolution, bake=bake)
@@ -273,6 +287,7 @@ class SceneSync:
         if settings != old_settings:
             self.versions["settings"] += 1
         differs = lambda names: any(getattr(settings, n) != getattr(old_settings, n) for n in names)  # noqa: E731
+        self.settle(depsgraph)
         if c.scene or c.membership:
             visible = _visible(depsgraph)
             c.membership |= visible != self.visible
