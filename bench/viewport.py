@@ -69,7 +69,7 @@ def bench_scene(lc, name, w, h, moves):
             baker = threading.Thread(target=job.run)
             baker.start()
             baker.join()
-            sync.world_baked(sc)
+            sync.world_baked(job, sync.world_from_bake(job))
             session.post(snapshot=sync.snapshot(), what="world baked")
             row["world"] = f"stand-in, baked after {time.perf_counter() - t0:.1f} s"
             t = session.timings[session.generation]

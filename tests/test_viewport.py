@@ -393,10 +393,16 @@ def test_world_edits_and_the_baked_world_arriving(vp, empty_scene, updates, monk
     sy.update(depsgraph(), updates.take())
     assert sy.world.kind == 'MAP' and sy.world_job is not None and "until Cycles has baked it" in sy.world.warnings[0]
     stand_in = sy.world.env_map
-    sy.world_job.run()
-    sy.world_baked(sc)
-    assert sy.world_job is None and sy.world.cached and not any("until" in w for w in sy.world.warnings)
+    job = sy.world_job
+    job.run()
+    assert sy.world_baked(job, sy.world_from_bake(job))
+    assert sy.world_job is None and not any("until" in w for w in sy.world.warnings)
     baked = sy.world.env_map
+    # What the bake thread made of the bake is what a full export makes of it (from the cache now).
+    we, wl = vp.world.export_world(world, sc.frame_current, sc.lightcuts.environment_lights, 256)
+    assert we.cached
+    np.testing.assert_array_equal(baked, we.env_map)
+    assert_lights_equal(sy.world_lights, wl)
     # Cycles' bake carries its own noise (8 samples per map pixel of a leafy HDRI): measured mean
     # within 1%, correlation 0.97, median pixel 2%.
     np.testing.assert_allclose(stand_in.mean((0, 1)), baked.mean((0, 1)), rtol=0.03)

@@ -433,6 +433,13 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None, bake=N
         return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what),
                 directional_lights(d, irr, name=f"world '{world.name}'"))
     env, patch, secs, cached = (bake or bake_world)(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
+    return map_world(env, patch, n_lights, what, bake_width, f"world '{world.name}'", secs, cached)
+
+
+def map_world(env, patch, n_lights, what, bake_width, name, secs=0.0, cached=False):
+    """(WorldExport, LightExport) of a world evaluated into the equirectangular map `env` (and the
+    zoomed `patch` of its hot spot, or None). No bpy: the viewport runs it on its bake thread."""
+    n = 1 << max(0, int(round(math.log2(max(1, n_lights)))))
     # A node graph can evaluate to NaN or infinity somewhere (a division, a NaN input): no light there.
     env = np.nan_to_num(env, nan=0.0, posinf=0.0, neginf=0.0)
     if patch is not None:
@@ -453,4 +460,4 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None, bake=N
     we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached,
                      warnings=[f"world ({what}) evaluated by Cycles into a {bake_width}x{bake_width // 2} "
                                f"equirectangular map{note}, split into {len(d)} directional lights"])
-    return we, directional_lights(d, irr, name=f"world '{world.name}'")
+    return we, directional_lights(d, irr, name=name)

@@ -60,7 +60,7 @@ class ViewportState:
         self.display = None
         self.view = None
         self.world_thread = None
-        self.world_done = None  # the BakeJob whose bake finished (the main thread brings it in)
+        self.world_done = None  # (BakeJob, its world) finished on the bake thread (the main thread installs it)
         self.world_error = None
         self.updates = 0
         self.last_update_seconds = 0.0
@@ -82,15 +82,16 @@ class ViewportState:
         if self.updates == 0:
             _warm_up_gpu()
         try:
+            changed = False
             if self.world_done is not None:
-                self.world_done = None
-                self.sync.world_baked(depsgraph.scene)
-                changed, what = True, "world baked"
+                (job, result), self.world_done = self.world_done, None
+                if self.sync.world_baked(job, result):
+                    changed, what = True, "world baked"
             if self.sync.mesh is None:
                 self.sync.full(depsgraph)
                 changed, what = True, "first sync"
             else:
-                changed = self.sync.update(depsgraph, updates) or what == "world baked"
+                changed = self.sync.update(depsgraph, updates) or changed
             self.sync.error = None
         except Exception as e:  # noqa: BLE001 (the viewport must not take Blender down)
             if not isinstance(e, RenderError):
@@ -122,11 +123,12 @@ class ViewportState:
         def bake():
             try:
                 job.run(nice=10)  # the render thread's first images come first
-            except RuntimeError as e:
+                result = self.sync.world_from_bake(job)
+            except (RuntimeError, OSError, ValueError) as e:
                 self.world_error = str(e)
                 return
             if self.sync.world_job is job:
-                self.world_done = job
+                self.world_done = (job, result)
                 self.engine.call("tag_update")
                 self.engine.call("tag_redraw")
 

@@ -187,6 +187,7 @@ class SceneSync:
         self.world_lights = None
         self.world_key = None
         self.world_job = None  # a BakeJob the viewport runs off the main thread (world_preview stand-in meanwhile)
+        self._world_args = None  # what map_world needs of the world being baked (read on the main thread)
         self.visible = None
         self.error = None
 
@@ -251,12 +252,14 @@ class SceneSync:
             self.world_job = None
         s = self.settings
         bake = None
-        if world is not None and world_mod.classify(world)[0] == 'MAP':
+        kind, _constant, what = world_mod.classify(world)
+        if kind == 'MAP':
             res = s.environment_resolution
             job = world_mod.BakeJob(world, scene.frame_current, res, res // 2)
             if not job.cached:
                 # The first image cannot wait for Cycles: a stand-in now, the bake on a thread.
                 self.world_job, bake = job, partial(world_preview.quick_bake, max_width=STAND_IN_WIDTH, samples=1)
+                self._world_args = (s.environment_lights, what, res, f"world '{world.name}'")
         try:
             self.world, self.world_lights = world_mod.export_world(world, scene.frame_current, s.environment_lights,
                                                                    s.environment_resolution, bake=bake)
@@ -270,10 +273,23 @@ class SceneSync:
         self.versions["world"] += 1
         self.versions["lights"] += 1
 
-    def world_baked(self, scene):
-        """The bake thread finished: export the world again (now from the cache)."""
+    def world_from_bake(self, job):
+        """(WorldExport, LightExport) of the world `job` baked, as export_world makes them from the
+        cache (numpy only: the bake thread calls it, so the median cut stays off the main thread)."""
+        env, patch = job.load()
+        n_lights, what, width, name = self._world_args
+        return world_mod.map_world(env, patch, n_lights, what, width, name)
+
+    def world_baked(self, job, result):
+        """Install a finished bake's `world_from_bake`; False when the world changed meanwhile."""
+        if job is not self.world_job:
+            return False
         self.world_job = None
-        self._export_world(scene, force=True)
+        self.world, self.world_lights = result
+        self.work["world_exports"] += 1
+        self.versions["world"] += 1
+        self.versions["lights"] += 1
+        return True
 
     # -- incremental ----------------------------------------------------------------------
     def update(self, depsgraph, updates=None):
