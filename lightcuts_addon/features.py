@@ -85,7 +85,7 @@ FEATURES = {
     "motion_blur": Feature(False, "motion blur", (
         "CYCLES_RENDER_PT_motion_blur", "CYCLES_RENDER_PT_motion_blur_curve", "CYCLES_OBJECT_PT_motion_blur")),
     "mist_pass": Feature(False, "the Mist pass", ("CYCLES_WORLD_PT_mist",)),
-    "light_preview": Feature(False, "material and light previews (the engine renders no previews)", (
+    "light_preview": Feature(True, "material, light and world thumbnails, rendered by the engine (preview.py)", (
         "DATA_PT_preview", "MATERIAL_PT_preview")),
     "volumes": Feature(False, "volume objects and volume shaders", ("DATA_PT_volume_render",)),
     "light_probes": Feature(False, "light probes (EEVEE only)", (

@@ -149,6 +149,7 @@ class RENDER_PT_lightcuts_performance(_Sub, bpy.types.Panel):
         sub.enabled = rd.threads_mode == 'FIXED'
         sub.prop(rd, "threads")
         layout.prop(context.scene.lightcuts, "tile_size")
+        layout.prop(rd, "preview_pixel_size", text="Viewport Pixel Size")  # Rendered shading's final resolution
 
 
 class RENDER_PT_lightcuts_film(LightcutsPanel, bpy.types.Panel):
@@ -355,6 +356,21 @@ class WORLD_PT_lightcuts_surface(LightcutsPanel, bpy.types.Panel):
         _node_view(self.layout, tree, 'ShaderNodeOutputWorld', 'Surface')
 
 
+class WORLD_PT_lightcuts_preview(LightcutsPanel, bpy.types.Panel):
+    """The world's thumbnail (Blender has no world preview panel of its own; Cycles' is its add-on's)."""
+    bl_label = "Preview"
+    bl_context = "world"
+    bl_options = {'DEFAULT_CLOSED'}
+    lc_feature = "light_preview"
+
+    @classmethod
+    def poll(cls, context):
+        return super().poll(context) and context.world is not None
+
+    def draw(self, context):
+        self.layout.template_preview(context.world)
+
+
 class MATERIAL_PT_lightcuts_surface(LightcutsPanel, bpy.types.Panel):
     bl_label = "Surface"
     bl_context = "material"
@@ -377,7 +393,7 @@ classes = (RENDER_PT_lightcuts, RENDER_PT_lightcuts_sampling, RENDER_PT_lightcut
            RENDER_PT_lightcuts_reconstruction, RENDER_PT_lightcuts_performance, RENDER_PT_lightcuts_film,
            RENDER_PT_lightcuts_film_transparent, VIEWLAYER_PT_lightcuts_passes, DATA_PT_lightcuts_light,
            DATA_PT_lightcuts_spot, OBJECT_PT_lightcuts_visibility, OBJECT_PT_lightcuts_ray_visibility,
-           WORLD_PT_lightcuts_surface, MATERIAL_PT_lightcuts_surface)
+           WORLD_PT_lightcuts_preview, WORLD_PT_lightcuts_surface, MATERIAL_PT_lightcuts_surface)
 _patched = []
 
 

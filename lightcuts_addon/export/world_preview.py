@@ -158,11 +158,13 @@ def cached_bake(world, frame, width, height):
     return None
 
 
-def quick_bake(world, frame, width=1024, height=512, cache_dir=None, max_width=512, samples=4):
+def quick_bake(world, frame, width=1024, height=512, cache_dir=None, max_width=512, samples=4, look_up=True):
     """`world.bake_world` without a child process (module docstring): (map, patch, seconds, cached).
-    The map is at most `max_width` wide (plenty for the median cut and a small image's background)."""
+    The map is at most `max_width` wide (plenty for the median cut and a small image's background).
+    `look_up=False`: the caller knows the bake cache misses (its key hashes every image the world
+    reads: a tenth of a second for a packed 2k HDRI)."""
     t0 = time.perf_counter()
-    hit = cached_bake(world, frame, width, height)
+    hit = cached_bake(world, frame, width, height) if look_up else None
     if hit is not None:
         return hit[0], hit[1], time.perf_counter() - t0, True
     w = min(int(width), int(max_width))
@@ -173,9 +175,9 @@ def quick_bake(world, frame, width=1024, height=512, cache_dir=None, max_width=5
     return env, None, time.perf_counter() - t0, False
 
 
-def describe(world, frame, width):
+def describe(world, frame, width, look_up=True):
     """What `quick_bake` uses for `world` (for the warning of a preview or a first viewport image)."""
-    if cached_bake(world, frame, width, width // 2) is not None:
+    if look_up and cached_bake(world, frame, width, width // 2) is not None:
         return "the cached Cycles bake"
     env = _environment_graph(world)
     if env is not None:

@@ -258,7 +258,8 @@ class SceneSync:
             job = world_mod.BakeJob(world, scene.frame_current, res, res // 2)
             if not job.cached:
                 # The first image cannot wait for Cycles: a stand-in now, the bake on a thread.
-                self.world_job, bake = job, partial(world_preview.quick_bake, max_width=STAND_IN_WIDTH, samples=1)
+                self.world_job, bake = job, partial(world_preview.quick_bake, max_width=STAND_IN_WIDTH, samples=1,
+                                                        look_up=False)
                 self._world_args = (s.environment_lights, what, res, f"world '{world.name}'")
         try:
             self.world, self.world_lights = world_mod.export_world(world, scene.frame_current, s.environment_lights,
@@ -267,7 +268,7 @@ class SceneSync:
             self.world, self.world_lights = world_mod.export_world(None, scene.frame_current, 0)
             self.world.warnings.append(f"world '{world.name}': {e}")
         if bake is not None:
-            what = world_preview.describe(world, scene.frame_current, s.environment_resolution)
+            what = world_preview.describe(world, scene.frame_current, s.environment_resolution, look_up=False)
             self.world.warnings[:] = [f"world '{world.name}': {what} until Cycles has baked it"]
         self.work["world_exports"] += 1
         self.versions["world"] += 1
