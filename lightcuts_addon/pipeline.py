@@ -7,7 +7,7 @@ batches traced by `tracer.Tracer` -> pass arrays handed back to the engine.
 import re
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -99,10 +99,22 @@ class Renderer:
         else:
             self.shadow_tracer = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow, threads, self.pool)
         self.driver = Driver(self.shadow_tracer, self._dispatch, self.stats, settings.rays_per_batch)
-        lx = scene.lights
-        core = _core()
         #: Threads the core and Embree use (Blender's Performance > Threads, `blender -t N`).
-        self.threads = int(core.thread_count(settings.threads))
+        self.threads = int(_core().thread_count(settings.threads))
+        self.rebuild_lights(scene.lights)
+        self.stats.build_seconds = time.perf_counter() - t0
+
+    def rebuild_lights(self, lights, emitters=None):
+        """Everything that depends on the lights, from `lights` (export.lights.LightExport) and,
+        for the emitter integrators, `emitters` (export.emitters.EmitterExport; None keeps the
+        scene's): the scene scale, the VPLs, the core's lights or emitters and the light trees.
+        The constructor calls it; the viewport calls it alone when only lights changed (the
+        Embree scenes stay)."""
+        self.scene = replace(self.scene, lights=lights,
+                             emitters=self.scene.emitters if emitters is None else emitters)
+        self.warnings = []
+        mesh, settings, lx = self.scene.mesh, self.settings, lights
+        core = _core()
         # Scene scale sets the ray offsets and the 1/d^2 clamp (from the robust extent of the
         # geometry: one stray vertex far away must not make them 10^6 times too large), and the
         # length of rays to infinity (from everything). VPLs lie on the geometry.
@@ -135,7 +147,6 @@ class Renderer:
             self.stats.tree_seconds = self.tree.build_seconds
             self.stats.tree_nodes = self.tree.node_count
             self.stats.tree_bytes_per_light = self.tree.bytes_per_light
-        self.stats.build_seconds = time.perf_counter() - t0
 
     def _build_lights(self, core, lx, all_lights, group):
         """The point lights of the 2005 integrators and their light trees (one per kind and
@@ -156,9 +167,15 @@ class Renderer:
         if self.settings.uses_tree and self.light_count:
             self.tree = core.LightTree(self.lights, seed=self.settings.seed, threads=self.settings.threads)
 
+    def update_materials(self, mesh):
+        """The same triangles with other materials (the viewport after a material edit): shading reads
+        them from `self.scene`, the Embree scenes stay. Emitters and VPLs follow materials: call
+        `rebuild_lights` after it when the scene has either."""
+        self.scene = replace(self.scene, mesh=mesh)
+
     def _build_emitters(self, core):
         """The emitters (export.emitters) and the VPLs, and their light tree."""
-        parts = [self.scene.emitters]
+        parts = [self.scene.emitters if self.scene.emitters is not None else emitters_mod.empty()]
         if self.vpls is not None and len(self.vpls.lights):
             parts.append(emitters_mod.vpl_emitters(self.vpls))
         ex = emitters_mod.concatenate(parts)

@@ -138,16 +138,15 @@ def render(path, rx, ry, spp):
     img = bpy.data.images.load(path)
     a = np.empty(rx * ry * 4, np.float32)
     img.pixels.foreach_get(a)
-    rgb = np.ascontiguousarray(a.reshape(ry, rx, 4)[::-1, :, :3])  # row 0 = top
-    # Handed to the engine as .npy: it never opens an EXR itself (with a distribution's Blender
-    # linked against the system OpenEXR, the OpenEXR wheel crashes Blender with SIGBUS).
-    np.save(path[:-4] + ".npy", rgb)
-    return rgb
+    return a.reshape(ry, rx, 4)[::-1, :, :3]  # row 0 = top
 
 cam.type = 'PANO'
 cam.panorama_type = 'EQUIRECTANGULAR'
 ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)  # Blender's equirectangular convention
 env = render(out_dir + "/env.exr", w, h, samples)
+# The parent reads these .npy files, not the EXRs: an OpenEXR module loaded into a Blender built
+# against another OpenEXR library crashes (Debian's Blender 4.3: SIGBUS).
+np.save(out_dir + "/env.npy", np.ascontiguousarray(env, np.float32))
 # A hot spot (a sun disc, a bright lamp in an HDRI) is smaller than a map pixel and its
 # energy would be at the mercy of pixel sampling: render it again, zoomed in.
 lum = env.sum(-1)
@@ -162,7 +161,8 @@ if lum[r, col] > 100.0 * max(float(np.median(lum)), 1e-12):
     cam.angle = math.radians(patch_fov)
     ob.rotation_euler = d.to_track_quat('-Z', 'Y').to_euler()
     bpy.context.view_layer.update()
-    render(out_dir + "/patch.exr", patch_res, patch_res, max(samples, 16))
+    np.save(out_dir + "/patch.npy", np.ascontiguousarray(render(out_dir + "/patch.exr", patch_res, patch_res,
+                                                               max(samples, 16)), np.float32))
     info = {"patch": True, "fov": math.radians(patch_fov), "matrix": [list(v) for v in ob.matrix_world.to_3x3()]}
 with open(out_dir + "/info.json", "w") as f:
     json.dump(info, f)
@@ -216,6 +216,81 @@ class Patch:
             return (z > 0) & (np.abs(local[..., 0] / z) < t) & (np.abs(local[..., 1] / z) < t)
 
 
+#: Changes when the bake cache's files change (2: the maps as .npy beside the EXRs).
+BAKE_FORMAT = 2
+
+
+class BakeJob:
+    """One Cycles bake of a world into its equirectangular map (see `bake_world`), in two halves:
+    the constructor reads Blender (the world's fingerprint, the cache look-up, and on a miss the
+    world written to a temporary .blend), so it runs on Blender's main thread; `run()` starts the
+    child Blender process when the cache missed and may run on any thread (the viewport bakes
+    while it renders); `load()` reads the cached result."""
+
+    def __init__(self, world, frame, width=1024, height=512, samples=8, patch_res=96, patch_fov=3.0,
+                 cache_dir=None, prepare=True):
+        """`prepare=False`: only look the bake up in the cache (`run` then does nothing)."""
+        import bpy
+        key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov, BAKE_FORMAT)
+        self.cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
+        self.name = world.name
+        self._tmp = None
+        self._cmd = None
+        if prepare and not self.cached:
+            self._tmp = tempfile.mkdtemp(prefix="lightcuts-world-")
+            src = os.path.join(self._tmp, "world.blend")
+            bpy.data.libraries.write(src, {world}, path_remap='ABSOLUTE', fake_user=True)
+            script = os.path.join(self._tmp, "bake.py")
+            with open(script, "w") as f:
+                f.write(_BAKE_SCRIPT)
+            os.makedirs(os.path.join(self._tmp, "out"))
+            self._cmd = _blender_command(script, [src, world.name, os.path.join(self._tmp, "out"), str(width),
+                                                  str(height), str(samples), str(frame), str(patch_res),
+                                                  str(patch_fov), working_space()])
+
+    @property
+    def cached(self):
+        return (self.cache / "info.json").exists()
+
+    def run(self, nice=0):
+        """Bake now unless the cache has it (a child Blender process, seconds; `nice` lowers its
+        priority, so that it leaves the cores to a viewport rendering meanwhile). Raises RuntimeError."""
+        if self._cmd is None or self.cached:
+            return
+        try:
+            out = os.path.join(self._tmp, "out")
+            # The child gets a user directory of its own: starting Blender with factory settings
+            # in the user's directory would make it tidy away the wheels of extensions it does
+            # not have enabled, this one included.
+            env = dict(os.environ, BLENDER_USER_RESOURCES=os.path.join(self._tmp, "user"))
+            r = subprocess.run(self._cmd, capture_output=True, text=True, env=env, timeout=900,
+                               preexec_fn=(lambda: os.nice(nice)) if nice and hasattr(os, "nice") else None)
+            if r.returncode != 0 or not os.path.exists(os.path.join(out, "info.json")):
+                tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
+                raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
+            self.cache.parent.mkdir(parents=True, exist_ok=True)
+            shutil.rmtree(self.cache, ignore_errors=True)
+            shutil.copytree(out, self.cache)
+        finally:
+            self.discard()
+
+    def discard(self):
+        """Remove the temporary files of a bake that will not run."""
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp, self._cmd = None, None
+
+    def load(self):
+        """(equirectangular map (h, w, 3) row 0 = top, Patch or None) from the cache (the child's
+        arrays: no EXR reader in Blender's process, see _BAKE_SCRIPT)."""
+        env_map = np.load(self.cache / "env.npy")
+        info = json.loads((self.cache / "info.json").read_text())
+        patch = None
+        if info.get("patch"):
+            patch = Patch(np.load(self.cache / "patch.npy"), np.array(info["matrix"], np.float64), float(info["fov"]))
+        return env_map, patch
+
+
 def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, patch_fov=3.0, cache_dir=None):
     """(equirectangular radiance map (h, w, 3) row 0 = top, Patch or None, seconds, cached)
     of `world` as rendered by Cycles.
@@ -224,42 +299,11 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
     cached under `cache_dir` by what the map depends on (world_key.py: the frame only for an
     animated world)."""
     import time
-
-    import bpy
-
-
-    # "npy": the bake hands its maps over as .npy (older cache entries hold EXRs only).
-    key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov) + "-npy"
-    cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
     t0 = time.perf_counter()
-    cached = (cache / "info.json").exists()
-    if not cached:
-        with tempfile.TemporaryDirectory(prefix="lightcuts-world-") as tmp:
-            src = os.path.join(tmp, "world.blend")
-            bpy.data.libraries.write(src, {world}, path_remap='ABSOLUTE', fake_user=True)
-            script = os.path.join(tmp, "bake.py")
-            with open(script, "w") as f:
-                f.write(_BAKE_SCRIPT)
-            out = os.path.join(tmp, "out")
-            os.makedirs(out)
-            cmd = _blender_command(script, [src, world.name, out, str(width), str(height), str(samples), str(frame),
-                                            str(patch_res), str(patch_fov), working_space()])
-            # The child gets a user directory of its own: starting Blender with factory settings
-            # in the user's directory would make it tidy away the wheels of extensions it does
-            # not have enabled, this one included.
-            env = dict(os.environ, BLENDER_USER_RESOURCES=os.path.join(tmp, "user"))
-            r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
-            if r.returncode != 0 or not os.path.exists(os.path.join(out, "info.json")):
-                tail = (r.stderr or r.stdout or "").strip().splitlines()[-5:]
-                raise RuntimeError("baking the world with Cycles failed: " + " | ".join(tail))
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            shutil.rmtree(cache, ignore_errors=True)
-            shutil.copytree(out, cache)
-    env_map = np.load(cache / "env.npy")
-    info = json.loads((cache / "info.json").read_text())
-    patch = None
-    if info.get("patch"):
-        patch = Patch(np.load(cache / "patch.npy"), np.array(info["matrix"], np.float64), float(info["fov"]))
+    job = BakeJob(world, frame, width, height, samples, patch_res, patch_fov, cache_dir)
+    cached = job.cached
+    job.run()
+    env_map, patch = job.load()
     return env_map, patch, time.perf_counter() - t0, cached
 
 
@@ -406,8 +450,12 @@ def environment_width(world, width):
     return int(min(MAX_BAKE_WIDTH, max(width, widest)))
 
 
-def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
-    """(WorldExport, LightExport of its directional lights)."""
+def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None, bake=None):
+    """(WorldExport, LightExport of its directional lights).
+
+    `bake(world, frame, width, height, cache_dir=...)` evaluates a world that is not constant into
+    its map, as `bake_world` does (the default: Cycles in a child process); thumbnails and the
+    viewport's first image pass an in-process stand-in."""
     kind, constant, what = classify(world)
     if kind == 'BLACK':
         we = WorldExport('BLACK', description=what, name=getattr(world, "name", ""))
@@ -421,7 +469,14 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
         return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what, name=world.name),
                 directional_lights(d, irr, name=f"world '{world.name}'"))
     bake_width = environment_width(world, bake_width)
-    env, patch, secs, cached = bake_world(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
+    env, patch, secs, cached = (bake or bake_world)(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
+    return map_world(env, patch, n_lights, what, bake_width, world.name, secs, cached)
+
+
+def map_world(env, patch, n_lights, what, bake_width, world_name, secs=0.0, cached=False):
+    """(WorldExport, LightExport) of a world evaluated into the equirectangular map `env` (and the
+    zoomed `patch` of its hot spot, or None). No bpy: the viewport runs it on its bake thread."""
+    n = 1 << max(0, int(round(math.log2(max(1, n_lights)))))
     # A node graph can evaluate to NaN or infinity somewhere (a division, a NaN input): no light there.
     env = np.nan_to_num(env, nan=0.0, posinf=0.0, neginf=0.0)
     if patch is not None:
@@ -439,8 +494,8 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None):
         d2, i2 = median_cut(patch.radiance, n_patch, pdirs, pomega)
         d, irr = np.concatenate([d1, d2]), np.concatenate([i1, i2])
         note = f", its hot spot (a sun) from a {math.degrees(patch.fov):.0f} degree zoomed render"
-    we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached, name=world.name,
+    we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached, name=world_name,
                      patch=patch,
                      warnings=[f"world ({what}) evaluated by Cycles into a {bake_width}x{bake_width // 2} "
                                f"equirectangular map{note}, split into {len(d)} directional lights"])
-    return we, directional_lights(d, irr, name=f"world '{world.name}'")
+    return we, directional_lights(d, irr, name=f"world '{world_name}'")
