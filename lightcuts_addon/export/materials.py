@@ -2,7 +2,7 @@
 `material_params` layout), a base colour (constant or an image texture on the UV map),
 and emission (colour x strength, constant or textured).
 
-Principled BSDF (diffuse + GGX specular, metallic), Glossy BSDF (GGX) and Diffuse BSDF
+Principled BSDF (diffuse + GGX specular, metallic), Glossy BSDF (GGX, isotropic) and Diffuse BSDF
 reflect; Emission and the Principled BSDF's emission emit. Anything else gets a grey
 diffuse fallback and a warning that names the material."""
 import math
@@ -19,6 +19,9 @@ FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
 DIFFUSE, PRINCIPLED, GLOSSY = 0, 1, 2
 #: Columns of `material_params`; columns 0-2 are the base colour for every kind.
 N_PARAMS = 11
+#: The Glossy BSDF node: `ShaderNodeBsdfAnisotropic` since Blender 4.0 (`nodes.new('ShaderNodeBsdfGlossy')`
+#: returns one), `ShaderNodeBsdfGlossy` before and in files saved by older versions.
+GLOSSY_NODES = {'ShaderNodeBsdfGlossy', 'ShaderNodeBsdfAnisotropic'}
 
 
 def _output_surface_shader(ntree):
@@ -132,6 +135,12 @@ def material_info(mat):
                        if n in node.inputs and (node.inputs[n].is_linked or node.inputs[n].default_value > 0.0)]
         if unsupported:
             info.warnings.append(f"material '{mat.name}': {', '.join(unsupported)} not simulated")
+        for name, what in (('Anisotropic', "anisotropic specular is approximated as isotropic GGX"),
+                           ('Diffuse Roughness', "diffuse roughness is approximated as Lambertian"),
+                           ('Thin Film Thickness', "thin film not simulated")):
+            sock = node.inputs.get(name)
+            if sock is not None and (sock.is_linked or sock.default_value > 0.0):
+                info.warnings.append(f"material '{mat.name}': {what}")
         strength = compat.node_input(node, 'Emission Strength')
         if strength.is_linked:
             info.warnings.append(f"material '{mat.name}': linked Emission Strength is not supported, using its value")
@@ -144,10 +153,13 @@ def material_info(mat):
         info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
         if node.inputs['Roughness'].is_linked or node.inputs['Roughness'].default_value > 0.0:
             info.warnings.append(f"material '{mat.name}': diffuse roughness is approximated as Lambertian")
-    elif kind == 'ShaderNodeBsdfGlossy':
+    elif kind in GLOSSY_NODES:
         col, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
         if node.distribution not in {'GGX', 'MULTI_GGX'}:
             info.warnings.append(f"material '{mat.name}': {node.distribution} distribution is approximated by GGX")
+        aniso = node.inputs.get('Anisotropy')
+        if aniso is not None and (aniso.is_linked or abs(aniso.default_value) > 0.0):
+            info.warnings.append(f"material '{mat.name}': glossy anisotropy is approximated as isotropic GGX")
         info.kind = GLOSSY
         info.params = (*col, _scalar_input(mat, node, 'Roughness', info),
                        1.0 if node.distribution == 'MULTI_GGX' else 0.0) + (0.0,) * 6
