@@ -15,6 +15,7 @@ from .export.camera import camera_rays, render_region
 from .export.emission import emissive_lights
 from .export.lights import export_lights
 from .export.mesh import export_meshes
+from .export.unsupported import named_features
 from .export.world import export_world
 from .pipeline import Renderer, SceneArrays
 from .settings import Settings
@@ -165,7 +166,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             raise RenderError(f"world '{scene.world.name}': {e}") from e
         lights = lights_mod.concatenate([blender_lights, emitters, world_lights])
         t_export = time.perf_counter() - t0
-        warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings)
+        warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings) + \
+            named_features(scene, view_layer, depsgraph.objects)
         self._report_all('WARNING', warnings)
         if mesh.triangle_count == 0:
             self._report_all('WARNING', ["nothing to render: no visible geometry"])

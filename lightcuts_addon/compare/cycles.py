@@ -185,12 +185,11 @@ class CyclesTiming:
 def scene_issues(scene):
     """Things in the scene Lightcuts does not render as Cycles does (the engine's own export
     warnings are added after its render)."""
-    issues = []
-    for ob in scene.objects:
-        if ob.type == 'LIGHT' and not ob.hide_render:
-            L = ob.data
-            if getattr(L, "use_nodes", False) and L.node_tree is not None and len(L.node_tree.nodes) > 2:
-                issues.append(f"light '{ob.name}': its shader nodes are ignored by Lightcuts")
+    import bpy
+
+    from ..export.unsupported import named_features
+    view_layer = bpy.context.view_layer if bpy.context.scene == scene else scene.view_layers[0]
+    issues = named_features(scene, view_layer, [ob for ob in view_layer.objects if not ob.hide_render])
     c = scene.cycles
     if abs(getattr(c, "film_exposure", 1.0) - 1.0) > 1e-6:
         issues.append(f"Cycles film exposure {c.film_exposure:g} is a Cycles-only setting: compared at 1")

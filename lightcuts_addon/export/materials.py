@@ -24,17 +24,23 @@ N_PARAMS = 11
 GLOSSY_NODES = {'ShaderNodeBsdfGlossy', 'ShaderNodeBsdfAnisotropic'}
 
 
-def _output_surface_shader(ntree):
-    """The shader linked to the active Material Output's Surface, for Cycles-like engines."""
-    outputs = [n for n in ntree.nodes if n.bl_idname == 'ShaderNodeOutputMaterial']
+def output_link(ntree, socket_name, output_type='ShaderNodeOutputMaterial'):
+    """The node linked to `socket_name` ('Surface', 'Volume', 'Displacement') of the active
+    output node (as Cycles picks it: active, for All or Cycles), through reroutes, or None."""
+    outputs = [n for n in ntree.nodes if n.bl_idname == output_type]
     if not outputs:
         return None
     active = [n for n in outputs if n.is_active_output and n.target in {'ALL', 'CYCLES'}]
     out = (active or [n for n in outputs if n.target in {'ALL', 'CYCLES'}] or outputs)[0]
-    sock = out.inputs.get('Surface')
+    sock = out.inputs.get(socket_name)
     if sock is None or not sock.is_linked:
         return None
     return _through_reroutes(sock.links[0].from_node)
+
+
+def _output_surface_shader(ntree):
+    """The shader linked to the active Material Output's Surface, for Cycles-like engines."""
+    return output_link(ntree, 'Surface')
 
 
 def _through_reroutes(node):
