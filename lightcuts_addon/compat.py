@@ -14,6 +14,7 @@ where it can, so a point release that back-ports or renames something keeps work
   `scene.compositing_node_group` (a node group with a Group Output) from 5.0.
 - Image format: 5.0 added `ImageFormatSettings.media_type`, which must be set before a
   multilayer `file_format` is valid.
+- Render pass names: 5.0 renamed IndexOB and IndexMA to Object Index and Material Index.
 """
 import bpy
 
@@ -114,6 +115,17 @@ def set_interpolation(idblock, interpolation='LINEAR'):
     for fc in fcurves(idblock):
         for k in fc.keyframe_points:
             k.interpolation = interpolation
+
+
+# --- Render passes -----------------------------------------------------------------------
+
+#: Standard passes Blender 5.0 renamed (the compositor's Render Layers sockets follow the names).
+_PASS_NAMES_5 = {"IndexOB": "Object Index", "IndexMA": "Material Index"}
+
+
+def pass_name(name):
+    """This Blender's name of a standard render pass, given its 4.x name."""
+    return _PASS_NAMES_5.get(name, name) if VERSION >= (5, 0, 0) else name
 
 
 # --- Node trees of materials, worlds, lights ---------------------------------------------

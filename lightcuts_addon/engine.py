@@ -8,6 +8,7 @@ import traceback
 import bpy
 import numpy as np
 
+from . import compat
 from . import passes as passes_mod
 from .errors import RenderError, core_module
 from .export import lights as lights_mod
@@ -102,7 +103,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
 
     def update_render_passes(self, scene=None, renderlayer=None):
         for name, (ch, chanid, typ) in passes_mod.enabled_passes(renderlayer).items():
-            self.register_pass(scene, renderlayer, name, ch, chanid, typ)
+            self.register_pass(scene, renderlayer, compat.pass_name(name), ch, chanid, typ)
 
     def _cancel_requested(self):
         """Esc in Blender (`test_break`). One place, so tests can stand in for the user."""
@@ -151,7 +152,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         wanted = passes_mod.enabled_passes(view_layer)
         for name, (ch, chanid, _typ) in wanted.items():
             if name != "Combined":
-                self.add_pass(name, ch, chanid, layer=view_layer.name)
+                self.add_pass(compat.pass_name(name), ch, chanid, layer=view_layer.name)
 
         self.update_stats("Lightcuts", "Exporting scene")
         t0 = time.perf_counter()
@@ -159,11 +160,13 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         blender_lights = export_lights(depsgraph, settings, seed=settings.seed)
         emitters = emissive_lights(mesh, settings.emission_samples, seed=settings.seed)
         self.update_stats("Lightcuts", "Exporting world")
+        # View Layer > Override > World replaces the scene's world, as in Cycles.
+        scene_world = getattr(view_layer, "world_override", None) or scene.world
         try:
-            world, world_lights = export_world(scene.world, scene.frame_current, settings.environment_lights,
+            world, world_lights = export_world(scene_world, scene.frame_current, settings.environment_lights,
                                                settings.environment_resolution)
         except RuntimeError as e:
-            raise RenderError(f"world '{scene.world.name}': {e}") from e
+            raise RenderError(f"world '{scene_world.name}': {e}") from e
         lights = lights_mod.concatenate([blender_lights, emitters, world_lights])
         t_export = time.perf_counter() - t0
         warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings) + \
@@ -176,13 +179,17 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
 
         self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
         renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world,
-                                        film_transparent=settings.film_transparent), settings)
+                                        film_transparent=settings.film_transparent,
+                                        transparent_max_bounces=settings.transparent_max_bounces,
+                                        mist=passes_mod.mist_settings(scene_world)), settings)
         self._report_all('WARNING', renderer.warnings)
         warnings += renderer.warnings
         simulated = simulation_report(lights, world, renderer, wanted, settings)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
         spp = settings.spp
-        tiles = list(_tiles(region, tile_side(settings.tile_size, spp)))
+        # Every view of the render (stereo: 'left' and 'right'; mono: one view ''), its tiles in turn.
+        views = self._views()
+        tiles = [(view,) + tile for view in views for tile in _tiles(region, tile_side(settings.tile_size, spp))]
         done = 0
         cancelled = False
         t_render0 = time.perf_counter()
@@ -207,12 +214,17 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
 
         # The evaluated camera: `blender -b -f N` does not move the original objects to frame N.
         camera = scene.camera.evaluated_get(depsgraph)
+        view_camera = {}
         try:
-            for i, (tx, ty, tw, th) in enumerate(tiles):
+            for i, (view, tx, ty, tw, th) in enumerate(tiles):
                 if self._cancel_requested():
                     cancelled = True
                     break
-                cam = camera_rays(scene, camera, size_x, size_y, (tx, ty, tw, th), spp=spp, seed=settings.seed)
+                if view not in view_camera:
+                    view_camera[view] = self._view_camera(camera, view)
+                matrix, shift_x = view_camera[view]
+                cam = camera_rays(scene, camera, size_x, size_y, (tx, ty, tw, th), spp=spp, seed=settings.seed,
+                                  matrix=matrix, shift_x=shift_x)
                 base = i / len(tiles)
 
                 def progress(f, base=base):
@@ -227,7 +239,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 except Cancelled:
                     cancelled = True
                     break
-                self._write_tile(tx - region[0], ty - region[1], tw, th, view_layer.name, wanted, tile)
+                self._write_tile(tx - region[0], ty - region[1], tw, th, view_layer.name, wanted, tile, view)
                 done += 1
         finally:
             renderer.close()
@@ -246,13 +258,32 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                                        f"{renderer.stats.shadow_rays / npix:.1f} shadow rays/pixel")
         return stats
 
-    def _write_tile(self, x, y, w, h, layer_name, wanted, tile):
-        result = self.begin_result(x, y, w, h, layer=layer_name)
+    def _views(self):
+        """The views Blender made the render result with: ['left', 'right'] for stereo, [''] mono."""
+        result = self.begin_result(0, 0, 1, 1)
+        try:
+            names = [v.name for v in result.views]
+        finally:
+            self.end_result(result, cancel=True)
+        return names or [""]
+
+    def _view_camera(self, camera, view):
+        """(camera matrix or None, shift x or None) of one view: the stereo eye's own camera
+        (`camera_model_matrix`, `camera_shift_x`), or the camera's own for a mono render."""
+        if not view:
+            return None, None
+        self.active_view_set(view)
+        spherical = bool(self.use_spherical_stereo(camera))
+        matrix = np.array(self.camera_model_matrix(camera, use_spherical_stereo=spherical), np.float64)
+        return matrix, float(self.camera_shift_x(camera, use_spherical_stereo=spherical))
+
+    def _write_tile(self, x, y, w, h, layer_name, wanted, tile, view=""):
+        result = self.begin_result(x, y, w, h, layer=layer_name, view=view)
         try:
             layer = result.layers[0]
             arrays = passes_mod.pass_arrays(tile)
             for name in wanted:
-                p = layer.passes.find_by_name(name, "")
+                p = layer.passes.find_by_name(compat.pass_name(name), "")
                 if p is None or arrays[name] is None:
                     continue
                 data = np.ascontiguousarray(arrays[name], dtype=np.float32)

@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import contact, indirect, reconstruction, surface
+from . import contact, indirect, reconstruction, surface, transparency
+from . import passes as passes_mod
 from .errors import RenderError
 from .export import lights as lights_mod
 from .sampling import stratified_offsets
@@ -44,6 +45,9 @@ class TilePasses:
     lights: np.ndarray = None  # (n,) point lights evaluated per pixel (all samples)
     cut_size: np.ndarray = None  # (n,) mean nodes in the cut per sample
     reconstruction: np.ndarray = None  # (n, 4) fractions of nodes interpolated, discarded, recursed, shadow-rayed
+    mist: np.ndarray = None  # (n,) Cycles' Mist pass
+    object_index: np.ndarray = None  # (n,) IndexOB: the object pass index of the pixel's first sample
+    material_index: np.ndarray = None  # (n,) IndexMA
 
 
 @dataclass
@@ -54,6 +58,8 @@ class SceneArrays:
     world: object = None  # export.world.WorldExport (None: black)
     film_transparent: bool = False
     warnings: list = field(default_factory=list)
+    transparent_max_bounces: int = 8  # Cycles' Light Paths > Transparent (see-through surfaces passed)
+    mist: tuple = (5.0, 25.0, 2.0)  # Mist pass (start, depth, falloff exponent), passes.mist_settings
 
 
 class Renderer:
@@ -90,6 +96,9 @@ class Renderer:
         self.ray_epsilon = 1e-6 * self.diagonal
         self.min_distance = 1e-5 * self.diagonal
         self.params = settings.shading_params(core, self.min_distance, self.ray_epsilon, self.far)
+        # See-through surfaces and holdouts (transparency.py): None for an opaque scene, which
+        # then takes exactly the opaque path.
+        self.transparency = self._transparency(mesh, threads, scene.transparent_max_bounces)
         # Indirect light: VPLs traced from every emitter with the shadow scene (it needs the
         # Embree scene and the scale, and must exist before the trees). Nothing at all
         # happens without a bounce to simulate.
@@ -155,6 +164,17 @@ class Renderer:
         out[cand[hit]] = True
         return out
 
+    def _transparency(self, mesh, threads, max_bounces):
+        tr = transparency.Transparency(mesh, max_bounces, self.ray_epsilon)
+        if not tr.any:
+            return None
+        see = mesh.casts_shadow & tr.tri_see_through
+        if see.any():
+            opaque = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow & ~see, threads, self.pool)
+            clear = Tracer.subset(mesh.vertices, mesh.triangles, see, threads, self.pool)
+            self.driver.visibility = transparency.ShadowVisibility(tr, opaque, clear)
+        return tr
+
     def close(self):
         self._dispatch.shutdown(wait=True)
         self.pool.shutdown(wait=False)
@@ -163,26 +183,43 @@ class Renderer:
     def shading_points(self, cam):
         """Trace `cam`'s rays: (hit (n,) bool, t (n,), (position, shading normal, geometric
         normal, albedo) float32 of the hits, emission seen (k, 3), the core's material arrays
-        or None)."""
+        or None). Through see-through surfaces, the primary layer (transparency.Layered)."""
+        return self._eye(cam)[0]
+
+    def _surface_points(self, prim, u, v, d):
         mesh = self.scene.mesh
-        t0 = time.perf_counter()
-        prim, u, v, t = self.camera_tracer.intersect(cam.origins, cam.directions, cam.tfar)
-        self.stats.trace_seconds += time.perf_counter() - t0
-        self.stats.eye_rays += len(prim)
-        hit = prim >= 0
-        d = cam.directions[hit]
-        surf = surface.hit_surface(mesh, prim[hit], u[hit], v[hit], d)
+        surf = surface.hit_surface(mesh, prim, u, v, d)
         albedo, base = surface.reflectance(mesh, surf)
         material = surface.material_arrays(mesh, surf, d, base)
         f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
-        return hit, t, (f32(surf.position), f32(surf.normal), f32(surf.geom_normal), f32(albedo)), \
+        return (f32(surf.position), f32(surf.normal), f32(surf.geom_normal), f32(albedo)), \
             surface.emitted(mesh, surf), material
+
+    def _eye(self, cam):
+        """(`shading_points`' tuple, triangles of the hits, transparency.Layered or None for an
+        opaque scene)."""
+        t0 = time.perf_counter()
+        prim, u, v, t = self.camera_tracer.intersect(cam.origins, cam.directions, cam.tfar)
+        self.stats.eye_rays += len(prim)
+        if self.transparency is None:
+            self.stats.trace_seconds += time.perf_counter() - t0
+            hit = prim >= 0
+            return (hit, t) + self._surface_points(prim[hit], u[hit], v[hit], cam.directions[hit]), prim[hit], None
+        paths = self.transparency.eye_paths(self.camera_tracer, cam.origins, cam.directions, cam.tfar,
+                                            first=(prim, u, v, t))
+        self.stats.trace_seconds += time.perf_counter() - t0
+        lay = transparency.split(paths, len(prim))
+        p = lay.primary
+        hit = np.zeros(len(prim), bool)
+        hit[p.sample] = True
+        tt = np.full(len(prim), np.inf, np.float32)
+        tt[p.sample] = p.t
+        pts, emitted, material = self._surface_points(p.prim, p.u, p.v, cam.directions[p.sample])
+        return (hit, tt, pts, (emitted * p.weight).astype(np.float32), material), p.prim, lay
 
     def points(self, pos, ns, ng, albedo, material=None):
         """The core's ShadingInput of shading points (materials: `shading_points`' arrays)."""
-        extra = {} if material is None else dict(view=material[0], material_kind=material[1],
-                                                  material_params=material[2])
-        return _core().ShadingInput(pos, ns, ng, albedo, **extra)
+        return _core().ShadingInput(pos, ns, ng, albedo, **surface.core_material_kwargs(material))
 
     def integrator(self, points):
         """The core integrator of the settings for a ShadingInput (lightcuts or reference)."""
@@ -217,7 +254,7 @@ class Renderer:
         `wanted`: pass names to compute (None = all); the others are not computed.
         Raises Cancelled when `should_stop()` turns true (checked after every batch)."""
         want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
-        hit, t, (pos, ns, ng, albedo), emitted, material = self.shading_points(cam)
+        (hit, t, (pos, ns, ng, albedo), emitted, material), tri, layered = self._eye(cam)
         n_samples = len(hit)
         radiance = np.zeros((n_samples, 3), np.float32)
         environment = np.zeros((n_samples, 3), np.float32)
@@ -237,13 +274,22 @@ class Renderer:
             environment[hit] = env
             indirect_s[hit] = ind
             rays[hit], lights[hit], cut[hit] = sr, ln, cs
+        if layered is not None:
+            sec = self._secondary(layered, cam, should_stop, on_progress)
+            for a in (radiance, environment, indirect_s):
+                a[hit] *= layered.primary.weight.astype(np.float32)
+            for a, b in zip((radiance, environment, indirect_s, rays, lights, cut), sec[1:]):
+                np.add.at(a, sec[0], b)
         radiance[hit] += emitted
         world = self.scene.world
-        if world is not None and world.kind != 'BLACK' and not self.scene.film_transparent and (~hit).any():
+        seen = ~hit if layered is None else layered.escaped.max(1) > 0
+        if world is not None and world.kind != 'BLACK' and not self.scene.film_transparent and seen.any():
             # The world seen where eye rays leave the scene (Cycles' background).
-            bg = world.radiance(cam.directions[~hit])
-            radiance[~hit] += bg
-            environment[~hit] += bg
+            bg = world.radiance(cam.directions[seen])
+            if layered is not None:
+                bg = (bg * layered.escaped[seen]).astype(np.float32)
+            radiance[seen] += bg
+            environment[seen] += bg
         for a in (radiance, environment, indirect_s):
             if not np.isfinite(a).all():
                 # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
@@ -252,7 +298,12 @@ class Renderer:
                 np.nan_to_num(a, copy=False, nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
         # Samples of a pixel are contiguous: reduce with a reshape (box filter).
         rs = lambda a: a.reshape((npixels, spp) + a.shape[1:])  # noqa: E731
-        alpha = rs(hit.astype(np.float32)).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
+        if layered is None:
+            alpha = rs(hit.astype(np.float32)).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
+        else:
+            clear = layered.holdout + (layered.escaped.mean(1) if self.scene.film_transparent else 0.0)
+            alpha = rs(np.clip(1.0 - clear, 0.0, 1.0).astype(np.float32)).mean(1)
+        data = hit if layered is None else self._pass_valid(hit, layered)
         combined = np.empty((npixels, 4), np.float32)
         fw = filter_weights(self.settings.pixel_filter, self.settings.filter_width, spp, self.settings.seed)
         combined[:, :3] = rs(radiance).mean(1) if fw is None else np.einsum('s,psc->pc', fw, rs(radiance))
@@ -260,15 +311,19 @@ class Renderer:
         out = TilePasses(combined=combined)
         if want("Depth"):
             # Planar depth of the nearest sample, as Blender's Depth pass.
-            depth = rs(np.where(hit, (t + cam.t_offset) * cam.view_z, np.inf)).min(1)
+            depth = rs(np.where(data, (t + cam.t_offset) * cam.view_z, np.inf)).min(1)
             out.depth = np.where(np.isfinite(depth), depth, BACKGROUND_DEPTH).astype(np.float32)
         if want("Normal"):
             normal_s = np.zeros((n_samples, 3), np.float32)
             normal_s[hit] = ns
+            normal_s[~data] = 0.0
             out.normal = rs(normal_s).mean(1)
         if want("DiffCol"):
             dcol_s = np.zeros((n_samples, 3), np.float32)
             dcol_s[hit] = albedo
+            if layered is not None:
+                dcol_s[hit] *= layered.primary.weight.astype(np.float32)
+                np.add.at(dcol_s, layered.secondary.sample, sec[7])
             out.diffuse_color = rs(dcol_s).mean(1)
         if want("LC Environment") or want("LC Direct") or want("LC Indirect"):
             env_px = rs(environment).mean(1)
@@ -276,6 +331,16 @@ class Renderer:
             out.environment = env_px
             out.indirect = ind_px
             out.direct = np.maximum(combined[:, :3] - env_px - ind_px, 0.0)
+        if want("Mist"):
+            out.mist = rs(self._mist(cam, hit, t, layered)).mean(1).astype(np.float32)
+        for name, attr, per_tri in (("IndexOB", "object_index", lambda: self.scene.mesh.pass_index),
+                                    ("IndexMA", "material_index", self._material_pass_index)):
+            if want(name):
+                # As Cycles: the pixel's first sample, 0 where it sees no surface opaque enough.
+                idx_s = np.zeros(n_samples, np.float32)
+                idx_s[hit] = per_tri()[tri]
+                idx_s[~data] = 0.0
+                setattr(out, attr, rs(idx_s)[:, 0].copy())
         out.shadow_rays = rs(rays).sum(1).astype(np.float32)
         out.lights = rs(lights).sum(1).astype(np.float32)
         out.cut_size = rs(cut).mean(1).astype(np.float32)
@@ -287,6 +352,51 @@ class Renderer:
             tot = rs(d).sum(1)
             out.reconstruction = (tot / np.maximum(tot.sum(1, keepdims=True), 1)).astype(np.float32)
         return out
+
+    # -- data passes -----------------------------------------------------------------------
+    def _mist(self, cam, hit, t, layered):
+        """Per eye sample, Cycles' mist: 1 - sum over the surfaces met of (1 - mist(distance))
+        weighted by throughput and alpha (1 where nothing is met)."""
+        st = self.scene.mist
+        if layered is None:
+            m = np.ones(len(hit))
+            m[hit] = passes_mod.mist(t[hit] + cam.t_offset[hit], st)
+            return m
+        s, dist, a = layered.coverage
+        acc = np.zeros(len(hit))
+        np.add.at(acc, s.astype(np.int64), (1.0 - passes_mod.mist(dist + cam.t_offset[s.astype(np.int64)], st)) * a)
+        return np.clip(1.0 - acc, 0.0, 1.0)
+
+    def _material_pass_index(self):
+        mesh = self.scene.mesh
+        per_mat = np.array([m.pass_index for m in mesh.materials], np.float32)
+        return per_mat[mesh.material] if len(per_mat) else np.zeros(len(mesh.material), np.float32)
+
+    # -- see-through surfaces (transparency.py) --------------------------------------------
+    def _secondary(self, layered, cam, should_stop, on_progress):
+        """The layers behind or in front of the primary one, shaded with their own cuts and
+        weighted: (sample, radiance, environment, indirect, shadow rays, lights, cut size, diffuse
+        colour)."""
+        s = layered.secondary
+        k = len(s.sample)
+        z3 = np.zeros((k, 3), np.float32)
+        if not k:
+            z = np.zeros(0)
+            return s.sample, z3, z3, z3, z, z, z, z3
+        (pos, ns, ng, albedo), emitted, material = self._surface_points(s.prim, s.u, s.v, cam.directions[s.sample])
+        w = s.weight.astype(np.float32)
+        if self.light_count:
+            rad, sr, ln, cs, env, ind = self._shade(pos, ns, ng, albedo, material, should_stop, on_progress)
+        else:
+            rad, env, ind, sr, ln, cs = z3, z3, z3, np.zeros(k), np.zeros(k), np.zeros(k)
+        return s.sample, rad * w + emitted * w, env * w, ind * w, sr, ln, cs, albedo * w
+
+    @staticmethod
+    def _pass_valid(hit, layered):
+        """Eye samples whose primary layer is opaque enough for the data passes (Cycles' alpha threshold)."""
+        data = np.zeros(len(hit), bool)
+        data[layered.primary.sample] = layered.pass_valid
+        return data
 
     # -- reconstruction cuts (integrator 'RECONSTRUCTION') ---------------------------------
     def _reconstruction(self, cam, npixels, spp, width, hit, t, pts, material, should_stop, on_progress):

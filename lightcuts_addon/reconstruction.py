@@ -32,6 +32,7 @@ import numpy as np
 
 from .sampling import stratified_offsets
 from .stats import ReconstructionCounters
+from .surface import core_material_kwargs
 
 #: Largest block side in pixels (the paper's 4x4).
 BLOCK = 4
@@ -116,7 +117,8 @@ class _Points:
         self.material = None
         if material is not None:
             self.material = (np.zeros((n, 3), np.float32), np.zeros(n, np.uint8),
-                             np.zeros((n, material[2].shape[1]), np.float32))
+                             np.zeros((n, material[2].shape[1]), np.float32)) + \
+                tuple(np.zeros((n, 3), np.float32) for _ in material[3:])  # smooth normals (bent ones)
             for dst, src in zip(self.material, material):
                 dst[hit] = src
             self.material[0][~hit] = (0, 0, 1)
@@ -196,9 +198,10 @@ def shade(tile, settings, tree, params, shade_points, driver, should_stop, on_pr
         mats = [c[4] for c in c_pts if c[1].any()]
         mat = None
         if material is not None:
-            mat = (tuple(np.concatenate([x[j] for x in mats]) for j in range(3)) if mats else
+            mat = (tuple(np.concatenate([x[j] for x in mats]) for j in range(len(material))) if mats else
                    (np.zeros((0, 3), np.float32), np.zeros(0, np.uint8),
-                    np.zeros((0, material[2].shape[1]), np.float32)))
+                    np.zeros((0, material[2].shape[1]), np.float32)) +
+                   tuple(np.zeros((0, 3), np.float32) for _ in material[3:]))
         return allk, m, hitv, tv, p, mat
 
     # Blocks: (x, y, bw, bh) in tile pixels.
@@ -242,7 +245,7 @@ def shade(tile, settings, tree, params, shade_points, driver, should_stop, on_pr
         need = need[cdata.hit[need] & (c_cut[need] == -2)]
         if len(need):
             (pp, mm) = cdata.arrays(need)
-            extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
+            extra = core_material_kwargs(mm)
             cc = core.CornerCuts(tree, core.ShadingInput(*pp, **extra), params, **s.lightcut_args())
             driver.run([cc], should_stop)
             base = sum(len(c.visible_fraction()) for c in corner_sets)
@@ -299,7 +302,7 @@ def shade(tile, settings, tree, params, shade_points, driver, should_stop, on_pr
     integs, parts = [], []
     if linked.any():
         (pp, mm) = eye.arrays(linked)
-        extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
+        extra = core_material_kwargs(mm)
         rc = core.ReconstructionCuts(tree, corner_sets, core.ShadingInput(*pp, **extra),
                                      np.ascontiguousarray(gidx[linked]), np.ascontiguousarray(wts[linked]), params,
                                      similarity=rs.similarity, glossy_coherence=rs.glossy_coherence,
@@ -308,7 +311,7 @@ def shade(tile, settings, tree, params, shade_points, driver, should_stop, on_pr
         parts.append(linked)
     if own.any():
         (pp, mm) = eye.arrays(own)
-        extra = {} if mm is None else dict(view=mm[0], material_kind=mm[1], material_params=mm[2])
+        extra = core_material_kwargs(mm)
         integs.append(core.Integrator.lightcuts(tree, core.ShadingInput(*pp, **extra), params, **s.lightcut_args()))
         parts.append(own)
     if integs:

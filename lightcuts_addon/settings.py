@@ -7,6 +7,9 @@ arguments come from here too (`lightcut_args`, `shading_params`)."""
 import math
 from dataclasses import dataclass, field, fields, replace
 
+#: Cycles' default Light Paths > Transparent max bounces (when the Cycles add-on is not there).
+DEFAULT_TRANSPARENT_BOUNCES = 8
+
 
 @dataclass(frozen=True)
 class ReconstructionSettings:
@@ -57,12 +60,14 @@ class Settings:
     #: (which `blender -t N` sets), as Cycles does.
     threads: int = 0
     film_transparent: bool = False
+    #: See-through surfaces an eye or shadow ray passes at most: Cycles' Light Paths > Transparent.
+    transparent_max_bounces: int = 8
     rays_per_batch: int = 1 << 20  # shadow rays handed to Embree at once
 
     @staticmethod
     def from_scene(scene):
-        """The settings of `scene` (its `scene.lightcuts`, Cycles' light paths when asked,
-        Film > Transparent and Performance > Threads)."""
+        """The settings of `scene` (its `scene.lightcuts`, Cycles' light paths when asked and
+        its transparent bounces, Film > Transparent and Performance > Threads)."""
         s = scene.lightcuts
         bounces, source = scene_bounces(scene)
         # `render.threads` is the effective count: the fixed number, or in Auto the machine's (or
@@ -73,9 +78,12 @@ class Settings:
         recon = ReconstructionSettings(**recon)
         copied = {f.name: getattr(s, f.name) for f in fields(Settings)
                   if f.name not in {"indirect_bounces", "bounce_source", "reconstruction", "threads",
-                                    "film_transparent", "rays_per_batch"}}
+                                    "film_transparent", "rays_per_batch", "transparent_max_bounces"}}
+        cycles = getattr(scene, "cycles", None)
+        transparent = int(getattr(cycles, "transparent_max_bounces", DEFAULT_TRANSPARENT_BOUNCES))
         return Settings(**copied, indirect_bounces=bounces, bounce_source=source, reconstruction=recon,
-                        threads=threads, film_transparent=bool(scene.render.film_transparent))
+                        threads=threads, film_transparent=bool(scene.render.film_transparent),
+                        transparent_max_bounces=max(0, transparent))
 
     def with_(self, **changes):
         return replace(self, **changes)

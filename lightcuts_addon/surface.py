@@ -5,6 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import shading_normals
+
 #: Material kinds of the core (export/materials.py): 0 diffuse, 1 principled, 2 glossy.
 _DIFFUSE, _PRINCIPLED = 0, 1
 
@@ -18,11 +20,18 @@ class Surface:
     material: np.ndarray  # (k,) int32 index into the mesh's materials
     uv: np.ndarray  # (k, 2) float64 UV on the active map, or None when no material is textured
     front: np.ndarray  # (k,) bool: the ray hit the side Blender's normal points to
+    #: (k, 3) the shading normal before normal and bump maps, where `normal` is bent by one (the
+    #: core's terminator test, shading_normals.py); None when no material has one.
+    smooth_normal: np.ndarray = None
 
 
 def _textured(mesh):
     return [m for m, info in enumerate(mesh.materials)
-            if info.albedo_texture is not None or info.emission_texture is not None]
+            if info.albedo_texture is not None or info.emission_texture is not None or info.normal is not None]
+
+
+def _bent(mesh):
+    return any(info.normal is not None for info in mesh.materials)
 
 
 def hit_surface(mesh, prim, u, v, d):
@@ -31,7 +40,8 @@ def hit_surface(mesh, prim, u, v, d):
 
     Surfaces are two-sided as in Cycles: both normals face the ray's origin. A shading normal
     that ends up below the geometric side (strong smoothing of a coarse mesh, a flipped
-    custom normal) would light the surface from inside: the geometric normal replaces it."""
+    custom normal) would light the surface from inside: the geometric normal replaces it.
+    Normal and bump maps bend it further (shading_normals.py)."""
     tri = mesh.triangles[prim]
     v0, v1, v2 = (mesh.vertices[tri[:, k]].astype(np.float64) for k in range(3))
     uu, vv = u[:, None].astype(np.float64), v[:, None].astype(np.float64)
@@ -55,7 +65,16 @@ def hit_surface(mesh, prim, u, v, d):
     if _textured(mesh) and len(prim):
         tuv = mesh.uvs[prim].astype(np.float64)
         uv = ww * tuv[:, 0] + uu * tuv[:, 1] + vv * tuv[:, 2]
-    return Surface(pos, ng, ns, mat, uv, front)
+    smooth = None
+    if _bent(mesh) and len(prim):
+        smooth = ns
+        # Bent on the side Blender's normal points to (flip-symmetric), then flipped with it.
+        sign = np.where(flip, -1.0, 1.0)[:, None]
+        ns = shading_normals.perturbed(mesh, prim, np.column_stack([ww, uu, vv]), uv, ns * sign) * sign
+        glossy = np.array([info.normal is not None and info.kind != _DIFFUSE for info in mesh.materials])[mat]
+        if glossy.any():
+            ns[glossy] = shading_normals.valid_specular(ng[glossy], -d[glossy], ns[glossy])
+    return Surface(pos, ng, ns, mat, uv, front, smooth)
 
 
 def reflectance(mesh, s):
@@ -85,15 +104,28 @@ def reflectance(mesh, s):
 
 
 def material_arrays(mesh, s, d, base=None):
-    """The core's per-point material arrays (view (k, 3), kind (k,), params (k, N)) or None
-    when every material is diffuse. `base`: textured base colours from `reflectance`."""
-    if not (len(mesh.material_kind) and mesh.material_kind.max() > 0):
+    """The core's per-point material arrays (view (k, 3), kind (k,), params (k, N)[, smooth
+    normal (k, 3)]) or None when every material is diffuse and no normal is bent. `base`:
+    textured base colours from `reflectance`."""
+    bent = s.smooth_normal is not None
+    if not (len(mesh.material_kind) and mesh.material_kind.max() > 0) and not bent:
         return None
     params = mesh.material_params[s.material].copy()
     if base is not None:
         sel = ~np.isnan(base[:, 0])
         params[sel, :3] = base[sel]
-    return (np.ascontiguousarray(-np.asarray(d), np.float32), mesh.material_kind[s.material].copy(), params)
+    out = (np.ascontiguousarray(-np.asarray(d), np.float32), mesh.material_kind[s.material].copy(), params)
+    return out + (np.ascontiguousarray(s.smooth_normal, np.float32),) if bent else out
+
+
+def core_material_kwargs(material):
+    """ShadingInput keyword arguments of `material_arrays`' tuple (or {} for None)."""
+    if material is None:
+        return {}
+    kw = dict(view=material[0], material_kind=material[1], material_params=material[2])
+    if len(material) > 3:
+        kw["smooth_normal"] = material[3]
+    return kw
 
 
 def emission_textured(mesh, mats, uv):

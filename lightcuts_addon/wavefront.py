@@ -24,11 +24,14 @@ class Driver:
         self.dispatch = dispatch  # a one-thread executor: hands batches to the tracer's pool
         self.counters = counters
         self.rays_per_batch = int(rays_per_batch)
+        #: None: visibility is `tracer`'s occlusion (bool); else a function of (origins,
+        #: directions, tfar) giving float32 transmittances (see-through shadow casters).
+        self.visibility = None
 
     def _trace(self, batch):
         t0 = time.perf_counter()
         o, d, tf = batch
-        vis = ~self.tracer.occluded(o, d, tf)
+        vis = ~self.tracer.occluded(o, d, tf) if self.visibility is None else self.visibility(o, d, tf)
         self.counters.trace_seconds += time.perf_counter() - t0
         return vis
 

@@ -170,7 +170,7 @@ def test_operator_names_unsupported_material(cmp, tmp_path):
         shiny.use_nodes = True
     nt = shiny.node_tree
     nt.nodes.clear()
-    em = nt.nodes.new('ShaderNodeBsdfGlossy')
+    em = nt.nodes.new('ShaderNodeBsdfToon')  # a shader Lightcuts replaces (grey diffuse)
     out = nt.nodes.new('ShaderNodeOutputMaterial')
     nt.links.new(em.outputs[0], out.inputs['Surface'])
     scenes.add_box("Lamp", (0.3, 0.3, 0.3), (-0.8, -0.3, 0.15), shiny)

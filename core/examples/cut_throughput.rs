@@ -38,11 +38,10 @@ fn main() {
         .collect();
     let ls = Arc::new(LightSet { lights });
     let pts: Vec<ShadingPoint> = (0..np)
-        .map(|_| ShadingPoint {
-            position: Vec3::new(uniform(&mut st) * 20.0 - 10.0, uniform(&mut st) * 20.0 - 10.0, 0.0),
-            normal: Vec3::new(0.0, 0.0, 1.0),
-            geom_normal: Vec3::new(0.0, 0.0, 1.0),
-            albedo: [0.5, 0.5, 0.5],
+        .map(|_| {
+            let z = Vec3::new(0.0, 0.0, 1.0);
+            let p = Vec3::new(uniform(&mut st) * 20.0 - 10.0, uniform(&mut st) * 20.0 - 10.0, 0.0);
+            ShadingPoint::new(p, z, z, [0.5, 0.5, 0.5])
         })
         .collect();
     let t = Instant::now();

@@ -121,12 +121,12 @@ fn main() {
     let pts: Vec<ShadingPoint> = (0..4000)
         .map(|_| {
             let n = Vec3::new(0.0, 0.0, 1.0);
-            ShadingPoint {
-                position: Vec3::new(r.range(-4.0, 4.0) as f32, r.range(-4.0, 4.0) as f32, 0.0),
-                normal: n,
-                geom_normal: n,
-                albedo: [0.8, 0.5, 0.3],
-            }
+            ShadingPoint::new(
+                Vec3::new(r.range(-4.0, 4.0) as f32, r.range(-4.0, 4.0) as f32, 0.0),
+                n,
+                n,
+                [0.8, 0.5, 0.3],
+            )
         })
         .collect();
     let params = ShadingParams::default();

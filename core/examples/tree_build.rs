@@ -100,11 +100,9 @@ fn lights(n: usize, seed: u64) -> LightSet {
 fn points(n: usize, seed: u64) -> Vec<ShadingPoint> {
     let mut r = Rng(seed);
     (0..n)
-        .map(|_| ShadingPoint {
-            position: Vec3::new(r.next() * 100.0 - 50.0, r.next() * 100.0 - 50.0, 0.0),
-            normal: Vec3::new(0.0, 0.0, 1.0),
-            geom_normal: Vec3::new(0.0, 0.0, 1.0),
-            albedo: [0.8, 0.8, 0.8],
+        .map(|_| {
+            let z = Vec3::new(0.0, 0.0, 1.0);
+            ShadingPoint::new(Vec3::new(r.next() * 100.0 - 50.0, r.next() * 100.0 - 50.0, 0.0), z, z, [0.8, 0.8, 0.8])
         })
         .collect()
 }

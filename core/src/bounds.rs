@@ -184,12 +184,7 @@ mod tests {
         // G is ~1e80; the result must be exactly 0, not NaN or inf.
         let params = ShadingParams { min_distance: 1e-40, ..ShadingParams::default() };
         let bbox = Aabb { min: Vec3::new(-1.0, -1.0, -2.0), max: Vec3::new(1.0, 1.0, -1e-3) };
-        let sp = ShadingPoint {
-            position: Vec3::ZERO,
-            normal: Vec3::new(0.0, 0.0, 1.0),
-            geom_normal: Vec3::new(0.0, 0.0, 1.0),
-            albedo: [1.0; 3],
-        };
+        let sp = ShadingPoint::new(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, 1.0), [1.0; 3]);
         assert_eq!(cluster_bound(LightKind::Omni, &bbox, &Cone::FULL, &sp, &params), 0.0);
         // Inside the box: finite, and at least 1/(pi min_distance^2) in f64.
         let bbox = Aabb { min: Vec3::new(-1.0, -1.0, -1.0), max: Vec3::new(1.0, 1.0, 1.0) };

@@ -727,6 +727,16 @@ impl Bsdf {
         out
     }
 
+    /// The Lambertian part of `eval64` (`kd cos(n, wi)`, zero below the horizon): the lobe a
+    /// bump's terminator term softens (`shading::bump_shadowing`).
+    pub fn diffuse64(&self, wi: Vec3) -> [f64; 3] {
+        let ci = self.n.dot(DVec3::from(wi).normalized());
+        if ci <= 0.0 {
+            return [0.0; 3];
+        }
+        self.kd.map(|k| k * ci)
+    }
+
     /// `f(wo, wi) cos(n, wi)`, RGB f32.
     #[inline]
     pub fn eval(&self, wi: Vec3) -> Rgb {

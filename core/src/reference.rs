@@ -198,11 +198,9 @@ mod tests {
             });
         }
         let pts = (0..np)
-            .map(|j| ShadingPoint {
-                position: Vec3::new(j as f32 * 0.1 - 1.0, 0.3, 0.0),
-                normal: Vec3::new(0.0, 0.0, 1.0),
-                geom_normal: Vec3::new(0.0, 0.0, 1.0),
-                albedo: [0.8, 0.5, 0.2],
+            .map(|j| {
+                let z = Vec3::new(0.0, 0.0, 1.0);
+                ShadingPoint::new(Vec3::new(j as f32 * 0.1 - 1.0, 0.3, 0.0), z, z, [0.8, 0.5, 0.2])
             })
             .collect();
         (Arc::new(LightSet { lights }), pts)

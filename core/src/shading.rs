@@ -22,6 +22,47 @@ pub struct ShadingPoint {
     pub geom_normal: Vec3,
     /// Diffuse reflectance.
     pub albedo: Rgb,
+    /// The shading normal before a normal or bump map bent it (unit, facing the viewer); equal to
+    /// `normal` when nothing bent it. A bent normal must not light the back of the surface
+    /// (`bump_shadowing`).
+    pub smooth_normal: Vec3,
+}
+
+impl ShadingPoint {
+    /// A point whose shading normal is not bent (`smooth_normal == normal`).
+    pub fn new(position: Vec3, normal: Vec3, geom_normal: Vec3, albedo: Rgb) -> ShadingPoint {
+        ShadingPoint { position, normal, geom_normal, albedo, smooth_normal: normal }
+    }
+}
+
+/// Cycles' `bump_shadowing_term` for a light in direction `w`: 1 for an unbent normal; 0 when
+/// the light and the bent normal are on opposite sides of the smooth surface (light from behind
+/// the surface); for diffuse reflection, the GGX shadowing `G1` of a microsurface as rough as the
+/// bend (roughness^2 = tan^2(bend) / 8, Conty Estevez et al. 2019), so that light fades smoothly
+/// towards the smooth surface's terminator. At most 1: the cluster bounds stay bounds.
+#[inline]
+pub fn bump_shadowing(sp: &ShadingPoint, w: Vec3, diffuse: bool) -> f32 {
+    if sp.smooth_normal == sp.normal {
+        return 1.0;
+    }
+    let cos_si = sp.smooth_normal.dot(w);
+    let cos_sn = sp.smooth_normal.dot(sp.normal);
+    if cos_si * cos_sn * sp.normal.dot(w) < 0.0 {
+        return 0.0;
+    }
+    if !diffuse {
+        return 1.0;
+    }
+    let (cos_i, cos_d) = (cos_si.abs(), cos_sn.abs());
+    if cos_d >= 1.0 || cos_i >= 1.0 {
+        return 1.0;
+    }
+    if cos_i < 1e-6 {
+        return 0.0;
+    }
+    let alpha2 = (0.125 * (1.0 / (cos_d * cos_d) - 1.0)).clamp(0.0, 1.0);
+    let tan2_i = 1.0 / (cos_i * cos_i) - 1.0;
+    2.0 / (1.0 + (1.0 + alpha2 * tan2_i).sqrt())
 }
 
 /// Shading points with their optional per-point materials: what every integrator shades.
@@ -240,7 +281,7 @@ pub fn unshadowed_term(light: &PointLight, sp: &ShadingPoint, glossy: Option<&Bs
             if cos <= 0.0 || g <= 0.0 {
                 [0.0; 3]
             } else {
-                let s = cos * INV_PI * g;
+                let s = cos * INV_PI * g * bump_shadowing(sp, w, true);
                 [s, s, s]
             }
         }
@@ -248,7 +289,18 @@ pub fn unshadowed_term(light: &PointLight, sp: &ShadingPoint, glossy: Option<&Bs
             if g <= 0.0 {
                 [0.0; 3]
             } else {
-                let m = clamp_material(b.eval(w), params);
+                let soft = bump_shadowing(sp, w, true);
+                let m = if soft == 1.0 {
+                    b.eval(w)
+                } else if bump_shadowing(sp, w, false) == 0.0 {
+                    [0.0; 3]
+                } else {
+                    // A bent normal: Cycles softens the diffuse lobe only (the specular lobes get
+                    // the side test).
+                    let (f, d) = (b.eval64(w), b.diffuse64(w));
+                    [0, 1, 2].map(|c| (f[c] - d[c] * (1.0 - soft as f64)).max(0.0) as f32)
+                };
+                let m = clamp_material(m, params);
                 [m[0] * g, m[1] * g, m[2] * g]
             }
         }
@@ -331,12 +383,7 @@ mod tests {
     use crate::lights::Spot;
 
     fn plane_point() -> ShadingPoint {
-        ShadingPoint {
-            position: Vec3::ZERO,
-            normal: Vec3::new(0.0, 0.0, 1.0),
-            geom_normal: Vec3::new(0.0, 0.0, 1.0),
-            albedo: [0.5, 0.5, 0.5],
-        }
+        ShadingPoint::new(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, 1.0), [0.5, 0.5, 0.5])
     }
 
     #[test]
@@ -425,5 +472,61 @@ mod tests {
         let s = sample_light(&light, &plane_point(), &ShadingParams::default()).unwrap();
         assert!(s.value.iter().all(|v| v.is_finite()));
         assert!(s.ray.origin.is_finite() && s.ray.direction.is_finite() && s.ray.tfar.is_finite());
+    }
+
+    fn bent(angle: f32) -> ShadingPoint {
+        // Smooth normal +Z, shading normal tilted by `angle` towards +X.
+        let mut sp = plane_point();
+        sp.normal = Vec3::new(angle.sin(), 0.0, angle.cos());
+        sp
+    }
+
+    fn dir(theta: f32) -> Vec3 {
+        Vec3::new(theta.sin(), 0.0, theta.cos())
+    }
+
+    #[test]
+    fn an_unbent_normal_is_not_shadowed_by_the_terminator_term() {
+        let sp = plane_point();
+        for t in [0.0f32, 0.5, 1.2, 1.55] {
+            assert_eq!(bump_shadowing(&sp, dir(t), true), 1.0);
+        }
+    }
+
+    #[test]
+    fn a_bent_normal_does_not_light_the_back_of_the_surface() {
+        // Tilted 40 degrees: a light 100 degrees from the smooth normal (below the surface) is
+        // above the bent normal's horizon (60 degrees from it) but must not light the point.
+        let sp = bent(0.7);
+        let w = dir(1.75);
+        assert!(sp.normal.dot(w) > 0.0 && sp.smooth_normal.dot(w) < 0.0);
+        assert_eq!(bump_shadowing(&sp, w, true), 0.0);
+        assert_eq!(bump_shadowing(&sp, w, false), 0.0);
+        let light = PointLight {
+            kind: LightKind::Directional,
+            position: w,
+            normal: Vec3::ZERO,
+            intensity: [1.0; 3],
+            spot: Spot::NONE,
+            cast_shadow: true,
+        };
+        assert!(sample_light(&light, &sp, &ShadingParams::default()).is_none());
+    }
+
+    #[test]
+    fn diffuse_light_fades_towards_the_smooth_terminator_as_ggx_shadowing() {
+        let sp = bent(0.5);
+        let alpha2 = 0.125 * (1.0 / (0.5f64.cos().powi(2)) - 1.0);
+        let mut last = 1.0f32;
+        for k in 0..=20 {
+            let t = 1.5 * k as f32 / 20.0;
+            let g = bump_shadowing(&sp, dir(t), true);
+            let ci = (t as f64).cos();
+            let expect = 2.0 / (1.0 + (1.0 + alpha2 * (1.0 / (ci * ci) - 1.0)).sqrt());
+            assert!((g as f64 - expect).abs() < 1e-5, "{t}: {g} vs {expect}");
+            assert!(g <= last + 1e-6 && g <= 1.0 && g > 0.0, "falls off towards the horizon");
+            last = g;
+            assert_eq!(bump_shadowing(&sp, dir(t), false), 1.0, "glossy lobes only get the side test");
+        }
     }
 }

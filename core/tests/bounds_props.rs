@@ -109,7 +109,7 @@ fn case(r: &mut Rng, kind: LightKind, spots: bool) -> Case {
         }
         _ => r.normal(),
     };
-    let sp = ShadingPoint { position, normal, geom_normal: normal, albedo: [1.0; 3] };
+    let sp = ShadingPoint::new(position, normal, normal, [1.0; 3]);
     let md = if r.chance(0.5) { 1e-4 } else { (scale * 10f64.powf(r.range(-7.0, -1.0))) as f32 };
     let params = ShadingParams { min_distance: md.max(f32::MIN_POSITIVE * 1e10), ..ShadingParams::default() };
     Case { lights, bbox, cone, sp, params }

@@ -320,7 +320,7 @@ fn degenerate_scenes_are_finite_and_match_the_reference() {
         .iter()
         .flat_map(|&n| {
             [p(0.0, 0.0, 0.0), p(1.0, 1.0, 1.0), p(0.5, 0.5, 0.5), p(1e5, -1e5, 3.0), p(1e-4, 0.0, 0.0)]
-                .map(|q| ShadingPoint { position: q, normal: n, geom_normal: n, albedo: [0.7, 0.7, 0.7] })
+                .map(|q| ShadingPoint::new(q, n, n, [0.7, 0.7, 0.7]))
         })
         .collect();
     let tree = LightTree::build(&ls, 0);

@@ -25,12 +25,8 @@ fn grid(nx: usize, ny: usize, h: f32) -> Vec<ShadingPoint> {
     let mut v = Vec::new();
     for j in 0..ny {
         for i in 0..nx {
-            v.push(ShadingPoint {
-                position: Vec3::new(-1.0 + i as f32 * h, -1.0 + j as f32 * h, 0.0),
-                normal: Vec3::new(0.0, 0.0, 1.0),
-                geom_normal: Vec3::new(0.0, 0.0, 1.0),
-                albedo: [0.7, 0.6, 0.5],
-            });
+            let z = Vec3::new(0.0, 0.0, 1.0);
+            v.push(ShadingPoint::new(Vec3::new(-1.0 + i as f32 * h, -1.0 + j as f32 * h, 0.0), z, z, [0.7, 0.6, 0.5]));
         }
     }
     v

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..sampling import stratified_offsets
+from . import lens
 
 
 @dataclass
@@ -36,15 +37,21 @@ def render_region(scene, size_x, size_y):
     return 0, 0, size_x, size_y
 
 
-def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
-    """Eye rays for every sample of every pixel in `region` (pixels in Blender's order)."""
+def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0, matrix=None, shift_x=None):
+    """Eye rays for every sample of every pixel in `region` (pixels in Blender's order).
+
+    `matrix` (4x4) and `shift_x`: the camera of one stereo view (`RenderEngine.camera_model_matrix`
+    and `camera_shift_x`) instead of the camera's own. Depth of field (the camera's DOF settings)
+    makes every ray start on the lens (thin lens, lens.py)."""
     cam = camera_obj.data
-    m = np.array(camera_obj.matrix_world, dtype=np.float64)
+    m = np.array(camera_obj.matrix_world if matrix is None else matrix, dtype=np.float64)
     rot = m[:3, :3]
     # Strip scale from the camera transform: Blender ignores it for rays.
     rot = rot / np.linalg.norm(rot, axis=0, keepdims=True)
     eye = m[:3, 3]
     frame = np.array([tuple(v) for v in cam.view_frame(scene=scene)], dtype=np.float64)
+    if shift_x is not None and shift_x != cam.shift_x:
+        frame[:, 0] += (shift_x - cam.shift_x) * _shift_unit(cam, frame)
     tr, br, bl, tl = frame
     x0, y0, w, h = region
     offs = stratified_offsets(spp, seed)
@@ -75,6 +82,11 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
     else:
         raise ValueError(f"camera type {cam.type!r} is not supported (use Perspective or Orthographic)")
     pixel = np.repeat(np.arange(w * h), len(offs))
+    thin = lens.thin_lens(cam, m)
+    if thin is not None:
+        # Lens samples per (absolute pixel, sample): the same whatever the tiling.
+        ab = lens.lens_samples(px.astype(np.int64), py.astype(np.int64), len(offs), seed)
+        origins, dirs, zcos, t_offset = thin.rays(ab, origins, dirs, rot, eye, near, cam.type)
     return CameraExport(
         origins=np.ascontiguousarray(origins, dtype=np.float32),
         directions=np.ascontiguousarray(dirs, dtype=np.float32),
@@ -84,3 +96,14 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0):
         view_z=zcos.astype(np.float32),
         forward=forward,
     )
+
+
+def _shift_unit(cam, frame):
+    """Blender's shift unit in view-frame coordinates: the frame's size along the sensor-fit axis
+    (the larger one for Auto)."""
+    width = float(frame[0, 0] - frame[3, 0])
+    height = float(frame[0, 1] - frame[1, 1])
+    fit = cam.sensor_fit
+    if fit == 'HORIZONTAL' or (fit == 'AUTO' and width >= height):
+        return width
+    return height

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import compat
+from . import normals as normals_mod
+from . import opacity as opacity_mod
 from .textures import image_texture
 
 FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
@@ -58,6 +60,10 @@ class MaterialInfo:
     emission: tuple = (0.0, 0.0, 0.0)  # radiance = colour x strength (before texture)
     emission_texture: object = None
     emission_sides: str = 'BOTH'  # 'FRONT' | 'BACK' | 'BOTH' (Cycles' emission sampling)
+    #: The BSDF's weight and what the rest of the surface is (see-through or holdout), opacity.py.
+    opacity: object = field(default_factory=opacity_mod.Opacity)
+    pass_index: int = 0  # the material's pass index (IndexMA pass)
+    normal: object = None  # normals.NormalChain of the BSDF's Normal input (normal map, bump), or None
     warnings: list = field(default_factory=list)
 
     @property
@@ -115,6 +121,7 @@ def material_info(mat):
     info = MaterialInfo()
     if mat is None:
         return info
+    info.pass_index = int(mat.pass_index)
     ntree = compat.shader_tree(mat)
     if ntree is None:
         info.albedo = tuple(mat.diffuse_color[:3])
@@ -124,8 +131,18 @@ def material_info(mat):
     node = _output_surface_shader(ntree)
     if node is None:
         info.albedo = (0.0, 0.0, 0.0)  # nothing on Surface: Cycles renders black
+        if output_link(ntree, 'Volume') is not None:
+            # A volume-only material: Cycles renders no surface, rays pass it (the volume itself
+            # is named by unsupported.py).
+            info.opacity = opacity_mod.Opacity(0.0)
+        return info
+    node, info.opacity = opacity_mod.resolve(mat, node, info.warnings)
+    if node is None:  # a Transparent BSDF or a Holdout alone
+        info.albedo = (0.0, 0.0, 0.0)
         return info
     kind = node.bl_idname
+    if kind == 'ShaderNodeBsdfPrincipled' or kind == 'ShaderNodeBsdfDiffuse' or kind in GLOSSY_NODES:
+        info.normal = normals_mod.normal_chain(mat, node, info.warnings)
     if kind == 'ShaderNodeBsdfPrincipled':
         base, info.albedo_texture = _colour_input(mat, node.inputs['Base Color'], info, "Base Color")
         value = lambda name: _scalar_input(mat, node, name, info)  # noqa: E731
@@ -137,6 +154,11 @@ def material_info(mat):
         info.params = (*base, metallic, roughness, value('Specular IOR Level'), ior, *tint,
                        1.0 if node.distribution == 'MULTI_GGX' else 0.0)
         info.albedo = tuple(c * (1.0 - metallic) for c in base)
+        alpha, alpha_tex = opacity_mod.factor_input(mat, node.inputs['Alpha'], info.warnings, "Alpha")
+        if alpha_tex is not None and info.opacity.texture is not None:
+            info.warnings.append(f"material '{mat.name}': a textured Alpha inside a textured Mix Shader is not "
+                                 f"supported, using the Mix Shader's factor")
+        info.opacity = info.opacity.times(alpha, alpha_tex)
         unsupported = [n for n in ('Transmission Weight', 'Coat Weight', 'Sheen Weight', 'Subsurface Weight')
                        if n in node.inputs and (node.inputs[n].is_linked or node.inputs[n].default_value > 0.0)]
         if unsupported:

@@ -5,6 +5,7 @@ import numpy as np
 
 from ..sampling import orthonormal_frames
 from .materials import MaterialTable
+from .normals import loop_tangents
 
 MESH_TYPES = {'MESH', 'CURVE', 'SURFACE', 'META', 'FONT', 'CURVES', 'POINTCLOUD'}
 
@@ -28,6 +29,13 @@ class MeshExport:
     lights_diffuse: np.ndarray  # (T,) bool: the object's emission lights diffuse surfaces
     object_index: np.ndarray = None  # (T,) int32 into object_names: the object of each triangle
     object_names: list = field(default_factory=list)
+    holdout: np.ndarray = None  # (T,) bool: the object is a holdout (Object > Visibility > Mask, or its collection)
+    pass_index: np.ndarray = None  # (T,) float32 the object's pass index (IndexOB pass)
+    #: (T, 3, 3) float32 MikkTSpace tangent and bitangent (sign x normal x tangent) per corner, world
+    #: space, in the corner normal's scale (normal maps: shading_normals.py); None when no material
+    #: has a normal map, zeros on objects that need none.
+    corner_tangents: np.ndarray = None
+    corner_bitangents: np.ndarray = None
     materials: list = field(default_factory=list)  # materials.MaterialInfo per material
     material_names: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
@@ -38,9 +46,10 @@ class MeshExport:
         return len(self.triangles)
 
 
-def _mesh_arrays(obj):
-    """(verts, tris, corner normals, uvs, material slot per tri) of an evaluated mesh-like
-    object (mesh, curve, surface, metaball, text) in local space."""
+def _mesh_arrays(obj, tangents=False, warnings=None):
+    """(verts, tris, corner normals, uvs, material slot per tri, corner tangent frames or None)
+    of an evaluated mesh-like object (mesh, curve, surface, metaball, text) in local space.
+    `tangents`: also the MikkTSpace (tangent, bitangent) per corner, (T, 3, 2, 3)."""
     mesh = obj.to_mesh()
     try:
         mesh.calc_loop_triangles()
@@ -63,7 +72,18 @@ def _mesh_arrays(obj):
             uvs = uv.reshape(-1, 2)[loops].reshape(nt, 3, 2)
         else:
             uvs = np.zeros((nt, 3, 2), np.float32)
-        return verts.reshape(nv, 3), tris.reshape(nt, 3), normals, uvs, mat_idx
+        frames = None
+        if tangents and uv_layer is not None and nt:
+            try:
+                tan, sign = loop_tangents(mesh, uv_layer.name)
+                cnl = cn.reshape(-1, 3)
+                bit = sign[:, None] * np.cross(cnl, tan)
+                frames = np.stack([tan[loops], bit[loops]], 1).reshape(nt, 3, 2, 3)
+            except RuntimeError as e:
+                warnings.append(f"object '{obj.name}': no tangents for its normal map ({e}), the map is ignored")
+        elif tangents:
+            warnings.append(f"object '{obj.name}': its normal map needs a UV map, the map is ignored")
+        return verts.reshape(nv, 3), tris.reshape(nt, 3), normals, uvs, mat_idx, frames
     finally:
         obj.to_mesh_clear()
 
@@ -123,7 +143,7 @@ def _pointcloud_arrays(obj):
     tris = (sf[None] + (np.arange(n) * len(sv))[:, None, None]).reshape(-1, 3)
     normals = np.broadcast_to(sv[sf][None], (n,) + sf.shape + (3,)).reshape(-1, 3, 3)
     return (verts.astype(np.float32), tris.astype(np.int32), normals.astype(np.float32),
-            np.zeros((len(tris), 3, 2), np.float32), np.repeat(mat, len(sf)))
+            np.zeros((len(tris), 3, 2), np.float32), np.repeat(mat, len(sf)), None)
 
 
 #: Sides of the tube a hair curve becomes.
@@ -161,20 +181,17 @@ def _curves_arrays(obj):
     c, d = a + TUBE_SIDES, b + TUBE_SIDES
     tris = np.concatenate([np.stack([a, b, d], -1), np.stack([a, d, c], -1)], 1).reshape(-1, 3)
     return (verts.astype(np.float32), tris.astype(np.int32), normals_v[tris].astype(np.float32),
-            np.zeros((len(tris), 3, 2), np.float32), np.zeros(len(tris), np.int32))
+            np.zeros((len(tris), 3, 2), np.float32), np.zeros(len(tris), np.int32), None)
 
 
-def _local_arrays(obj):
-    """(verts, tris, corner normals, uvs, material slot per tri, slots) of one evaluated object,
-    in local space. Raises RuntimeError when Blender cannot give its geometry."""
+def _local_arrays(obj, tangents=False, warnings=None):
+    """(verts, tris, corner normals, uvs, material slot per tri, tangent frames or None) of one
+    evaluated object, in local space. Raises RuntimeError when Blender cannot give its geometry."""
     if obj.type == 'POINTCLOUD':
-        arrays = _pointcloud_arrays(obj)
-    elif obj.type == 'CURVES':
-        arrays = _curves_arrays(obj)
-    else:
-        arrays = _mesh_arrays(obj)
-    slots = [s.material for s in obj.material_slots] if obj.material_slots else [None]
-    return arrays + (slots,)
+        return _pointcloud_arrays(obj)
+    if obj.type == 'CURVES':
+        return _curves_arrays(obj)
+    return _mesh_arrays(obj, tangents, warnings)
 
 
 def _normal_matrix(m3):
@@ -197,6 +214,9 @@ def export_meshes(depsgraph):
     transforms scaled to 0 (rendered flattened, as Cycles does), mirrored transforms (the
     winding is reversed so that geometric and shading normals agree)."""
     table = MaterialTable()
+    view_layer = depsgraph.view_layer
+    #: View Layer > Override > Material replaces every material, as in Cycles.
+    override = getattr(view_layer, "material_override", None)
     parts = []
     cache = {}
     offset = 0
@@ -206,6 +226,8 @@ def export_meshes(depsgraph):
         obj = inst.object
         if obj.type not in MESH_TYPES:
             continue
+        if not inst.show_self:
+            continue  # an instancer with Show Emitter / Show Instancer for Render off
         vis_cam = bool(obj.visible_camera)
         vis_shadow = bool(obj.visible_shadow)
         if not vis_cam and not vis_shadow:
@@ -217,10 +239,16 @@ def export_meshes(depsgraph):
             continue
         # Instances of one object share its evaluated geometry: convert it once.
         key = (obj.name_full, obj.data.as_pointer() if obj.data is not None else 0)
+        slots = [s.material for s in obj.material_slots] if obj.material_slots else [None]
+        if override is not None:
+            slots = [override] * len(slots)
+        slot_to_global = np.array([table.index(s) for s in slots], np.int32)
+        needs_tangents = any(table.infos[i].normal is not None and table.infos[i].normal.needs_tangents
+                             for i in slot_to_global)
         local = cache.get(key)
         if local is None:
             try:
-                local = _local_arrays(obj)
+                local = _local_arrays(obj, needs_tangents, warnings)
             except RuntimeError as e:
                 warnings.append(f"object '{obj.name}' ({obj.type.lower()}): its geometry cannot be read ({e}), "
                                 f"not rendered")
@@ -230,7 +258,7 @@ def export_meshes(depsgraph):
             cache[key] = local
         if local is None:
             continue
-        verts, tris, normals, uvs, mat_idx, slots = local
+        verts, tris, normals, uvs, mat_idx, frames = local
         if len(tris) == 0:
             continue
         nmat, det = _normal_matrix(m[:3, :3])
@@ -247,6 +275,7 @@ def export_meshes(depsgraph):
                             f"from the origin, not rendered")
             wv[far] = 0.0
             tris, normals, uvs, mat_idx = tris[~drop], normals[~drop], uvs[~drop], mat_idx[~drop]
+            frames = None if frames is None else frames[~drop]
             if len(tris) == 0:
                 continue
         wverts = wv.astype(np.float32)
@@ -256,23 +285,32 @@ def export_meshes(depsgraph):
             tris = tris[:, [0, 2, 1]]
             normals = normals[:, [0, 2, 1]]
             uvs = uvs[:, [0, 2, 1]]
+            frames = None if frames is None else frames[:, [0, 2, 1]]
         wn = normals.reshape(-1, 3).astype(np.float64) @ nmat.T
-        wn /= np.maximum(np.linalg.norm(wn, axis=1, keepdims=True), 1e-30)
+        wlen = np.maximum(np.linalg.norm(wn, axis=1, keepdims=True), 1e-30)
+        wn /= wlen
+        wframes = None
+        if frames is not None:
+            # Tangent and bitangent through the normal matrix, in the normal's scale: Cycles builds the
+            # mapped normal in object space and transforms it as a normal.
+            wframes = (frames.reshape(-1, 2, 3).astype(np.float64) @ nmat.T) / wlen[:, None, :]
+            wframes = wframes.reshape(-1, 3, 2, 3).astype(np.float32)
         objects += 1
-        slot_to_global = np.array([table.index(s) for s in slots], np.int32)
         gmat = slot_to_global[np.clip(mat_idx, 0, len(slots) - 1)]
         parts.append((wverts, tris + offset, wn.reshape(-1, 3, 3).astype(np.float32), uvs, gmat, vis_cam, vis_shadow,
-                      bool(obj.visible_diffuse), obj.name))
+                      bool(obj.visible_diffuse), obj.name, _is_holdout(obj, view_layer), float(obj.pass_index),
+                      wframes))
         offset += len(wverts)
     warnings = sorted(set(table.warnings)) + list(dict.fromkeys(warnings))  # once per object, not per instance
     names = {}
     if not parts:
         z3 = np.zeros((0, 3), np.float32)
+        none = np.zeros(0, bool)
         return MeshExport(z3, np.zeros((0, 3), np.int32), np.zeros((0, 3, 3), np.float32),
                           np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), table.albedo(), table.emission(),
-                          table.kinds(), table.params(),
-                          np.zeros(0, bool), np.zeros(0, bool), np.zeros(0, bool), table.infos, table.names,
-                          warnings, 0)
+                          table.kinds(), table.params(), none, none, none, object_index=np.zeros(0, np.int32),
+                          holdout=none, pass_index=np.zeros(0, np.float32), materials=table.infos,
+                          material_names=table.names, warnings=warnings, objects=0)
     return MeshExport(
         vertices=np.ascontiguousarray(np.concatenate([p[0] for p in parts])),
         triangles=np.ascontiguousarray(np.concatenate([p[1] for p in parts])),
@@ -286,6 +324,9 @@ def export_meshes(depsgraph):
         visible_camera=np.concatenate([np.full(len(p[1]), p[5]) for p in parts]),
         casts_shadow=np.concatenate([np.full(len(p[1]), p[6]) for p in parts]),
         lights_diffuse=np.concatenate([np.full(len(p[1]), p[7]) for p in parts]),
+        holdout=np.concatenate([np.full(len(p[1]), p[9]) for p in parts]),
+        pass_index=np.concatenate([np.full(len(p[1]), p[10], np.float32) for p in parts]),
+        **_tangent_arrays(parts),
         materials=table.infos,
         material_names=table.names,
         warnings=warnings,
@@ -296,9 +337,29 @@ def export_meshes(depsgraph):
     )
 
 
+def _is_holdout(obj, view_layer):
+    """Object > Visibility > Mask > Holdout, or a holdout collection of the view layer (asked of
+    the original object: the evaluated one does not know its collections)."""
+    if getattr(obj, "is_holdout", False):
+        return True
+    try:
+        return bool(getattr(obj, "original", obj).holdout_get(view_layer=view_layer))
+    except (AttributeError, RuntimeError, TypeError):
+        return False
+
+
+def _tangent_arrays(parts):
+    """corner_tangents / corner_bitangents of MeshExport (None when no part has tangents)."""
+    if all(p[11] is None for p in parts):
+        return {}
+    fr = np.concatenate([p[11] if p[11] is not None else np.zeros((len(p[1]), 3, 2, 3), np.float32)
+                         for p in parts])
+    return dict(corner_tangents=np.ascontiguousarray(fr[:, :, 0]), corner_bitangents=np.ascontiguousarray(fr[:, :, 1]))
+
+
 def _drop_non_finite(obj, local, warnings):
     """Drop the faces that use a non-finite vertex, UV or normal (one warning per object)."""
-    verts, tris, normals, uvs, mat_idx, slots = local
+    verts, tris, normals, uvs, mat_idx, frames = local
     bad_v = ~np.isfinite(verts).all(1)
     bad = bad_v[tris].any(1) if len(tris) else np.zeros(0, bool)
     normals = np.where(np.isfinite(normals), normals, 0.0).astype(np.float32)  # zero: falls back to geometric
@@ -309,4 +370,7 @@ def _drop_non_finite(obj, local, warnings):
         keep = ~bad
         verts = np.where(bad_v[:, None], 0.0, verts).astype(np.float32)
         tris, normals, uvs, mat_idx = tris[keep], normals[keep], uvs[keep], mat_idx[keep]
-    return verts, tris, normals, uvs, mat_idx, slots
+        frames = None if frames is None else frames[keep]
+    if frames is not None:
+        frames = np.where(np.isfinite(frames), frames, 0.0).astype(np.float32)
+    return verts, tris, normals, uvs, mat_idx, frames

@@ -37,13 +37,20 @@ pub struct ShadingInput {
 #[pymethods]
 impl ShadingInput {
     #[new]
-    #[pyo3(signature = (position, normal, geom_normal, albedo, *, view=None, material_kind=None, material_params=None))]
+    #[pyo3(signature = (position, normal, geom_normal, albedo, *, view=None, material_kind=None, material_params=None,
+                        smooth_normal=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         position: PyReadonlyArray2<f32>, normal: PyReadonlyArray2<f32>, geom_normal: PyReadonlyArray2<f32>,
         albedo: PyReadonlyArray2<f32>, view: Option<PyReadonlyArray2<f32>>,
         material_kind: Option<PyReadonlyArray1<u8>>, material_params: Option<PyReadonlyArray2<f32>>,
+        smooth_normal: Option<PyReadonlyArray2<f32>>,
     ) -> PyResult<Self> {
-        let mut rx = Receivers::diffuse(shading_points(&position, &normal, &geom_normal, &albedo)?);
+        let mut pts = shading_points(&position, &normal, &geom_normal, &albedo)?;
+        if let Some(sn) = smooth_normal {
+            set_smooth_normals(&mut pts, &sn)?;
+        }
+        let mut rx = Receivers::diffuse(pts);
         if let Some(m) = materials(&rx.points, view, material_kind, material_params)? {
             rx.set_materials(m);
         }
@@ -81,14 +88,28 @@ fn shading_points(
         if g == Vec3::ZERO {
             g = s;
         }
-        out.push(ShadingPoint {
-            position: p[i],
-            normal: if s == Vec3::ZERO { g } else { s },
-            geom_normal: g,
-            albedo: [a[i].x.max(0.0), a[i].y.max(0.0), a[i].z.max(0.0)],
-        });
+        out.push(ShadingPoint::new(
+            p[i],
+            if s == Vec3::ZERO { g } else { s },
+            g,
+            [a[i].x.max(0.0), a[i].y.max(0.0), a[i].z.max(0.0)],
+        ));
     }
     Ok(out)
+}
+
+/// `smooth_normal` (n, 3): the shading normals before a normal or bump map bent them (the
+/// terminator test, `shading::bump_shadowing`); a zero row means "not bent".
+fn set_smooth_normals(pts: &mut [ShadingPoint], sn: &PyReadonlyArray2<f32>) -> PyResult<()> {
+    check_rows("smooth_normal", sn, pts.len(), 3)?;
+    for (i, (p, s)) in pts.iter_mut().zip(rows(sn)?).enumerate() {
+        if !s.is_finite() {
+            return Err(PyValueError::new_err(format!("shading point {i} has a non-finite smooth normal")));
+        }
+        let s = s.normalized();
+        p.smooth_normal = if s == Vec3::ZERO { p.normal } else { s };
+    }
+    Ok(())
 }
 
 /// Per-point materials from the optional keyword arrays (layout in the module doc); `None`

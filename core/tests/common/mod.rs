@@ -112,12 +112,12 @@ pub fn points(n: usize, seed: u64) -> Vec<ShadingPoint> {
     (0..n)
         .map(|_| {
             let nrm = if r.chance(0.7) { Vec3::new(0.0, 0.0, 1.0) } else { r.in_cone(Vec3::new(0.0, 0.0, 1.0), 1.2) };
-            ShadingPoint {
-                position: Vec3::new(r.range(-6.0, 6.0) as f32, r.range(-6.0, 6.0) as f32, r.range(0.0, 0.3) as f32),
-                normal: nrm,
-                geom_normal: nrm,
-                albedo: [0.8, 0.6, 0.3],
-            }
+            ShadingPoint::new(
+                Vec3::new(r.range(-6.0, 6.0) as f32, r.range(-6.0, 6.0) as f32, r.range(0.0, 0.3) as f32),
+                nrm,
+                nrm,
+                [0.8, 0.6, 0.3],
+            )
         })
         .collect()
 }
