@@ -1,8 +1,9 @@
 """Depth of field and stereo views through the installed add-on against Cycles.
 
 Depth of field: three boxes at 2, 4 and 8 m, focus on the middle one (by distance and by focus
-object), 35 mm at f/0.05 (a blur of several pixels at 40x30), round and 6-bladed apertures. Lightcuts takes 64 eye samples per
-pixel (jittered in the pixel and on the lens), Cycles 1024 with a 1-pixel box filter. Tolerances:
+object), 35 mm at f/0.05 (a blur of several pixels at 40x30), round and 6-bladed apertures.
+Lightcuts takes 64 eye samples per pixel (jittered in the pixel and on the lens), Cycles 1024
+with a 1-pixel box filter. Tolerances:
 image mean within 1%; the mean absolute difference over 2x2 blocks (which averages the lens
 noise) within 2% of the image mean, where the pinhole render is at least 4x farther.
 

@@ -65,7 +65,8 @@ def test_material_override_as_cycles(empty_scene, addon):
     assert _p99(plain, ref) > 0.1
 
 
-@pytest.mark.skipif("world_override" not in bpy.types.ViewLayer.bl_rna.properties, reason="no world override in this Blender")
+@pytest.mark.skipif("world_override" not in bpy.types.ViewLayer.bl_rna.properties,
+                    reason="no world override in this Blender")
 def test_world_override_as_cycles(empty_scene, addon):
     sc = _override_scene()
     bright = bpy.data.worlds.new("Bright")
