@@ -185,6 +185,13 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         self._report_all('WARNING', renderer.warnings)
         warnings += renderer.warnings
         simulated = simulation_report(lights, world, renderer, wanted, settings)
+        if renderer.transparency is not None:
+            simulated["see-through surfaces"] = renderer.transparency.describe()
+            if settings.indirect_bounces > 0:
+                late = ["indirect light: photons treat see-through surfaces as opaque (VPLs on them are not "
+                        "weighted by their alpha)"]
+                warnings += late
+                self._report_all('WARNING', late)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
         spp = settings.spp
         # Every view of the render (stereo: 'left' and 'right'; mono: one view ''), its tiles in turn.

@@ -72,6 +72,13 @@ class Transparency:
         self.tri_see_through = (self.mat_clear & (self.mat_rest.max(1) > 0))[mat] & ~holdout_obj \
             if len(mat) else np.zeros(0, bool)
 
+    def describe(self):
+        """One line for the render's simulation report."""
+        mats = int(self.mat_clear.sum())
+        objs = "holdout objects, " if self.tri_holdout.any() else ""
+        return (f"{mats} see-through or holdout material{'s' if mats != 1 else ''}, {objs}"
+                f"{int(self.tri_clear.sum())} triangles, at most {self.max_bounces} transparent bounces")
+
     @property
     def any(self):
         return bool(self.tri_clear.any())

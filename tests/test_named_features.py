@@ -56,6 +56,17 @@ def _feature_scene():
     wout = next(n for n in wt.nodes if n.bl_idname == 'ShaderNodeOutputWorld')
     wt.links.new(wt.nodes.new('ShaderNodeVolumeScatter').outputs[0], wout.inputs['Volume'])
     sc.render.use_motion_blur = True
+    sc.render.use_multiview = True
+    sc.render.views_format = 'MULTIVIEW'
+    glow = bpy.data.materials.new("Glow")
+    nt = S.blender_env.compat.ensure_shader_tree(glow)
+    nt.nodes.clear()
+    mix = nt.nodes.new('ShaderNodeMixShader')
+    mix.inputs['Fac'].default_value = 0.5
+    nt.links.new(nt.nodes.new('ShaderNodeBsdfTransparent').outputs[0], mix.inputs[1])
+    nt.links.new(nt.nodes.new('ShaderNodeEmission').outputs[0], mix.inputs[2])
+    nt.links.new(mix.outputs[0], nt.nodes.new('ShaderNodeOutputMaterial').inputs['Surface'])
+    S.add_box("Lantern", (0.2, 0.2, 0.2), (0.8, 0.8, 0.5), glow)
     vl = bpy.context.view_layer
     vl.aovs.add().name = "Dirt"
     vl.lightgroups.add(name="Key")
@@ -84,17 +95,27 @@ EXPECTED = [
     "light group passes not written: Key",
     "Cryptomatte passes not written",
     "passes not written: Emit, GlossDir",
+    "multi-view: every view is rendered with the active camera's lens and sensor (its own camera's position)",
+]
+#: Named by the render's export (the comparison lists them after rendering).
+EXPECTED_RENDER = [
+    "material 'Glow': its emission lights the scene unweighted by its alpha (what the camera sees of it is weighted)",
+    "indirect light: photons treat see-through surfaces as opaque (VPLs on them are not weighted by their alpha)",
 ]
 
 
 def test_each_named_feature_is_in_the_render_warnings_and_the_compare_issues(empty_scene, addon):
     sc = _feature_scene()
-    S.render_lightcuts(sc, 'LIGHTCUTS')
+    sc.render.engine = 'LIGHTCUTS'
+    sc.lightcuts.indirect_bounces, sc.lightcuts.vpl_count = 1, 200
+    bpy.ops.render.render()  # not written: multi-view files are one per view
     warnings = addon.engine.LAST_STATS["warnings"]
     issues = scene_issues(sc)
     for w in EXPECTED + [f"world '{sc.world.name}': volume not simulated"]:
         assert w in warnings, (w, warnings)
         assert w in issues, (w, issues)
+    for w in EXPECTED_RENDER:
+        assert w in warnings, (w, warnings)
     assert len([w for w in warnings if w.startswith("object 'Linked'")]) == 2  # one per feature and object
 
 

@@ -205,6 +205,9 @@ def material_info(mat):
     if info.emission_sides == 'NONE':
         info.emission = (0.0, 0.0, 0.0)
         info.emission_texture = None
+    if info.emits and not info.opacity.opaque:
+        info.warnings.append(f"material '{mat.name}': its emission lights the scene unweighted by its alpha "
+                             f"(what the camera sees of it is weighted)")
     return info
 
 

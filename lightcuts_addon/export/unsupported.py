@@ -92,6 +92,9 @@ def named_features(scene, view_layer, objects):
     wtree = compat.shader_tree(world)
     if wtree is not None and output_link(wtree, 'Volume', 'ShaderNodeOutputWorld') is not None:
         out.append(f"world '{world.name}': volume not simulated")
+    if scene.render.use_multiview and scene.render.views_format == 'MULTIVIEW':
+        out.append("multi-view: every view is rendered with the active camera's lens and sensor (its own "
+                   "camera's position)")
     if scene.render.use_motion_blur:
         out.append("motion blur not simulated (every object at the frame's time)")
     if view_layer is not None:
