@@ -217,6 +217,7 @@ def export_meshes(depsgraph):
     view_layer = depsgraph.view_layer
     #: View Layer > Override > Material replaces every material, as in Cycles.
     override = getattr(view_layer, "material_override", None)
+    holdout_collections = layer_collections_with(view_layer, "holdout")
     parts = []
     cache = {}
     offset = 0
@@ -297,9 +298,9 @@ def export_meshes(depsgraph):
             wframes = wframes.reshape(-1, 3, 2, 3).astype(np.float32)
         objects += 1
         gmat = slot_to_global[np.clip(mat_idx, 0, len(slots) - 1)]
+        holdout = _is_holdout(obj, view_layer, holdout_collections)
         parts.append((wverts, tris + offset, wn.reshape(-1, 3, 3).astype(np.float32), uvs, gmat, vis_cam, vis_shadow,
-                      bool(obj.visible_diffuse), obj.name, _is_holdout(obj, view_layer), float(obj.pass_index),
-                      wframes))
+                      bool(obj.visible_diffuse), obj.name, holdout, float(obj.pass_index), wframes))
         offset += len(wverts)
     warnings = sorted(set(table.warnings)) + list(dict.fromkeys(warnings))  # once per object, not per instance
     names = {}
@@ -337,11 +338,25 @@ def export_meshes(depsgraph):
     )
 
 
-def _is_holdout(obj, view_layer):
+def layer_collections_with(view_layer, flag):
+    """Whether any layer collection of the view layer has `flag` ('holdout', 'indirect_only') set."""
+    stack = [view_layer.layer_collection] if view_layer is not None else []
+    while stack:
+        lc = stack.pop()
+        if getattr(lc, flag, False):
+            return True
+        stack.extend(lc.children)
+    return False
+
+
+def _is_holdout(obj, view_layer, collections=True):
     """Object > Visibility > Mask > Holdout, or a holdout collection of the view layer (asked of
-    the original object: the evaluated one does not know its collections)."""
+    the original object: the evaluated one does not know its collections). `collections`: some
+    layer collection is a holdout (else the per-object question is skipped)."""
     if getattr(obj, "is_holdout", False):
         return True
+    if not collections:
+        return False
     try:
         return bool(getattr(obj, "original", obj).holdout_get(view_layer=view_layer))
     except (AttributeError, RuntimeError, TypeError):

@@ -7,6 +7,7 @@ Material-level approximations (a shader node the exporter replaces, anisotropy, 
 by export/materials.py, once per material."""
 from .. import compat
 from .materials import output_link
+from .mesh import layer_collections_with
 
 #: Cycles passes (view-layer property -> pass name) the engine does not write.
 _PASSES_NOT_WRITTEN = (
@@ -62,6 +63,7 @@ def named_features(scene, view_layer, objects):
     objects that render (evaluated or original; each named once)."""
     out = []
     seen_mats = {}
+    indirect_layers = layer_collections_with(view_layer, "indirect_only")
     for ob in objects:
         if ob.type == 'LIGHT':
             if _light_nodes(ob.data):
@@ -74,7 +76,7 @@ def named_features(scene, view_layer, objects):
             out.append(f"object '{ob.name}': {what} not simulated (every light lights and shadows it)")
         try:
             # Asked of the original object: the evaluated one does not know its collections.
-            indirect_only = getattr(ob, "original", ob).indirect_only_get(view_layer=view_layer)
+            indirect_only = indirect_layers and getattr(ob, "original", ob).indirect_only_get(view_layer=view_layer)
         except (AttributeError, RuntimeError, TypeError):
             indirect_only = False
         if indirect_only:
