@@ -158,7 +158,7 @@ def test_a_volume_only_material_has_no_surface(empty_scene, addon):
     assert "object 'Top': volume shader of material 'Fog' not simulated" in addon.engine.LAST_STATS["warnings"]
 
 
-@pytest.mark.parametrize("case", ["holdout shader", "holdout mix", "object holdout"])
+@pytest.mark.parametrize("case", ["holdout shader", "holdout mix", "object holdout", "collection holdout"])
 @pytest.mark.parametrize("film_transparent", [False, True])
 def test_holdout_and_film_transparent_alpha_as_cycles(empty_scene, addon, case, film_transparent):
     def make():
@@ -175,6 +175,12 @@ def test_holdout_and_film_transparent_alpha_as_cycles(empty_scene, addon, case, 
     sc, top = base_scene(make)
     if case == "object holdout":
         top.is_holdout = True
+    if case == "collection holdout":
+        coll = bpy.data.collections.new("Masked")
+        sc.collection.children.link(coll)
+        sc.collection.objects.unlink(top)
+        coll.objects.link(top)
+        bpy.context.view_layer.layer_collection.children["Masked"].holdout = True
     sc.render.film_transparent = film_transparent
     ours, ref = render_both(sc)
     assert_close(ours[..., :3], ref[..., :3])
