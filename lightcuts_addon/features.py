@@ -64,27 +64,30 @@ FEATURES = {
         "VIEWLAYER_PT_context_layer", "VIEWLAYER_PT_layer")),
     "world": Feature(True, "the world's surface shader (constant, or baked by Cycles into a map)", (
         "WORLD_PT_context_world", "WORLD_PT_animation", "WORLD_PT_custom_props")),
-    "materials": Feature(True, "material slots; Principled, Diffuse, Glossy and Emission surfaces", (
+    "materials": Feature(True, "material slots; Principled (with Alpha), Diffuse, Glossy, Emission, Transparent "
+                               "and Holdout surfaces, mixed with Transparent or Holdout; normal and bump maps", (
         "EEVEE_MATERIAL_PT_context_material", "MATERIAL_PT_animation", "MATERIAL_PT_custom_props")),
     "lights": Feature(True, "point, spot (cone and blend), area and sun lights, colour, temperature, exposure", (
         "DATA_PT_context_light", "DATA_PT_light_animation", "DATA_PT_custom_props_light")),
     "film_transparent": Feature(True, "Film > Transparent: alpha 0 where eye rays leave the scene"),
     "ray_visibility": Feature(True, "object ray visibility Camera and Shadow (Diffuse, Glossy, Transmission and "
                                     "Volume Scatter are not used: every object takes part in indirect light)"),
+    "holdout": Feature(True, "object and collection holdout (Object > Visibility > Mask), the Holdout shader"),
+    "stereoscopy": Feature(True, "stereo views, each eye with its own camera (multi-view: each view's camera "
+                                 "position, the active camera's lens)", (
+        "RENDER_PT_stereoscopy", "RENDER_PT_output_views", "DATA_PT_camera_stereoscopy")),
+    "depth_of_field": Feature(True, "camera depth of field: thin lens, focus distance or object, f-stop, blades, "
+                                    "rotation, ratio", (
+        "DATA_PT_camera_dof", "DATA_PT_camera_dof_aperture", "CYCLES_CAMERA_PT_dof", "CYCLES_CAMERA_PT_dof_aperture")),
+    "mist_pass": Feature(True, "the Mist pass (World > Mist Pass)", ("CYCLES_WORLD_PT_mist",)),
     # Not honoured (yet): no panel.
-    "holdout": Feature(False, "object holdout (Object > Visibility > Mask)"),
     "shadow_catcher": Feature(False, "shadow catcher objects"),
     "light_linking": Feature(False, "light and shadow linking (Object > Shading)", ("OBJECT_PT_shading",)),
     "light_groups": Feature(False, "light groups and their passes", (
         "CYCLES_OBJECT_PT_lightgroup", "CYCLES_WORLD_PT_settings_light_group", "CYCLES_RENDER_PT_passes_lightgroups",
         "VIEWLAYER_PT_layer_passes_lightgroups")),
-    "stereoscopy": Feature(False, "stereo and multi-view rendering", (
-        "RENDER_PT_stereoscopy", "RENDER_PT_output_views", "DATA_PT_camera_stereoscopy")),
-    "depth_of_field": Feature(False, "camera depth of field", (
-        "DATA_PT_camera_dof", "DATA_PT_camera_dof_aperture", "CYCLES_CAMERA_PT_dof", "CYCLES_CAMERA_PT_dof_aperture")),
     "motion_blur": Feature(False, "motion blur", (
         "CYCLES_RENDER_PT_motion_blur", "CYCLES_RENDER_PT_motion_blur_curve", "CYCLES_OBJECT_PT_motion_blur")),
-    "mist_pass": Feature(False, "the Mist pass", ("CYCLES_WORLD_PT_mist",)),
     "light_preview": Feature(False, "material and light previews (the engine renders no previews)", (
         "DATA_PT_preview", "MATERIAL_PT_preview")),
     "volumes": Feature(False, "volume objects and volume shaders", ("DATA_PT_volume_render",)),

@@ -385,15 +385,23 @@ def register():
     for c in classes:
         bpy.utils.register_class(c)
     for name in features.panels_to_show(list(blender_panels())):
-        getattr(bpy.types, name).COMPAT_ENGINES.add('LIGHTCUTS')
-        _patched.append(name)
+        cls = getattr(bpy.types, name)
+        # A set of the panel's own: the Cycles add-on's panels share their base class's set, and
+        # adding to it would show every Cycles panel.
+        own = "COMPAT_ENGINES" in cls.__dict__
+        cls.COMPAT_ENGINES = set(cls.COMPAT_ENGINES) | {'LIGHTCUTS'}
+        _patched.append((name, own))
 
 
 def unregister():
-    for name in _patched:
+    for name, own in _patched:
         cls = getattr(bpy.types, name, None)
-        if cls is not None:
+        if cls is None:
+            continue
+        if own:
             cls.COMPAT_ENGINES.discard('LIGHTCUTS')
+        else:
+            del cls.COMPAT_ENGINES  # the base class's set again
     _patched.clear()
     for c in reversed(classes):
         bpy.utils.unregister_class(c)
