@@ -509,6 +509,7 @@ mod tests {
             intensity: [1.0; 3],
             spot: Spot::NONE,
             cast_shadow: true,
+            touching: false,
         };
         assert!(sample_light(&light, &sp, &ShadingParams::default()).is_none());
     }
