@@ -115,10 +115,14 @@ def configure_cycles(scene, samples, seed, world=None, bounces=0):
     else:
         c.pixel_filter_type = 'BOX'  # Lightcuts' jittered strata are box filtered
         c.filter_width = 1.0
+    # Transparent bounces stay as the scene has them: Lightcuts passes see-through surfaces as many
+    # times (transparency.py); min_transparent_bounces at the bound: no Russian roulette.
     for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
-                 "volume_bounces", "transparent_max_bounces", "min_light_bounces", "min_transparent_bounces"):
+                 "volume_bounces", "min_light_bounces"):
         if hasattr(c, attr):
             setattr(c, attr, 0)
+    if hasattr(c, "min_transparent_bounces"):
+        c.min_transparent_bounces = c.transparent_max_bounces
     if bounces:
         c.max_bounces = c.diffuse_bounces = int(bounces)
         # Lightcuts gathers VPL light at any receiver, glossy ones too: in Cycles' terms the

@@ -192,8 +192,9 @@ def _compare(scene, opts, progress, work):
         "machine": _machine(),
         "settings_text": CYCLES_SETTINGS_TEXT.format(
             light_paths=(f"direct light and {bounces} diffuse bounce{'s' if bounces != 1 else ''} (max and diffuse "
-                         f"bounces {bounces}, glossy, transmission, volume and transparent 0)" if bounces else
-                         "direct light only (max, diffuse, glossy, transmission, volume and transparent bounces 0)"),
+                         f"bounces {bounces}, glossy, transmission and volume 0; transparent as in the scene)"
+                         if bounces else "direct light only (max, diffuse, glossy, transmission and volume bounces 0; "
+                                         "transparent as in the scene)"),
             ref_seed=opts.reference_seed, seed=opts.cycles_seed,
             world=(f"'{world.name}' as in the scene (Lightcuts simulates it)" if world is not None else "off (black)"),
             filter="point samples at pixel centres (width 0.01)" if lc_settings["samples"] <= 1 else "box, 1 pixel",
