@@ -5,8 +5,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import shading_normals
-
 #: Material kinds of the core (export/materials.py): 0 diffuse, 1 principled, 2 glossy.
 _DIFFUSE, _PRINCIPLED = 0, 1
 
@@ -27,11 +25,16 @@ class Surface:
 
 def _textured(mesh):
     return [m for m, info in enumerate(mesh.materials)
-            if info.albedo_texture is not None or info.emission_texture is not None or info.normal is not None]
+            if info.albedo_texture is not None or info.emission_texture is not None or _chain(info) is not None]
+
+
+def _chain(info):
+    """The material's NormalChain (export/normals.py), or None."""
+    return getattr(info, "normal", None)
 
 
 def _bent(mesh):
-    return any(info.normal is not None for info in mesh.materials)
+    return any(_chain(info) is not None for info in mesh.materials)
 
 
 def hit_surface(mesh, prim, u, v, d):
@@ -67,11 +70,12 @@ def hit_surface(mesh, prim, u, v, d):
         uv = ww * tuv[:, 0] + uu * tuv[:, 1] + vv * tuv[:, 2]
     smooth = None
     if _bent(mesh) and len(prim):
+        from . import shading_normals  # only for bent normals: this module stays loadable on its own (tests)
         smooth = ns
         # Bent on the side Blender's normal points to (flip-symmetric), then flipped with it.
         sign = np.where(flip, -1.0, 1.0)[:, None]
         ns = shading_normals.perturbed(mesh, prim, np.column_stack([ww, uu, vv]), uv, ns * sign) * sign
-        glossy = np.array([info.normal is not None and info.kind != _DIFFUSE for info in mesh.materials])[mat]
+        glossy = np.array([_chain(info) is not None and info.kind != _DIFFUSE for info in mesh.materials])[mat]
         if glossy.any():
             ns[glossy] = shading_normals.valid_specular(ng[glossy], -d[glossy], ns[glossy])
     return Surface(pos, ng, ns, mat, uv, front, smooth)
