@@ -8,8 +8,8 @@ import traceback
 import bpy
 import numpy as np
 
+from . import compat, preview, viewport
 from . import passes as passes_mod
-from . import preview, viewport
 from .errors import RenderError, core_module
 from .export import emitters as emitters_mod
 from .export import lights as lights_mod
@@ -17,6 +17,7 @@ from .export.camera import camera_rays, render_region
 from .export.emission import emissive_lights
 from .export.lights import export_lights
 from .export.mesh import export_meshes
+from .export.unsupported import named_features
 from .export.world import export_world
 from .pipeline import Renderer, SceneArrays
 from .settings import Settings
@@ -117,7 +118,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
 
     def update_render_passes(self, scene=None, renderlayer=None):
         for name, (ch, chanid, typ) in passes_mod.enabled_passes(renderlayer).items():
-            self.register_pass(scene, renderlayer, name, ch, chanid, typ)
+            self.register_pass(scene, renderlayer, compat.pass_name(name), ch, chanid, typ)
 
     def _cancel_requested(self):
         """Esc in Blender (`test_break`). One place, so tests can stand in for the user."""
@@ -170,7 +171,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
             wanted = {"Combined": wanted["Combined"]}
         for name, (ch, chanid, _typ) in wanted.items():
             if name != "Combined":
-                self.add_pass(name, ch, chanid, layer=view_layer.name)
+                self.add_pass(compat.pass_name(name), ch, chanid, layer=view_layer.name)
 
         self.update_stats("Lightcuts", "Exporting scene")
         t0 = time.perf_counter()
@@ -178,12 +179,14 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
         blender_lights = export_lights(depsgraph, settings, seed=settings.seed)
         emitters = emissive_lights(mesh, settings.emission_samples, seed=settings.seed)
         self.update_stats("Lightcuts", "Exporting world")
+        # View Layer > Override > World replaces the scene's world, as in Cycles.
+        scene_world = getattr(view_layer, "world_override", None) or scene.world
         try:
-            world, world_lights = export_world(scene.world, scene.frame_current, settings.environment_lights,
+            world, world_lights = export_world(scene_world, scene.frame_current, settings.environment_lights,
                                                settings.environment_resolution,
                                                bake=preview.bake if self.is_preview else None)
         except RuntimeError as e:
-            raise RenderError(f"world '{scene.world.name}': {e}") from e
+            raise RenderError(f"world '{scene_world.name}': {e}") from e
         lights = lights_mod.concatenate([blender_lights, emitters, world_lights])
         emitter_export = None
         if settings.uses_emitters:
@@ -192,7 +195,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                                                        emitters_mod.mesh_emitters(mesh),
                                                        emitters_mod.world_emitters(world)])
         t_export = time.perf_counter() - t0
-        warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings)
+        warnings = list(mesh.warnings) + list(lights.warnings) + list(world.warnings) + \
+            named_features(scene, view_layer, depsgraph.objects)
         self._report_all('WARNING', warnings)
         if mesh.triangle_count == 0:
             self._report_all('WARNING', ["nothing to render: no visible geometry"])
@@ -201,14 +205,25 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
 
         self.update_stats("Lightcuts", "Building ray tracing scene, indirect light (VPLs) and light trees")
         renderer = Renderer(SceneArrays(mesh=mesh, lights=lights, world=world, emitters=emitter_export,
-                                        film_transparent=settings.film_transparent), settings)
+                                        film_transparent=settings.film_transparent,
+                                        transparent_max_bounces=settings.transparent_max_bounces,
+                                        mist=passes_mod.mist_settings(scene_world)), settings)
         self._report_all('WARNING', renderer.warnings)
         warnings += renderer.warnings
         simulated = simulation_report(lights, world, renderer, wanted, settings)
+        if renderer.transparency is not None:
+            simulated["see-through surfaces"] = renderer.transparency.describe()
+            if settings.indirect_bounces > 0:
+                late = ["indirect light: photons treat see-through surfaces as opaque (VPLs on them are not "
+                        "weighted by their alpha)"]
+                warnings += late
+                self._report_all('WARNING', late)
         print("Lightcuts simulated: " + "; ".join(f"{k}: {v}" for k, v in simulated.items()))
         spp = settings.spp
+        # Every view of the render (stereo: 'left' and 'right'; mono: one view ''), its tiles in turn.
         # Adaptive passes shade at most the largest pass at once (the rest of the samples follow).
-        tiles = list(_tiles(region, tile_side(settings.tile_size, spp)))
+        views = self._views()
+        tiles = [(view,) + tile for view in views for tile in _tiles(region, tile_side(settings.tile_size, spp))]
         done = 0
         cancelled = False
         t_render0 = time.perf_counter()
@@ -233,11 +248,15 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
 
         # The evaluated camera: `blender -b -f N` does not move the original objects to frame N.
         camera = scene.camera.evaluated_get(depsgraph)
+        view_camera = {}
         try:
-            for i, (tx, ty, tw, th) in enumerate(tiles):
+            for i, (view, tx, ty, tw, th) in enumerate(tiles):
                 if self._cancel_requested():
                     cancelled = True
                     break
+                if view not in view_camera:
+                    view_camera[view] = self._view_camera(camera, view)
+                matrix, shift_x = view_camera[view]
                 base = i / len(tiles)
 
                 def progress(f, base=base):
@@ -250,18 +269,19 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                     if settings.adaptive:
                         def rays_for(pixels, n, offset, tile=(tx, ty, tw, th)):
                             return camera_rays(scene, camera, size_x, size_y, tile, spp=n, seed=settings.seed,
-                                               pixels=pixels, sample_offset=offset, progressive=True)
+                                               pixels=pixels, sample_offset=offset, progressive=True,
+                                               matrix=matrix, shift_x=shift_x)
                         tile = renderer.render_adaptive(rays_for, tw * th, should_stop=self._cancel_requested,
                                                         on_progress=progress, wanted=wanted)
                     else:
                         cam = camera_rays(scene, camera, size_x, size_y, (tx, ty, tw, th), spp=spp,
-                                          seed=settings.seed)
+                                          seed=settings.seed, matrix=matrix, shift_x=shift_x)
                         tile = renderer.render(cam, tw * th, spp, should_stop=self._cancel_requested,
                                                on_progress=progress, wanted=wanted, width=tw)
                 except Cancelled:
                     cancelled = True
                     break
-                self._write_tile(tx - region[0], ty - region[1], tw, th, view_layer.name, wanted, tile)
+                self._write_tile(tx - region[0], ty - region[1], tw, th, view_layer.name, wanted, tile, view)
                 done += 1
         finally:
             renderer.close()
@@ -280,13 +300,32 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                                        f"{renderer.stats.shadow_rays / npix:.1f} shadow rays/pixel")
         return stats
 
-    def _write_tile(self, x, y, w, h, layer_name, wanted, tile):
-        result = self.begin_result(x, y, w, h, layer=layer_name)
+    def _views(self):
+        """The views Blender made the render result with: ['left', 'right'] for stereo, [''] mono."""
+        result = self.begin_result(0, 0, 1, 1)
+        try:
+            names = [v.name for v in result.views]
+        finally:
+            self.end_result(result, cancel=True)
+        return names or [""]
+
+    def _view_camera(self, camera, view):
+        """(camera matrix or None, shift x or None) of one view: the stereo eye's own camera
+        (`camera_model_matrix`, `camera_shift_x`), or the camera's own for a mono render."""
+        if not view:
+            return None, None
+        self.active_view_set(view)
+        spherical = bool(self.use_spherical_stereo(camera))
+        matrix = np.array(self.camera_model_matrix(camera, use_spherical_stereo=spherical), np.float64)
+        return matrix, float(self.camera_shift_x(camera, use_spherical_stereo=spherical))
+
+    def _write_tile(self, x, y, w, h, layer_name, wanted, tile, view=""):
+        result = self.begin_result(x, y, w, h, layer=layer_name, view=view)
         try:
             layer = result.layers[0]
             arrays = passes_mod.pass_arrays(tile)
             for name in wanted:
-                p = layer.passes.find_by_name(name, "")
+                p = layer.passes.find_by_name(compat.pass_name(name), "")
                 if p is None or arrays[name] is None:
                     continue
                 data = np.ascontiguousarray(arrays[name], dtype=np.float32)

@@ -11,7 +11,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import contact, indirect, reconstruction, surface
+from . import contact, indirect, reconstruction, surface, transparency
+from . import passes as passes_mod
 from .errors import RenderError
 from .export import emitters as emitters_mod
 from .export import lights as lights_mod
@@ -45,23 +46,32 @@ class TilePasses:
     lights: np.ndarray = None  # (n,) point lights evaluated per pixel (all samples)
     cut_size: np.ndarray = None  # (n,) mean nodes in the cut per sample
     reconstruction: np.ndarray = None  # (n, 4) fractions of nodes interpolated, discarded, recursed, shadow-rayed
+    mist: np.ndarray = None  # (n,) Cycles' Mist pass
+    object_index: np.ndarray = None  # (n,) IndexOB: the object pass index of the pixel's first sample
+    material_index: np.ndarray = None  # (n,) IndexMA
     error: np.ndarray = None  # (n,) estimated relative error of the pixel (`relative_error`)
     samples: np.ndarray = None  # (n,) eye samples the pixel got (adaptive sampling)
 
 
 @dataclass
 class Samples:
-    """Per-eye-sample results of a tile (`Renderer.shade_samples`)."""
-    hit: np.ndarray  # (n,) bool
-    t: np.ndarray  # (n,) hit distance
+    """Per-eye-sample results of a tile (`Renderer.shade_samples`): what `Renderer.reduce`
+    and the adaptive `Accumulator` turn into pixels."""
+    hit: np.ndarray  # (n,) bool: the sample's primary (first opaque enough) layer is a surface
+    t: np.ndarray  # (n,) hit distance of that layer
     radiance: np.ndarray  # (n, 3): light, emission seen and background
     environment: np.ndarray  # (n, 3)
     indirect: np.ndarray  # (n, 3)
     rays: np.ndarray  # (n,)
     lights: np.ndarray  # (n,)
     cut: np.ndarray  # (n,)
-    normal: np.ndarray  # (k, 3) of the hits
-    albedo: np.ndarray  # (k, 3) of the hits
+    alpha: np.ndarray = None  # (n,) coverage (film transparency, holdouts, see-through layers)
+    data: np.ndarray = None  # (n,) bool: samples the data passes (Depth, Normal, indices) count
+    normal: np.ndarray = None  # (n, 3), zero where not `data` (None: not wanted)
+    albedo: np.ndarray = None  # (n, 3) diffuse colour, see-through layers weighted in (None: not wanted)
+    mist: np.ndarray = None  # (n,) or None
+    object_index: np.ndarray = None  # (n,) or None
+    material_index: np.ndarray = None  # (n,) or None
     recon: tuple = None  # reconstruction cuts: (corner rays per pixel, decisions of the hits)
 
 
@@ -74,6 +84,8 @@ class SceneArrays:
     emitters: object = None  # export.emitters.EmitterExport (the emitter integrators)
     film_transparent: bool = False
     warnings: list = field(default_factory=list)
+    transparent_max_bounces: int = 8  # Cycles' Light Paths > Transparent (see-through surfaces passed)
+    mist: tuple = (5.0, 25.0, 2.0)  # Mist pass (start, depth, falloff exponent), passes.mist_settings
 
 
 class Renderer:
@@ -122,6 +134,10 @@ class Renderer:
         self.ray_epsilon = 1e-6 * self.diagonal
         self.min_distance = 1e-5 * self.diagonal
         self.params = settings.shading_params(core, self.min_distance, self.ray_epsilon, self.far)
+        # See-through surfaces and holdouts (transparency.py): None for an opaque scene, which
+        # then takes exactly the opaque path. (Here, not in the constructor: its ray offset
+        # follows the scene scale, which the lights take part in.)
+        self.transparency = self._transparency(mesh, settings.threads or None, self.scene.transparent_max_bounces)
         # Indirect light: VPLs traced from every emitter with the shadow scene (it needs the
         # Embree scene and the scale, and must exist before the trees). Nothing at all
         # happens without a bounce to simulate.
@@ -225,6 +241,17 @@ class Renderer:
         out[cand[hit]] = True
         return out
 
+    def _transparency(self, mesh, threads, max_bounces):
+        tr = transparency.Transparency(mesh, max_bounces, self.ray_epsilon)
+        if not tr.any:
+            return None
+        see = mesh.casts_shadow & tr.tri_see_through
+        if see.any():
+            opaque = Tracer.subset(mesh.vertices, mesh.triangles, mesh.casts_shadow & ~see, threads, self.pool)
+            clear = Tracer.subset(mesh.vertices, mesh.triangles, see, threads, self.pool)
+            self.driver.visibility = transparency.ShadowVisibility(tr, opaque, clear)
+        return tr
+
     def close(self):
         self._dispatch.shutdown(wait=True)
         self.pool.shutdown(wait=False)
@@ -233,26 +260,43 @@ class Renderer:
     def shading_points(self, cam):
         """Trace `cam`'s rays: (hit (n,) bool, t (n,), (position, shading normal, geometric
         normal, albedo) float32 of the hits, emission seen (k, 3), the core's material arrays
-        or None)."""
+        or None). Through see-through surfaces, the primary layer (transparency.Layered)."""
+        return self._eye(cam)[0]
+
+    def _surface_points(self, prim, u, v, d):
         mesh = self.scene.mesh
-        t0 = time.perf_counter()
-        prim, u, v, t = self.camera_tracer.intersect(cam.origins, cam.directions, cam.tfar)
-        self.stats.trace_seconds += time.perf_counter() - t0
-        self.stats.eye_rays += len(prim)
-        hit = prim >= 0
-        d = cam.directions[hit]
-        surf = surface.hit_surface(mesh, prim[hit], u[hit], v[hit], d)
+        surf = surface.hit_surface(mesh, prim, u, v, d)
         albedo, base = surface.reflectance(mesh, surf)
         material = surface.material_arrays(mesh, surf, d, base)
         f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
-        return hit, t, (f32(surf.position), f32(surf.normal), f32(surf.geom_normal), f32(albedo)), \
+        return (f32(surf.position), f32(surf.normal), f32(surf.geom_normal), f32(albedo)), \
             surface.emitted(mesh, surf), material
+
+    def _eye(self, cam):
+        """(`shading_points`' tuple, triangles of the hits, transparency.Layered or None for an
+        opaque scene)."""
+        t0 = time.perf_counter()
+        prim, u, v, t = self.camera_tracer.intersect(cam.origins, cam.directions, cam.tfar)
+        self.stats.eye_rays += len(prim)
+        if self.transparency is None:
+            self.stats.trace_seconds += time.perf_counter() - t0
+            hit = prim >= 0
+            return (hit, t) + self._surface_points(prim[hit], u[hit], v[hit], cam.directions[hit]), prim[hit], None
+        paths = self.transparency.eye_paths(self.camera_tracer, cam.origins, cam.directions, cam.tfar,
+                                            first=(prim, u, v, t))
+        self.stats.trace_seconds += time.perf_counter() - t0
+        lay = transparency.split(paths, len(prim))
+        p = lay.primary
+        hit = np.zeros(len(prim), bool)
+        hit[p.sample] = True
+        tt = np.full(len(prim), np.inf, np.float32)
+        tt[p.sample] = p.t
+        pts, emitted, material = self._surface_points(p.prim, p.u, p.v, cam.directions[p.sample])
+        return (hit, tt, pts, (emitted * p.weight).astype(np.float32), material), p.prim, lay
 
     def points(self, pos, ns, ng, albedo, material=None):
         """The core's ShadingInput of shading points (materials: `shading_points`' arrays)."""
-        extra = {} if material is None else dict(view=material[0], material_kind=material[1],
-                                                  material_params=material[2])
-        return _core().ShadingInput(pos, ns, ng, albedo, **extra)
+        return _core().ShadingInput(pos, ns, ng, albedo, **surface.core_material_kwargs(material))
 
     def integrator(self, points, keys=None):
         """The core integrator of the settings for a ShadingInput; `keys`: (pixel ids (n,)
@@ -294,15 +338,18 @@ class Renderer:
         return tuple(np.concatenate([p[j] for p in parts]) for j in range(6))
 
     # -- one region -----------------------------------------------------------------------
-    def shade_samples(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, width=None):
+    def shade_samples(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, width=None,
+                      wanted=None):
         """Shade every eye ray of `cam`: the per-sample results (`Samples`). `npixels`, `spp`
-        and `width` describe the tile for the reconstruction cuts.
+        and `width` describe the tile for the reconstruction cuts; `wanted`: the pass names
+        whose per-sample values to compute (None = all).
         Raises Cancelled when `should_stop()` turns true (checked after every batch)."""
-        hit, t, (pos, ns, ng, albedo), emitted, material = self.shading_points(cam)
+        want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
+        (hit, t, (pos, ns, ng, albedo), emitted, material), tri, layered = self._eye(cam)
         n = len(hit)
         out = Samples(hit=hit, t=t, radiance=np.zeros((n, 3), np.float32), environment=np.zeros((n, 3), np.float32),
                       indirect=np.zeros((n, 3), np.float32), rays=np.zeros(n, np.float64),
-                      lights=np.zeros(n, np.float64), cut=np.zeros(n, np.float64), normal=ns, albedo=albedo)
+                      lights=np.zeros(n, np.float64), cut=np.zeros(n, np.float64))
         keys = None if cam.pixel_id is None else (cam.pixel_id[hit], cam.sample[hit])
         if len(pos) and self.light_count and self.settings.integrator == "RECONSTRUCTION":
             rad, sr, ln, cs, env, ind, out.recon = self._reconstruction(cam, npixels, spp, width, hit, t,
@@ -315,59 +362,96 @@ class Renderer:
             out.environment[hit] = env
             out.indirect[hit] = ind
             out.rays[hit], out.lights[hit], out.cut[hit] = sr, ln, cs
+        sec = None
+        if layered is not None:
+            sec = self._secondary(layered, cam, should_stop, on_progress)
+            for a in (out.radiance, out.environment, out.indirect):
+                a[hit] *= layered.primary.weight.astype(np.float32)
+            for a, b in zip((out.radiance, out.environment, out.indirect, out.rays, out.lights, out.cut), sec[1:]):
+                np.add.at(a, sec[0], b)
         out.radiance[hit] += emitted
         world = self.scene.world
-        if world is not None and world.kind != 'BLACK' and not self.scene.film_transparent and (~hit).any():
+        seen = ~hit if layered is None else layered.escaped.max(1) > 0
+        if world is not None and world.kind != 'BLACK' and not self.scene.film_transparent and seen.any():
             # The world seen where eye rays leave the scene (Cycles' background).
-            bg = world.radiance(cam.directions[~hit])
-            out.radiance[~hit] += bg
-            out.environment[~hit] += bg
+            bg = world.radiance(cam.directions[seen])
+            if layered is not None:
+                bg = (bg * layered.escaped[seen]).astype(np.float32)
+            out.radiance[seen] += bg
+            out.environment[seen] += bg
         for a in (out.radiance, out.environment, out.indirect):
             if not np.isfinite(a).all():
                 # Never let a NaN/Inf reach a pixel; a bug upstream must not poison the compositor.
                 # Inputs are saturated (lights.MAX_INTENSITY), so an overflow is an extremely bright
                 # pixel: it stays the largest float32, not black.
                 np.nan_to_num(a, copy=False, nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
+        # Per-sample values of the passes (reduce and the Accumulator average them).
+        data = hit if layered is None else self._pass_valid(hit, layered)
+        out.data = data
+        if layered is None:
+            out.alpha = hit.astype(np.float32) if self.scene.film_transparent else np.ones(n, np.float32)
+        else:
+            clear = layered.holdout + (layered.escaped.mean(1) if self.scene.film_transparent else 0.0)
+            out.alpha = np.clip(1.0 - clear, 0.0, 1.0).astype(np.float32)
+        if want("Normal"):
+            out.normal = np.zeros((n, 3), np.float32)
+            out.normal[hit] = ns
+            out.normal[~data] = 0.0
+        if want("DiffCol"):
+            out.albedo = np.zeros((n, 3), np.float32)
+            out.albedo[hit] = albedo
+            if layered is not None:
+                out.albedo[hit] *= layered.primary.weight.astype(np.float32)
+                np.add.at(out.albedo, layered.secondary.sample, sec[7])
+        if want("Mist"):
+            out.mist = self._mist(cam, hit, t, layered).astype(np.float32)
+        for name, attr, per_tri in (("IndexOB", "object_index", lambda: self.scene.mesh.pass_index),
+                                    ("IndexMA", "material_index", self._material_pass_index)):
+            if want(name):
+                # As Cycles: 0 where the sample sees no surface opaque enough.
+                idx_s = np.zeros(n, np.float32)
+                idx_s[hit] = per_tri()[tri]
+                idx_s[~data] = 0.0
+                setattr(out, attr, idx_s)
         return out
 
     def render(self, cam, npixels, spp, should_stop=lambda: False, on_progress=lambda f: None, wanted=None,
                width=None):
         """Shade every eye ray of `cam` (`spp` contiguous samples per pixel) and reduce them to
         `npixels` pixels. `wanted`: pass names to compute (None = all)."""
-        s = self.shade_samples(cam, npixels, spp, should_stop, on_progress, width)
+        s = self.shade_samples(cam, npixels, spp, should_stop, on_progress, width, wanted)
         return self.reduce(s, cam, npixels, spp, wanted)
 
     def reduce(self, s, cam, npixels, spp, wanted=None):
         """Pixels (`TilePasses`) of samples `s` of `cam`, `spp` contiguous samples per pixel."""
         want = (lambda name: True) if wanted is None else (lambda name: name in wanted)
-        hit, t = s.hit, s.t
-        n_samples = len(hit)
+        n_samples = len(s.hit)
         # Samples of a pixel are contiguous: reduce with a reshape (box filter).
         rs = lambda a: a.reshape((npixels, spp) + a.shape[1:])  # noqa: E731
-        alpha = rs(hit.astype(np.float32)).mean(1) if self.scene.film_transparent else np.ones(npixels, np.float32)
         combined = np.empty((npixels, 4), np.float32)
         fw = filter_weights(self.settings.pixel_filter, self.settings.filter_width, spp, self.settings.seed)
         combined[:, :3] = rs(s.radiance).mean(1) if fw is None else np.einsum('s,psc->pc', fw, rs(s.radiance))
-        combined[:, 3] = alpha
+        combined[:, 3] = rs(s.alpha).mean(1)
         out = TilePasses(combined=combined)
         if want("Depth"):
             # Planar depth of the nearest sample, as Blender's Depth pass.
-            depth = rs(np.where(hit, (t + cam.t_offset) * cam.view_z, np.inf)).min(1)
+            depth = rs(np.where(s.data, (s.t + cam.t_offset) * cam.view_z, np.inf)).min(1)
             out.depth = np.where(np.isfinite(depth), depth, BACKGROUND_DEPTH).astype(np.float32)
-        if want("Normal"):
-            normal_s = np.zeros((n_samples, 3), np.float32)
-            normal_s[hit] = s.normal
-            out.normal = rs(normal_s).mean(1)
-        if want("DiffCol"):
-            dcol_s = np.zeros((n_samples, 3), np.float32)
-            dcol_s[hit] = s.albedo
-            out.diffuse_color = rs(dcol_s).mean(1)
+        if want("Normal") and s.normal is not None:
+            out.normal = rs(s.normal).mean(1)
+        if want("DiffCol") and s.albedo is not None:
+            out.diffuse_color = rs(s.albedo).mean(1)
         if want("LC Environment") or want("LC Direct") or want("LC Indirect"):
             env_px = rs(s.environment).mean(1)
             ind_px = rs(s.indirect).mean(1)
             out.environment = env_px
             out.indirect = ind_px
             out.direct = np.maximum(combined[:, :3] - env_px - ind_px, 0.0)
+        if want("Mist") and s.mist is not None:
+            out.mist = rs(s.mist).mean(1).astype(np.float32)
+        for attr in ("object_index", "material_index"):
+            if getattr(s, attr) is not None:
+                setattr(out, attr, rs(getattr(s, attr))[:, 0].copy())  # the pixel's first sample, as Cycles
         out.shadow_rays = rs(s.rays).sum(1).astype(np.float32)
         out.lights = rs(s.lights).sum(1).astype(np.float32)
         out.cut_size = rs(s.cut).mean(1).astype(np.float32)
@@ -377,7 +461,7 @@ class Renderer:
             corner_rays, dec = s.recon
             out.shadow_rays += corner_rays.astype(np.float32)
             d = np.zeros((n_samples, 4))
-            d[hit] = dec[:, :4]
+            d[s.hit] = dec[:, :4]
             tot = rs(d).sum(1)
             out.reconstruction = (tot / np.maximum(tot.sum(1, keepdims=True), 1)).astype(np.float32)
         return out
@@ -397,7 +481,7 @@ class Renderer:
         while len(todo):
             cam = rays_for(todo, spp, done)
             s = self.shade_samples(cam, len(todo), spp, should_stop,
-                                   lambda f: on_progress(min(1.0, (done + f * spp) / max(st.spp, 1))))
+                                   lambda f: on_progress(min(1.0, (done + f * spp) / max(st.spp, 1))), wanted=wanted)
             acc.add(todo, cam, s, spp)
             done += spp
             if done >= st.spp:
@@ -406,6 +490,56 @@ class Renderer:
             todo = todo[err > st.adaptive_threshold]
             spp = min(done, st.spp - done)  # doubling
         return acc.passes(wanted, self.settings)
+
+    # -- data passes -----------------------------------------------------------------------
+    def _mist(self, cam, hit, t, layered):
+        """Per eye sample, Cycles' mist: 1 - sum over the surfaces met of (1 - mist(distance))
+        weighted by throughput and alpha (1 where nothing is met)."""
+        st = self.scene.mist
+        if layered is None:
+            m = np.ones(len(hit))
+            m[hit] = passes_mod.mist(t[hit] + cam.t_offset[hit], st)
+            return m
+        s, dist, a = layered.coverage
+        acc = np.zeros(len(hit))
+        np.add.at(acc, s.astype(np.int64), (1.0 - passes_mod.mist(dist + cam.t_offset[s.astype(np.int64)], st)) * a)
+        return np.clip(1.0 - acc, 0.0, 1.0)
+
+    def _material_pass_index(self):
+        mesh = self.scene.mesh
+        per_mat = np.array([m.pass_index for m in mesh.materials], np.float32)
+        return per_mat[mesh.material] if len(per_mat) else np.zeros(len(mesh.material), np.float32)
+
+    # -- see-through surfaces (transparency.py) --------------------------------------------
+    def _secondary(self, layered, cam, should_stop, on_progress):
+        """The layers behind or in front of the primary one, shaded with their own cuts and
+        weighted: (sample, radiance, environment, indirect, shadow rays, lights, cut size, diffuse
+        colour)."""
+        s = layered.secondary
+        k = len(s.sample)
+        z3 = np.zeros((k, 3), np.float32)
+        if not k:
+            z = np.zeros(0)
+            return s.sample, z3, z3, z3, z, z, z, z3
+        (pos, ns, ng, albedo), emitted, material = self._surface_points(s.prim, s.u, s.v, cam.directions[s.sample])
+        w = s.weight.astype(np.float32)
+        keys = None
+        if cam.pixel_id is not None:
+            # Other random numbers than the primary layer of the same eye sample: sample indices
+            # from 2^31 on (no pixel gets that many samples).
+            keys = (cam.pixel_id[s.sample], (cam.sample[s.sample].astype(np.uint64) + (1 << 31)).astype(np.uint32))
+        if self.light_count:
+            rad, sr, ln, cs, env, ind = self._shade(pos, ns, ng, albedo, material, keys, should_stop, on_progress)
+        else:
+            rad, env, ind, sr, ln, cs = z3, z3, z3, np.zeros(k), np.zeros(k), np.zeros(k)
+        return s.sample, rad * w + emitted * w, env * w, ind * w, sr, ln, cs, albedo * w
+
+    @staticmethod
+    def _pass_valid(hit, layered):
+        """Eye samples whose primary layer is opaque enough for the data passes (Cycles' alpha threshold)."""
+        data = np.zeros(len(hit), bool)
+        data[layered.primary.sample] = layered.pass_valid
+        return data
 
     # -- reconstruction cuts (integrator 'RECONSTRUCTION') ---------------------------------
     def _reconstruction(self, cam, npixels, spp, width, hit, t, pts, material, should_stop, on_progress):
@@ -460,8 +594,12 @@ class Accumulator:
         self.radiance, self.environment, self.indirect = z(3), z(3), z(3)
         self.s1, self.s2 = z(), z()
         self.rays, self.lights, self.cut = z(), z(), z()
+        self.alpha = z()
         self.depth = np.full(npixels, np.inf)
         self.normal, self.albedo = z(3), z(3)
+        self.mist = z()
+        self.has = set()  # the optional per-sample values the samples carried (Samples: None when not wanted)
+        self.object_index, self.material_index = z(), z()
         self.film_transparent = film_transparent
 
     def add(self, pixels, cam, s, spp):
@@ -469,6 +607,13 @@ class Accumulator:
         k = len(pixels)
         rs = lambda a: a.reshape((k, spp) + a.shape[1:])  # noqa: E731
         lum = rs(s.radiance.astype(np.float64)).sum(-1)
+        first = pixels[self.n[pixels] == 0]
+        firsts = self.n[pixels] == 0
+        for attr in ("object_index", "material_index"):
+            v = getattr(s, attr)
+            if v is not None:
+                # The pixel's first sample, as Cycles (the first pass gives every pixel its first).
+                getattr(self, attr)[first] = rs(v)[firsts, 0]
         self.n[pixels] += spp
         self.hits[pixels] += rs(s.hit.astype(np.float64)).sum(1)
         self.radiance[pixels] += rs(s.radiance.astype(np.float64)).sum(1)
@@ -479,14 +624,16 @@ class Accumulator:
         self.rays[pixels] += rs(s.rays).sum(1)
         self.lights[pixels] += rs(s.lights).sum(1)
         self.cut[pixels] += rs(s.cut).sum(1)
-        d = rs(np.where(s.hit, (s.t + cam.t_offset) * cam.view_z, np.inf)).min(1)
+        self.alpha[pixels] += rs(s.alpha.astype(np.float64)).sum(1)
+        d = rs(np.where(s.data, (s.t + cam.t_offset) * cam.view_z, np.inf)).min(1)
         self.depth[pixels] = np.minimum(self.depth[pixels], d)
-        nrm = np.zeros((len(s.hit), 3))
-        nrm[s.hit] = s.normal
-        self.normal[pixels] += rs(nrm).sum(1)
-        alb = np.zeros((len(s.hit), 3))
-        alb[s.hit] = s.albedo
-        self.albedo[pixels] += rs(alb).sum(1)
+        for attr in ("normal", "albedo", "mist", "object_index", "material_index"):
+            v = getattr(s, attr)
+            if v is None:
+                continue
+            self.has.add(attr)
+            if attr in ("normal", "albedo", "mist"):
+                getattr(self, attr)[pixels] += rs(v.astype(np.float64)).sum(1)
 
     def error(self, pixels=None):
         sel = slice(None) if pixels is None else pixels
@@ -502,14 +649,19 @@ class Accumulator:
         f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731
         combined = np.empty((len(self.n), 4), np.float32)
         combined[:, :3] = self.radiance / n
-        combined[:, 3] = (self.hits / n[:, 0]) if self.film_transparent else 1.0
+        combined[:, 3] = self.alpha / n[:, 0]
         out = TilePasses(combined=combined)
         if want("Depth"):
             out.depth = f32(np.where(np.isfinite(self.depth), self.depth, BACKGROUND_DEPTH))
-        if want("Normal"):
+        if want("Normal") and "normal" in self.has:
             out.normal = f32(self.normal / n)
-        if want("DiffCol"):
+        if want("DiffCol") and "albedo" in self.has:
             out.diffuse_color = f32(self.albedo / n)
+        if want("Mist") and "mist" in self.has:
+            out.mist = f32(self.mist / n[:, 0])
+        for attr in ("object_index", "material_index"):
+            if attr in self.has:
+                setattr(out, attr, f32(getattr(self, attr)))
         env, ind = self.environment / n, self.indirect / n
         out.environment, out.indirect = f32(env), f32(ind)
         out.direct = f32(np.maximum(combined[:, :3] - env - ind, 0.0))

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..sampling import stratified_offsets
+from . import lens
 
 
 @dataclass
@@ -58,19 +59,25 @@ def progressive_offsets(pixel_id, sample, seed):
 
 
 def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0, pixels=None, sample_offset=0,
-                progressive=False):
+                progressive=False, matrix=None, shift_x=None):
     """Eye rays for every sample of every pixel in `region` (pixels in Blender's order), or of
     the region's pixels `pixels` only (indices, row-major from the bottom row). Samples of a
     pixel are contiguous and numbered from `sample_offset`. `progressive`: sub-pixel positions
     from `progressive_offsets` (adaptive sampling), else the same jittered strata for every
-    pixel (`stratified_offsets`; one sample is the pixel centre)."""
+    pixel (`stratified_offsets`; one sample is the pixel centre).
+
+    `matrix` (4x4) and `shift_x`: the camera of one stereo view (`RenderEngine.camera_model_matrix`
+    and `camera_shift_x`) instead of the camera's own. Depth of field (the camera's DOF settings)
+    makes every ray start on the lens (thin lens, lens.py)."""
     cam = camera_obj.data
-    m = np.array(camera_obj.matrix_world, dtype=np.float64)
+    m = np.array(camera_obj.matrix_world if matrix is None else matrix, dtype=np.float64)
     rot = m[:3, :3]
     # Strip scale from the camera transform: Blender ignores it for rays.
     rot = rot / np.linalg.norm(rot, axis=0, keepdims=True)
     eye = m[:3, 3]
     frame = np.array([tuple(v) for v in cam.view_frame(scene=scene)], dtype=np.float64)
+    if shift_x is not None and shift_x != cam.shift_x:
+        frame[:, 0] += (shift_x - cam.shift_x) * _shift_unit(cam, frame)
     tr, br, bl, tl = frame
     x0, y0, w, h = region
     if pixels is None:
@@ -108,6 +115,15 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0, pixels
     else:
         raise ValueError(f"camera type {cam.type!r} is not supported (use Perspective or Orthographic)")
     pixel = np.repeat(np.arange(len(pixels)), spp)
+    thin = lens.thin_lens(cam, m)
+    if thin is not None:
+        if progressive:
+            # Any number of samples added pass after pass: a hash per (pixel, sample index).
+            ab = lens.progressive_lens_samples(pixel_id, sample, seed)
+        else:
+            # Lens samples per (absolute pixel, sample): the same whatever the tiling.
+            ab = lens.lens_samples(px.astype(np.int64), py.astype(np.int64), spp, seed)
+        origins, dirs, zcos, t_offset = thin.rays(ab, origins, dirs, rot, eye, near, cam.type)
     return CameraExport(
         origins=np.ascontiguousarray(origins, dtype=np.float32),
         directions=np.ascontiguousarray(dirs, dtype=np.float32),
@@ -165,3 +181,14 @@ def view_rays(view_matrix, window_matrix, width, height, region, spp=1, seed=0, 
                            + px.ravel().astype(np.uint64), len(offs)),
         sample=np.tile(np.arange(len(offs), dtype=np.uint32), w * h),
     )
+
+
+def _shift_unit(cam, frame):
+    """Blender's shift unit in view-frame coordinates: the frame's size along the sensor-fit axis
+    (the larger one for Auto)."""
+    width = float(frame[0, 0] - frame[3, 0])
+    height = float(frame[0, 1] - frame[1, 1])
+    fit = cam.sensor_fit
+    if fit == 'HORIZONTAL' or (fit == 'AUTO' and width >= height):
+        return width
+    return height

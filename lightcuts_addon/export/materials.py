@@ -2,7 +2,7 @@
 `material_params` layout), a base colour (constant or an image texture on the UV map),
 and emission (colour x strength, constant or textured).
 
-Principled BSDF (diffuse + GGX specular, metallic), Glossy BSDF (GGX) and Diffuse BSDF
+Principled BSDF (diffuse + GGX specular, metallic), Glossy BSDF (GGX, isotropic) and Diffuse BSDF
 reflect; Emission and the Principled BSDF's emission emit. Anything else gets a grey
 diffuse fallback and a warning that names the material."""
 import math
@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import compat
+from . import normals as normals_mod
+from . import opacity as opacity_mod
 from .textures import image_texture
 
 FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
@@ -19,19 +21,28 @@ FALLBACK_ALBEDO = (0.8, 0.8, 0.8)  # Blender's default surface colour
 DIFFUSE, PRINCIPLED, GLOSSY = 0, 1, 2
 #: Columns of `material_params`; columns 0-2 are the base colour for every kind.
 N_PARAMS = 11
+#: The Glossy BSDF node: `ShaderNodeBsdfAnisotropic` since Blender 4.0 (`nodes.new('ShaderNodeBsdfGlossy')`
+#: returns one), `ShaderNodeBsdfGlossy` before and in files saved by older versions.
+GLOSSY_NODES = {'ShaderNodeBsdfGlossy', 'ShaderNodeBsdfAnisotropic'}
 
 
-def _output_surface_shader(ntree):
-    """The shader linked to the active Material Output's Surface, for Cycles-like engines."""
-    outputs = [n for n in ntree.nodes if n.bl_idname == 'ShaderNodeOutputMaterial']
+def output_link(ntree, socket_name, output_type='ShaderNodeOutputMaterial'):
+    """The node linked to `socket_name` ('Surface', 'Volume', 'Displacement') of the active
+    output node (as Cycles picks it: active, for All or Cycles), through reroutes, or None."""
+    outputs = [n for n in ntree.nodes if n.bl_idname == output_type]
     if not outputs:
         return None
     active = [n for n in outputs if n.is_active_output and n.target in {'ALL', 'CYCLES'}]
     out = (active or [n for n in outputs if n.target in {'ALL', 'CYCLES'}] or outputs)[0]
-    sock = out.inputs.get('Surface')
+    sock = out.inputs.get(socket_name)
     if sock is None or not sock.is_linked:
         return None
     return _through_reroutes(sock.links[0].from_node)
+
+
+def _output_surface_shader(ntree):
+    """The shader linked to the active Material Output's Surface, for Cycles-like engines."""
+    return output_link(ntree, 'Surface')
 
 
 def _through_reroutes(node):
@@ -48,6 +59,10 @@ class MaterialInfo:
     albedo_texture: object = None  # textures.Texture or None
     emission: tuple = (0.0, 0.0, 0.0)  # radiance = colour x strength (before texture)
     emission_texture: object = None
+    #: The BSDF's weight and what the rest of the surface is (see-through or holdout), opacity.py.
+    opacity: object = field(default_factory=opacity_mod.Opacity)
+    pass_index: int = 0  # the material's pass index (IndexMA pass)
+    normal: object = None  # normals.NormalChain of the BSDF's Normal input (normal map, bump), or None
     warnings: list = field(default_factory=list)
 
     @property
@@ -105,6 +120,7 @@ def material_info(mat):
     info = MaterialInfo()
     if mat is None:
         return info
+    info.pass_index = int(mat.pass_index)
     ntree = compat.shader_tree(mat)
     if ntree is None:
         info.albedo = tuple(mat.diffuse_color[:3])
@@ -112,8 +128,18 @@ def material_info(mat):
     node = _output_surface_shader(ntree)
     if node is None:
         info.albedo = (0.0, 0.0, 0.0)  # nothing on Surface: Cycles renders black
+        if output_link(ntree, 'Volume') is not None:
+            # A volume-only material: Cycles renders no surface, rays pass it (the volume itself
+            # is named by unsupported.py).
+            info.opacity = opacity_mod.Opacity(0.0)
+        return info
+    node, info.opacity = opacity_mod.resolve(mat, node, info.warnings)
+    if node is None:  # a Transparent BSDF or a Holdout alone
+        info.albedo = (0.0, 0.0, 0.0)
         return info
     kind = node.bl_idname
+    if kind == 'ShaderNodeBsdfPrincipled' or kind == 'ShaderNodeBsdfDiffuse' or kind in GLOSSY_NODES:
+        info.normal = normals_mod.normal_chain(mat, node, info.warnings)
     if kind == 'ShaderNodeBsdfPrincipled':
         base, info.albedo_texture = _colour_input(mat, node.inputs['Base Color'], info, "Base Color")
         value = lambda name: _scalar_input(mat, node, name, info)  # noqa: E731
@@ -125,10 +151,21 @@ def material_info(mat):
         info.params = (*base, metallic, roughness, value('Specular IOR Level'), ior, *tint,
                        1.0 if node.distribution == 'MULTI_GGX' else 0.0)
         info.albedo = tuple(c * (1.0 - metallic) for c in base)
+        alpha, alpha_tex = opacity_mod.factor_input(mat, node.inputs['Alpha'], info.warnings, "Alpha")
+        if alpha_tex is not None and info.opacity.texture is not None:
+            info.warnings.append(f"material '{mat.name}': a textured Alpha inside a textured Mix Shader is not "
+                                 f"supported, using the Mix Shader's factor")
+        info.opacity = info.opacity.times(alpha, alpha_tex)
         unsupported = [n for n in ('Transmission Weight', 'Coat Weight', 'Sheen Weight', 'Subsurface Weight')
                        if n in node.inputs and (node.inputs[n].is_linked or node.inputs[n].default_value > 0.0)]
         if unsupported:
             info.warnings.append(f"material '{mat.name}': {', '.join(unsupported)} not simulated")
+        for name, what in (('Anisotropic', "anisotropic specular is approximated as isotropic GGX"),
+                           ('Diffuse Roughness', "diffuse roughness is approximated as Lambertian"),
+                           ('Thin Film Thickness', "thin film not simulated")):
+            sock = node.inputs.get(name)
+            if sock is not None and (sock.is_linked or sock.default_value > 0.0):
+                info.warnings.append(f"material '{mat.name}': {what}")
         strength = compat.node_input(node, 'Emission Strength')
         if strength.is_linked:
             info.warnings.append(f"material '{mat.name}': linked Emission Strength is not supported, using its value")
@@ -141,10 +178,13 @@ def material_info(mat):
         info.albedo, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
         if node.inputs['Roughness'].is_linked or node.inputs['Roughness'].default_value > 0.0:
             info.warnings.append(f"material '{mat.name}': diffuse roughness is approximated as Lambertian")
-    elif kind == 'ShaderNodeBsdfGlossy':
+    elif kind in GLOSSY_NODES:
         col, info.albedo_texture = _colour_input(mat, node.inputs['Color'], info, "Color")
         if node.distribution not in {'GGX', 'MULTI_GGX'}:
             info.warnings.append(f"material '{mat.name}': {node.distribution} distribution is approximated by GGX")
+        aniso = node.inputs.get('Anisotropy')
+        if aniso is not None and (aniso.is_linked or abs(aniso.default_value) > 0.0):
+            info.warnings.append(f"material '{mat.name}': glossy anisotropy is approximated as isotropic GGX")
         info.kind = GLOSSY
         info.params = (*col, _scalar_input(mat, node, 'Roughness', info),
                        1.0 if node.distribution == 'MULTI_GGX' else 0.0) + (0.0,) * 6
@@ -162,6 +202,9 @@ def material_info(mat):
     # Cycles' emission sampling (Front, Back, None) chooses only how the light is sampled: the
     # surface emits on both sides whatever it says (a side that is not sampled is still found
     # by BSDF rays), so the emission is kept two-sided here.
+    if info.emits and not info.opacity.opaque:
+        info.warnings.append(f"material '{mat.name}': its emission lights the scene unweighted by its alpha "
+                             f"(what the camera sees of it is weighted)")
     return info
 
 
