@@ -96,8 +96,14 @@ CONFIGS = [
     EngineConfig("reconstruction", "LIGHTCUTS", {"integrator": "RECONSTRUCTION"},
                  grid(samples=(4, 16), error_ratio=(0.02,)), quick_runs=[{"samples": 4}]),
     # Every point light with one shadow ray: the floor left by turning emitters into points.
-    EngineConfig("reference", "LIGHTCUTS", {"integrator": "REFERENCE"}, grid(samples=(1, 4)),
+    EngineConfig("points_reference", "LIGHTCUTS", {"integrator": "POINTS_REFERENCE"}, grid(samples=(1, 4)),
                  quick_runs=[{"samples": 1}]),
+    # Stochastic lightcuts over the emitters themselves (issue 13): error falls with the samples.
+    EngineConfig("stochastic", "LIGHTCUTS", {"integrator": "STOCHASTIC"}, grid(samples=(1, 4, 16, 64, 256)),
+                 quick_runs=grid(samples=(1, 16))),
+    # The same with adaptive sampling: at most 256 samples, each pixel until its LC Error is below the target.
+    EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC", "samples": 256},
+                 grid(adaptive_threshold=(0.1, 0.05, 0.02)), quick_runs=[{"adaptive_threshold": 0.1}]),
     EngineConfig("cycles", "CYCLES", {"filter": "box"}, grid(samples=(1, 4, 16, 64, 256)),
                  quick_runs=grid(samples=(1, 4, 16))),
     # Against the exact truth of the point-light scenes: Cycles' own error, and a check of that truth.

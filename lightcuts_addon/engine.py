@@ -51,8 +51,40 @@ _LIGHT_LABELS = {'POINT': "point lights", 'SPOT': "spot lights", 'AREA': "area l
                  'EMISSIVE_MESH': "emissive meshes", 'WORLD': "environment"}
 
 
+def _emitter_report(ex, world, renderer):
+    """The light part of `simulation_report` for the emitter integrators: what they sample."""
+    out = {}
+    regions = int(renderer.emitters.env_region_count) if renderer.emitters is not None else 0
+    for key, label in _LIGHT_LABELS.items():
+        sources, n = ex.counts.get(key, (0, 0))
+        if key == 'WORLD':
+            if world is None or world.kind == 'BLACK':
+                out[label] = f"skipped, {world.description if world is not None else 'no world'}"
+                continue
+            h, w = (ex.env.shape[:2] if ex.env is not None else (0, 0))
+            what = f"{regions} regions of a {w}x{h} map ({world.description}{', cached map' if world.cached else ''})"
+            if n:
+                what += f", and its sun disc as {n} directions"
+            out[label] = what + ", sampled per shading point"
+        elif key == 'EMISSIVE_MESH':
+            out[label] = (f"{n} emitting triangle sides from {sources} material{'s' if sources != 1 else ''}, "
+                          f"sampled per shading point") if n else "skipped, no emitting material"
+        elif n:
+            out[label] = f"{n} emitter{'s' if n != 1 else ''}, sampled per shading point"
+    tree = renderer.tree
+    if tree is not None:
+        out["light trees"] = (f"{tree.tree_count} over {len(renderer.emitters)} emitters, {tree.node_count} nodes, "
+                              f"{tree.build_seconds:.3f} s")
+    else:
+        out["light trees"] = "none (reference integrator)" if renderer.light_count else "none, no lights"
+    return out
+
+
 def simulation_report(lights, world, renderer, wanted, settings):
     """What this render simulates and what it skips, with counts (stats and log)."""
+    if settings.uses_emitters and getattr(renderer, "emitter_export", None) is not None:
+        out = _emitter_report(renderer.emitter_export, world, renderer)
+        return _report_rest(out, renderer, wanted, settings)
     out = {}
     for key, label in _LIGHT_LABELS.items():
         if key in lights.counts:
@@ -81,6 +113,11 @@ def simulation_report(lights, world, renderer, wanted, settings):
                              f"{tree.build_seconds:.3f} s"
     else:
         out["light trees"] = "none (reference integrator)" if len(lights) else "none, no lights"
+    return _report_rest(out, renderer, wanted, settings)
+
+
+def _report_rest(out, renderer, wanted, settings):
+    vpls = renderer.vpls
     bounces = settings.indirect_bounces
     if bounces <= 0:
         out["indirect light"] = f"skipped, no bounces ({settings.bounce_source})"
@@ -242,6 +279,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                 world={"kind": world.kind, "description": world.description, "bake_seconds": world.bake_seconds,
                        "cached": world.cached},
                 counters=renderer.stats,
+                emitters=renderer.light_count if settings.uses_emitters else 0,
                 reconstruction=(renderer.stats.reconstruction.summary(renderer.stats.shadow_rays,
                                                                       region[2] * region[3], spp)
                                 if settings.integrator == 'RECONSTRUCTION' else None))
@@ -263,7 +301,8 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                     self.update_progress(base + f / len(tiles))
 
                 el = max(time.perf_counter() - t_render0, 1e-9)
-                self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {renderer.light_count} point lights | "
+                self.update_stats("Lightcuts", f"Tile {i + 1}/{len(tiles)} | {renderer.light_count} "
+                                  f"{'emitters' if settings.uses_emitters else 'point lights'} | "
                                   f"{renderer.stats.shadow_rays / el / 1e6:.2f} M shadow rays/s")
                 try:
                     if settings.adaptive:

@@ -154,7 +154,7 @@ class Renderer:
                 all_lights = lights_mod.concatenate([lx, self.vpls.lights])
                 group = np.concatenate([np.zeros(len(lx), np.uint8), np.ones(len(self.vpls.lights), np.uint8)])
         self.tree = None
-        self.lights = self.emitters = self.emitter_tree = None
+        self.lights = self.emitters = self.emitter_tree = self.emitter_export = None
         if settings.uses_emitters:
             self._build_emitters(core)
         else:

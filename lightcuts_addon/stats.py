@@ -79,6 +79,8 @@ class RenderStats:
     simulated: dict
     world: dict
     counters: Counters
+    #: Emitters the emitter integrators sample (lights, triangle sides, world regions, VPLs); 0 otherwise.
+    emitters: int = 0
     reconstruction: dict = None
 
     def as_dict(self):

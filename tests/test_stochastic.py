@@ -206,3 +206,20 @@ def test_world_map_with_negative_and_nan_values_is_light_only_where_positive(add
     assert (out.env[0, 0] == 0).all() and (out.env[1, 1] == 0).all() and (out.env[2:] == 0.5).all()
     from lightcuts_addon.errors import core_module
     assert len(out.core(core_module())) > 0  # the core takes it
+
+
+def test_the_report_says_what_the_emitter_integrators_sample(addon):
+    """Say what was simulated: the emitters themselves (one per light, one per emitting
+    triangle side), not the point lights of the 2005 integrators."""
+    sc = _mixed_scene((8, 6))
+    _stochastic(sc, samples=1)
+    st = addon.engine.LAST_STATS
+    sim = st["simulated"]
+    assert sim["point lights"] == "2 emitters, sampled per shading point"  # one with a radius: a sphere
+    assert sim["spot lights"] == "1 emitter, sampled per shading point"
+    assert sim["area lights"] == "1 emitter, sampled per shading point"
+    assert sim["sun lights"] == "1 emitter, sampled per shading point"
+    assert sim["emissive meshes"] == "2 emitting triangle sides from 1 material, sampled per shading point"
+    assert sim["environment"].startswith("skipped")
+    assert st["emitters"] == 7
+    assert " over 7 emitters, " in sim["light trees"], sim["light trees"]
