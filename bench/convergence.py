@@ -103,7 +103,8 @@ CONFIGS = [
                  quick_runs=grid(samples=(1, 16))),
     # The same with adaptive sampling: at most 256 samples, each pixel until its LC Error is below the target.
     EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC", "samples": 256},
-                 grid(adaptive_threshold=(0.1, 0.05, 0.02)), quick_runs=[{"adaptive_threshold": 0.1}]),
+                 grid(adaptive_threshold=(0.1, 0.05, 0.02), adaptive_min_samples=(16,)),
+                 quick_runs=[{"adaptive_threshold": 0.1}]),
     EngineConfig("cycles", "CYCLES", {"filter": "box"}, grid(samples=(1, 4, 16, 64, 256)),
                  quick_runs=grid(samples=(1, 4, 16))),
     # Against the exact truth of the point-light scenes: Cycles' own error, and a check of that truth.

@@ -57,6 +57,7 @@ def main(argv):
     sc.render.resolution_percentage = 75
     sc.lightcuts.integrator = 'RECONSTRUCTION'
     sc.lightcuts.samples = 20
+    sc.lightcuts.adaptive_threshold = 0.0  # every pixel its 20 samples, as the tiles were sized for
     info["still"] = save(sc, out / "still.blend")
     print("FARM_SCENES " + json.dumps(info), flush=True)
 

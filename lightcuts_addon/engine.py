@@ -311,7 +311,7 @@ class LightcutsRenderEngine(bpy.types.RenderEngine):
                                                pixels=pixels, sample_offset=offset, progressive=True,
                                                matrix=matrix, shift_x=shift_x)
                         tile = renderer.render_adaptive(rays_for, tw * th, should_stop=self._cancel_requested,
-                                                        on_progress=progress, wanted=wanted)
+                                                        on_progress=progress, wanted=wanted, width=tw)
                     else:
                         cam = camera_rays(scene, camera, size_x, size_y, (tx, ty, tw, th), spp=spp,
                                           seed=settings.seed, matrix=matrix, shift_x=shift_x)

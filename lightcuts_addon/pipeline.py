@@ -467,12 +467,19 @@ class Renderer:
         return out
 
     def render_adaptive(self, rays_for, npixels, should_stop=lambda: False, on_progress=lambda f: None,
-                        wanted=None):
+                        wanted=None, width=None):
         """Adaptive sampling of a tile (settings.adaptive_threshold > 0): every pixel gets
         `adaptive_min_samples` samples, then the pixels whose estimated relative error
         (`relative_error`) is above the threshold get as many again, until they are below it
         or have `samples` samples. `rays_for(pixels, spp, offset)` makes the eye rays of tile
-        pixels `pixels` (indices), `spp` samples each, numbered from `offset`."""
+        pixels `pixels` (indices), `spp` samples each, numbered from `offset`; `width`: the
+        tile's width in pixels (rows of `width`; None: one row).
+
+        A pixel stops only when its whole 3x3 neighbourhood is below the threshold: a variance
+        estimated from a few samples is often far too small (a penumbra pixel whose first
+        samples all found their lights occluded estimates zero), and its neighbours' estimates
+        catch most of those (measured on cornell_box at a 2% threshold: 7.8% relative RMSE
+        against Cycles per pixel alone, see README)."""
         st = self.settings
         acc = Accumulator(npixels, self.scene.film_transparent)
         todo = np.arange(npixels)
@@ -486,8 +493,8 @@ class Renderer:
             done += spp
             if done >= st.spp:
                 break
-            err = relative_error_of(acc, todo)
-            todo = todo[err > st.adaptive_threshold]
+            err = neighbourhood_max(acc.error(), width or npixels)
+            todo = todo[err[todo] > st.adaptive_threshold]
             spp = min(done, st.spp - done)  # doubling
         return acc.passes(wanted, self.settings)
 
@@ -674,8 +681,17 @@ class Accumulator:
         return out
 
 
-def relative_error_of(acc, pixels):
-    return acc.error(pixels)
+def neighbourhood_max(values, width):
+    """The largest of each pixel's 3x3 neighbourhood (clipped at the edges) of `values` (n,),
+    pixels in rows of `width`."""
+    h = len(values) // width
+    v = np.asarray(values, np.float64).reshape(h, width)
+    p = np.pad(v, 1, mode='edge')
+    out = v.copy()
+    for dy in range(3):
+        for dx in range(3):
+            np.maximum(out, p[dy:dy + h, dx:dx + width], out=out)
+    return out.ravel()
 
 
 #: Fraction of the geometry's surface area allowed outside the robust extent on each side.

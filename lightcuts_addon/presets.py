@@ -15,6 +15,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 #: bounce source or the seed).
 PRESET_VALUES = [
     "lightcuts.integrator", "lightcuts.error_ratio", "lightcuts.max_cut_size", "lightcuts.samples",
+    "lightcuts.adaptive_threshold", "lightcuts.adaptive_min_samples", "lightcuts.reference_samples",
     "lightcuts.area_light_samples", "lightcuts.soft_light_samples", "lightcuts.emission_samples",
     "lightcuts.environment_lights", "lightcuts.environment_resolution", "lightcuts.vpl_count",
 ]

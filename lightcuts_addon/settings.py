@@ -33,11 +33,14 @@ class Settings:
     #: A cluster's error bound must stay below this fraction of the point's estimate (Weber's law, 2%).
     error_ratio: float = 0.02
     max_cut_size: int = 1000
-    samples: int = 1  # eye rays per pixel (the most, with adaptive sampling)
+    #: Eye rays per pixel (the most, with adaptive sampling). The defaults (128, adaptive at 5%,
+    #: 16 first) bring every sample scene to about 3% relative RMSE of converged Cycles
+    #: (README, bench/convergence.py); one sample of Stochastic is about 50%.
+    samples: int = 128
     #: Adaptive sampling: pixels get samples until their estimated relative error (LC Error) is
     #: below this; 0 = every pixel gets `samples`.
-    adaptive_threshold: float = 0.0
-    adaptive_min_samples: int = 4
+    adaptive_threshold: float = 0.05
+    adaptive_min_samples: int = 16
     #: REFERENCE: points per emitter per eye sample (delta lights one).
     reference_samples: int = 1
     area_light_samples: int = 64  # oriented point lights per area light

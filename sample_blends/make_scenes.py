@@ -189,6 +189,10 @@ def animated():
         bulb.data.keyframe_insert("energy", frame=frame)
     for idblock in (block, bulb, cam, bulb.data):  # linear keys in every version (compat: 4.4+ layered actions)
         blender_env.compat.set_interpolation(idblock, 'LINEAR')
+    # One sample per pixel, no adaptive sampling: the farm and compatibility tests render many
+    # frames of it and compare them bit for bit (the add-on's default is 128 samples, adaptive).
+    sc.lightcuts.samples = 1
+    sc.lightcuts.adaptive_threshold = 0.0
     sc.frame_set(1)
     return sc
 

@@ -86,6 +86,15 @@ def new_scene(res=(48, 36)):
     sc.render.resolution_x, sc.render.resolution_y = res
     sc.render.resolution_percentage = 100
     blender_env.black_world(sc)
+    return one_sample(sc)
+
+
+def one_sample(sc):
+    """Tests say how many samples they take: one, not the add-on's default of 128 with adaptive
+    sampling (a test that wants more, or adaptive sampling, sets it)."""
+    if hasattr(sc, "lightcuts"):
+        sc.lightcuts.samples = 1
+        sc.lightcuts.adaptive_threshold = 0.0
     return sc
 
 

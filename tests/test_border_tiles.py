@@ -25,7 +25,7 @@ def _scene():
     sc = bpy.context.scene
     sc.render.resolution_percentage = 25  # 64 x 64
     sc.lightcuts.tile_size = TILE
-    return sc
+    return S.one_sample(sc)
 
 
 def _render(sc, border=None):

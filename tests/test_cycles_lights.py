@@ -69,7 +69,7 @@ def test_cornell_box_direct_light_matches_cycles(addon):
     blender_env.install_extension()
     sc = bpy.context.scene
     sc.render.resolution_x = sc.render.resolution_y = 64
-    ours = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
+    ours = S.rgb(S.render_lightcuts(S.one_sample(sc), 'POINTS_REFERENCE'))
     ref = S.rgb(S.render_cycles(sc, samples=512))
     np.testing.assert_allclose(ours.mean((0, 1)), ref.mean((0, 1)), rtol=0.01)
     rel = relative_error(ours, ref)

@@ -66,7 +66,9 @@ def _render(scene_name, settings):
     bpy.ops.wm.open_mainfile(filepath=str(ROOT / "sample_blends" / f"{scene_name}.blend"))
     sc = bpy.context.scene
     sc.render.resolution_percentage = PERCENT
-    return scenes.render_lightcuts(sc, **settings)
+    # One sample and no adaptive sampling unless the case says (the digests predate the defaults
+    # of 128 samples with adaptive sampling).
+    return scenes.render_lightcuts(sc, **{"samples": 1, "adaptive_threshold": 0.0, **settings})
 
 
 @pytest.fixture(scope="module")

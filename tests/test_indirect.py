@@ -33,7 +33,7 @@ def cornell():
     sc.render.resolution_percentage = 100
     vl = sc.view_layers[0]
     vl.use_pass_normal = True
-    return sc
+    return S.one_sample(sc)
 
 
 def box3(a):

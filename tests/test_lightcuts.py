@@ -30,7 +30,7 @@ def open_sample(name, res):
     sc = bpy.context.scene
     sc.render.resolution_x, sc.render.resolution_y = res
     sc.render.resolution_percentage = 100
-    return sc
+    return S.one_sample(sc)
 
 
 def rel_error(img, ref):

@@ -223,3 +223,15 @@ def test_the_report_says_what_the_emitter_integrators_sample(addon):
     assert sim["environment"].startswith("skipped")
     assert st["emitters"] == 7
     assert " over 7 emitters, " in sim["light trees"], sim["light trees"]
+
+
+def test_neighbourhood_max_against_brute_force(addon):
+    from lightcuts_addon.pipeline import neighbourhood_max
+    rng = np.random.default_rng(5)
+    for h, w in ((1, 1), (1, 7), (5, 1), (6, 9)):
+        v = rng.random(h * w)
+        got = neighbourhood_max(v, w).reshape(h, w)
+        g = v.reshape(h, w)
+        want = np.array([[g[max(0, y - 1):y + 2, max(0, x - 1):x + 2].max() for x in range(w)] for y in range(h)])
+        np.testing.assert_array_equal(got, want)
+

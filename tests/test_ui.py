@@ -241,8 +241,8 @@ def test_quality_presets_with_blenders_preset_machinery(addon, empty_scene, tmp_
     found = sorted(f for d in dirs for f in os.listdir(d) if f.endswith(".py"))
     assert {"Preview.py", "Production.py", "Reference.py"} <= set(found)
     s = empty_scene.lightcuts
-    expect = {"Preview": ('LIGHTCUTS', 0.05, 1), "Production": ('RECONSTRUCTION', 0.02, 5),
-              "Reference": ('REFERENCE', 0.02, 4)}
+    expect = {"Preview": ('STOCHASTIC', 0.05, 16), "Production": ('STOCHASTIC', 0.02, 512),
+              "Reference": ('REFERENCE', 0.02, 256)}
     for path in presets.shipped_presets():
         name = os.path.splitext(os.path.basename(path))[0]
         r = bpy.ops.script.execute_preset(filepath=path, menu_idname="LIGHTCUTS_PT_quality_presets")

@@ -62,6 +62,8 @@ def worker(spec_path):
         sc = bpy.context.scene
         sc.render.engine = 'LIGHTCUTS'
         sc.lightcuts.integrator = job["integrator"]
+        sc.lightcuts.samples = 1  # bit-for-bit comparisons of one sample (the default is 128, adaptive)
+        sc.lightcuts.adaptive_threshold = 0.0
         compat.set_file_format(sc.render.image_settings, 'OPEN_EXR_MULTILAYER')
         sc.frame_set(job["frame"])  # what `-f N` does
         path = str(pathlib.Path(spec["out"]) / f"{job['tag']}.exr")

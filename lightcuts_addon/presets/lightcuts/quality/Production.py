@@ -1,11 +1,13 @@
 import bpy
 
 lightcuts = bpy.context.scene.lightcuts
-
-lightcuts.integrator = 'RECONSTRUCTION'
+lightcuts.integrator = 'STOCHASTIC'
 lightcuts.error_ratio = 0.02
 lightcuts.max_cut_size = 1000
-lightcuts.samples = 5
+lightcuts.samples = 512
+lightcuts.adaptive_threshold = 0.02
+lightcuts.adaptive_min_samples = 16
+lightcuts.reference_samples = 1
 lightcuts.area_light_samples = 64
 lightcuts.soft_light_samples = 16
 lightcuts.emission_samples = 1024
