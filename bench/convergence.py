@@ -89,17 +89,19 @@ class EngineConfig:
 CONFIGS = [
     # The scene as saved: the add-on's defaults wherever the scene does not set a value (what a user gets).
     EngineConfig("default", "LIGHTCUTS", {}, [{}], quick_runs=[{}]),
-    EngineConfig("lightcuts", "LIGHTCUTS", {"integrator": "LIGHTCUTS"},
+    EngineConfig("lightcuts", "LIGHTCUTS", {"integrator": "LIGHTCUTS", "adaptive_threshold": 0.0},
                  grid(samples=(1,), error_ratio=(0.1, 0.05, 0.02, 0.01, 0.005))
                  + grid(samples=(4,), error_ratio=(0.1, 0.02, 0.005)) + grid(samples=(16,), error_ratio=(0.1, 0.02)),
                  quick_runs=grid(samples=(1, 4), error_ratio=(0.1, 0.02))),
-    EngineConfig("reconstruction", "LIGHTCUTS", {"integrator": "RECONSTRUCTION"},
+    EngineConfig("reconstruction", "LIGHTCUTS", {"integrator": "RECONSTRUCTION", "adaptive_threshold": 0.0},
                  grid(samples=(4, 16), error_ratio=(0.02,)), quick_runs=[{"samples": 4}]),
     # Every point light with one shadow ray: the floor left by turning emitters into points.
-    EngineConfig("points_reference", "LIGHTCUTS", {"integrator": "POINTS_REFERENCE"}, grid(samples=(1, 4)),
+    EngineConfig("points_reference", "LIGHTCUTS", {"integrator": "POINTS_REFERENCE", "adaptive_threshold": 0.0},
+                 grid(samples=(1, 4)),
                  quick_runs=[{"samples": 1}]),
     # Stochastic lightcuts over the emitters themselves (issue 13): error falls with the samples.
-    EngineConfig("stochastic", "LIGHTCUTS", {"integrator": "STOCHASTIC"}, grid(samples=(1, 4, 16, 64, 256)),
+    EngineConfig("stochastic", "LIGHTCUTS", {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0},
+                 grid(samples=(1, 4, 16, 64, 256)),
                  quick_runs=grid(samples=(1, 16))),
     # The same with adaptive sampling: at most 256 samples, each pixel until its LC Error is below the target.
     EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC", "samples": 256},
@@ -146,7 +148,19 @@ def truth_of(engine, settings):
     and point-filtered Cycles, 'box' (the pixel's area) for everything else."""
     if engine == "CYCLES":
         return "point" if settings.get("filter") == "point" else "box"
-    return "point" if int(settings.get("samples", 1)) <= 1 else "box"
+    # A run that does not set `samples` renders the scene's own: the add-on's default (no scene
+    # of the benchmark sets it).
+    return "point" if int(settings.get("samples", DEFAULT_SAMPLES)) <= 1 else "box"
+
+
+def _default_samples():
+    spec = importlib.util.spec_from_file_location("lc_settings", ROOT / "lightcuts_addon" / "settings.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return int(mod.Settings().samples)
+
+
+DEFAULT_SAMPLES = _default_samples()
 
 
 # --- the worker: renders in a process of its own -------------------------------------------------
