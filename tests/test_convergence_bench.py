@@ -151,7 +151,6 @@ def test_grid_truth_and_predicted_time():
     assert bench.truth_of("LIGHTCUTS", {"samples": 1}) == "point"
     # A run without `samples` renders the add-on's default, 128 samples: the box truth.
     assert bench.DEFAULT_SAMPLES == 128 and bench.truth_of("LIGHTCUTS", {}) == "box"
-    assert bench.truth_of("LIGHTCUTS", {"samples": 1}) == "point"
     assert bench.truth_of("LIGHTCUTS", {"samples": 16}) == "box"
     assert bench.truth_of("CYCLES", {"samples": 1, "filter": "box"}) == "box"
     assert bench.truth_of("CYCLES", {"samples": 64, "filter": "point"}) == "point"
