@@ -235,3 +235,26 @@ def test_neighbourhood_max_against_brute_force(addon):
         want = np.array([[g[max(0, y - 1):y + 2, max(0, x - 1):x + 2].max() for x in range(w)] for y in range(h)])
         np.testing.assert_array_equal(got, want)
 
+
+
+def test_lc_error_brackets_the_error_against_converged_cycles(empty_scene, addon):
+    """LC Error (twice the standard error over the mean: a 95% bound) bounds the measured
+    error against converged Cycles on at least 90% of the pixels, and is not loose: its median
+    within 5x the median measured error. (For Gaussian errors a 2-sigma bound is 3x the median
+    error; measured 3.8x: the samples of a pixel are stratified, so their mean varies less than
+    the variance of independent samples over n says, and LC Error errs on the safe side.)"""
+    from lightcuts_addon.pipeline import ERROR_FLOOR
+    sc = S.plane_scene()
+    S.add_light('AREA', (0.0, 0.0, 1.2), 150.0, shape='DISK', size=1.5)
+    S.add_light('POINT', (0.8, -0.6, 1.5), 60.0, shadow_soft_size=0.3)
+    p = _stochastic(sc, samples=32, seed=1)
+    ours = p["Combined"][..., :3].sum(-1).astype(np.float64)
+    est = p["LC Error"][..., 0].astype(np.float64)
+    ref = S.rgb(S.render_cycles(sc, samples=4096, box_filter=True)).sum(-1).astype(np.float64)
+    lit = ref > 0.05 * ref.mean()
+    err = np.abs(ours - ref) / np.maximum(np.abs(ref), ERROR_FLOOR)
+    covered = (err <= est)[lit].mean()
+    print(f"LC Error >= measured error on {100 * covered:.1f}% of the lit pixels; median LC Error "
+          f"{np.median(est[lit]):.4f}, median measured {np.median(err[lit]):.4f}")
+    assert covered >= 0.9
+    assert np.median(est[lit]) <= 5.0 * np.median(err[lit])
