@@ -481,7 +481,7 @@ class Renderer:
         catch most of those (measured on cornell_box at a 2% threshold: 7.8% relative RMSE
         against Cycles per pixel alone, see README)."""
         st = self.settings
-        acc = Accumulator(npixels, self.scene.film_transparent)
+        acc = Accumulator(npixels)
         todo = np.arange(npixels)
         spp = max(1, min(int(st.adaptive_min_samples), st.spp))
         done = 0
@@ -595,9 +595,9 @@ def relative_error(lum, settings=None):
 class Accumulator:
     """Per-pixel sums of samples over the passes of adaptive sampling."""
 
-    def __init__(self, npixels, film_transparent):
+    def __init__(self, npixels):
         z = lambda *shape: np.zeros((npixels,) + shape)  # noqa: E731
-        self.n, self.hits = z(), z()
+        self.n = z()
         self.radiance, self.environment, self.indirect = z(3), z(3), z(3)
         self.s1, self.s2 = z(), z()
         self.rays, self.lights, self.cut = z(), z(), z()
@@ -607,22 +607,18 @@ class Accumulator:
         self.mist = z()
         self.has = set()  # the optional per-sample values the samples carried (Samples: None when not wanted)
         self.object_index, self.material_index = z(), z()
-        self.film_transparent = film_transparent
 
     def add(self, pixels, cam, s, spp):
         """Samples `s` of tile pixels `pixels` (`spp` contiguous samples each)."""
         k = len(pixels)
         rs = lambda a: a.reshape((k, spp) + a.shape[1:])  # noqa: E731
         lum = rs(s.radiance.astype(np.float64)).sum(-1)
-        first = pixels[self.n[pixels] == 0]
-        firsts = self.n[pixels] == 0
+        new = self.n[pixels] == 0  # the pass that gives these pixels their first sample
         for attr in ("object_index", "material_index"):
             v = getattr(s, attr)
             if v is not None:
-                # The pixel's first sample, as Cycles (the first pass gives every pixel its first).
-                getattr(self, attr)[first] = rs(v)[firsts, 0]
+                getattr(self, attr)[pixels[new]] = rs(v)[new, 0]  # the pixel's first sample, as Cycles
         self.n[pixels] += spp
-        self.hits[pixels] += rs(s.hit.astype(np.float64)).sum(1)
         self.radiance[pixels] += rs(s.radiance.astype(np.float64)).sum(1)
         self.environment[pixels] += rs(s.environment.astype(np.float64)).sum(1)
         self.indirect[pixels] += rs(s.indirect.astype(np.float64)).sum(1)
@@ -639,7 +635,7 @@ class Accumulator:
             if v is None:
                 continue
             self.has.add(attr)
-            if attr in ("normal", "albedo", "mist"):
+            if attr in ("normal", "albedo", "mist"):  # averaged (the indices are the first sample's)
                 getattr(self, attr)[pixels] += rs(v.astype(np.float64)).sum(1)
 
     def error(self, pixels=None):

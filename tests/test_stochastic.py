@@ -258,3 +258,24 @@ def test_lc_error_brackets_the_error_against_converged_cycles(empty_scene, addon
           f"{np.median(est[lit]):.4f}, median measured {np.median(err[lit]):.4f}")
     assert covered >= 0.9
     assert np.median(est[lit]) <= 5.0 * np.median(err[lit])
+
+
+def test_adaptive_sampling_keeps_every_pass(addon):
+    """The adaptive path (Accumulator) gives the passes the uniform path gives: alpha with a
+    transparent film, depth, normal, diffuse colour and object index of the same pixels."""
+    sc = _mixed_scene((24, 18))
+    sc.render.film_transparent = True
+    sc.camera.data.ortho_scale = 6.0  # the plane's edge and the empty film in view
+    vl = sc.view_layers[0]
+    vl.use_pass_z = vl.use_pass_normal = vl.use_pass_diffuse_color = vl.use_pass_object_index = True
+    uni = _stochastic(sc, samples=32)
+    ada = _stochastic(sc, samples=32, adaptive_threshold=0.05, adaptive_min_samples=8)
+    assert ada["LC Samples"].min() == 8 and ada["LC Samples"].max() == 32
+    np.testing.assert_allclose(ada["Combined"][..., 3].mean(), uni["Combined"][..., 3].mean(), atol=0.01)
+    inner = (uni["Combined"][..., 3] == 1) & (ada["Combined"][..., 3] == 1)  # pixels wholly on geometry
+    assert inner.mean() > 0.3 and (uni["Combined"][..., 3] == 0).any()
+    for name, tol in (("Depth", 0.05), ("Normal", 0.05), ("DiffCol", 0.02)):
+        key = next(k for k in uni if k.startswith(name))
+        np.testing.assert_allclose(ada[key][inner], uni[key][inner], atol=tol, err_msg=name)
+    key = next(k for k in uni if k.startswith("IndexOB"))
+    assert (ada[key][inner] == uni[key][inner]).mean() > 0.95

@@ -7,6 +7,10 @@ it, the .blend opened, Cycles or Lightcuts set up with the project's comparison 
 
 ENGINE: cycles (direct light, compare's settings), reference or lightcuts (the scene's Lightcuts
 settings, i.e. the defaults, with only the integrator chosen; --set NAME=VALUE overrides one).
+*reference* is POINTS_REFERENCE (every point light of the 2005 integrators, one shadow ray each),
+the integrator the suite was built to judge; both take one sample per pixel at the pixel centre
+(the truth is point-filtered Cycles), not the add-on's default of 128 samples with adaptive
+sampling.
 """
 import argparse
 import importlib
@@ -45,12 +49,14 @@ def main():
         _, wall = compare.render_cycles(scene, a.samples, a.seed, a.exr, world=world, bounces=0)
         info = {"engine": "cycles", "samples": a.samples, "seed": a.seed, "world": a.world}
     else:
-        overrides = {}
+        # One sample at the pixel centre against point-filtered Cycles (see the module doc).
+        overrides = {"samples": 1, "adaptive_threshold": 0.0}
         for item in a.set:
             key, value = item.split("=", 1)
             current = getattr(scene.lightcuts, key)
             overrides[key] = value.lower() in ("1", "true", "on") if isinstance(current, bool) else type(current)(value)
-        _, stats, wall = compare.render_lightcuts(scene, a.exr, integrator=a.engine.upper(), **overrides)
+        integrator = {"reference": "POINTS_REFERENCE"}.get(a.engine, a.engine.upper())
+        _, stats, wall = compare.render_lightcuts(scene, a.exr, integrator=integrator, **overrides)
         info = {"engine": a.engine, **stats,
                 "settings": {k: getattr(scene.lightcuts, k) for k in scene.lightcuts.bl_rna.properties.keys()
                              if k != "rna_type"}}
