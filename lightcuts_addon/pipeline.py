@@ -311,7 +311,7 @@ class Renderer:
             if st.integrator == "REFERENCE":
                 return core.Integrator.emitter_reference(self.emitters, points, self.params,
                                                          samples=int(st.reference_samples), **kw)
-            return core.Integrator.stochastic(self.emitter_tree, points, self.params, error_ratio=float(st.error_ratio),
+            return core.Integrator.stochastic(self.emitter_tree, points, self.params, error_ratio=st.sample_error_ratio,
                                               max_cut_size=int(st.max_cut_size), **kw)
         if st.integrator == "POINTS_REFERENCE":
             return core.Integrator.reference(self.lights, points, self.params, threads=st.threads)

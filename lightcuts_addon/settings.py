@@ -118,6 +118,20 @@ class Settings:
     def adaptive(self):
         return self.adaptive_threshold > 0.0 and self.spp > 1
 
+    #: Loosest per-sample error ratio of the stochastic cut (a cut of the roots alone is still drawn
+    #: by importance: unbiased, only noisier).
+    MAX_SAMPLE_ERROR_RATIO = 0.5
+
+    @property
+    def sample_error_ratio(self):
+        """The error ratio each eye sample's stochastic cut is chosen under. The estimate of a
+        cut is unbiased and its relative noise is of the order of the ratio, so the mean of a
+        pixel's n samples is within error_ratio when each sample's cut is within error_ratio x
+        sqrt(n): n is the samples every pixel gets (adaptive_min_samples with adaptive sampling,
+        which adds samples where the estimate says the pixel is not there yet)."""
+        n = min(self.spp, max(1, int(self.adaptive_min_samples))) if self.adaptive else self.spp
+        return min(self.MAX_SAMPLE_ERROR_RATIO, float(self.error_ratio) * math.sqrt(n))
+
     def lightcut_args(self):
         """Keyword arguments of the core's lightcut-based integrators."""
         return dict(error_ratio=float(self.error_ratio), max_cut_size=int(self.max_cut_size), threads=self.threads)
