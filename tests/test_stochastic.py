@@ -265,19 +265,27 @@ def test_adaptive_sampling_keeps_every_pass(addon):
     transparent film, depth, normal, diffuse colour and object index of the same pixels."""
     sc = _mixed_scene((24, 18))
     sc.render.film_transparent = True
-    sc.camera.data.ortho_scale = 6.0  # the plane's edge and the empty film in view
+    sc.camera.data.ortho_scale = 14.0  # the 10 m plane's edges and the empty film around it in view
+    S.add_box("Big", (2.5, 2.5, 1.0), (-2.5, 1.5, 0.5), S.diffuse_material("Grey", (0.5, 0.5, 0.5)))
     vl = sc.view_layers[0]
     vl.use_pass_z = vl.use_pass_normal = vl.use_pass_diffuse_color = vl.use_pass_object_index = True
+    for i, ob in enumerate(o for o in sc.objects if o.type == 'MESH'):
+        ob.pass_index = i + 1
     uni = _stochastic(sc, samples=32)
     ada = _stochastic(sc, samples=32, adaptive_threshold=0.05, adaptive_min_samples=8)
     assert ada["LC Samples"].min() == 8 and ada["LC Samples"].max() == 32
     np.testing.assert_allclose(ada["Combined"][..., 3].mean(), uni["Combined"][..., 3].mean(), atol=0.01)
     inner = (uni["Combined"][..., 3] == 1) & (ada["Combined"][..., 3] == 1)  # pixels wholly on geometry
     assert inner.mean() > 0.3 and (uni["Combined"][..., 3] == 0).any()
+    # The two place their samples differently in a pixel (R2 sequence, jittered strata): where a
+    # pixel straddles the box's edge its nearest depth or mean normal may differ; allow 3% of them.
     for name, tol in (("Depth", 0.05), ("Normal", 0.05), ("DiffCol", 0.02)):
         key = next(k for k in uni if k.startswith(name))
-        np.testing.assert_allclose(ada[key][inner], uni[key][inner], atol=tol, err_msg=name)
-    key = next(k for k in uni if k.startswith("IndexOB"))
+        off = (np.abs(ada[key] - uni[key]) > tol).any(-1)[inner] if ada[key].ndim == 3 else \
+            (np.abs(ada[key] - uni[key]) > tol)[inner]
+        assert off.mean() < 0.03, (name, off.mean())
+    key = next(k for k in uni if k in ("IndexOB", "Object Index"))  # Blender 5 names it "Object Index"
+    assert len(np.unique(uni[key][inner])) >= 2  # the plane and the box
     assert (ada[key][inner] == uni[key][inner]).mean() > 0.95
 
 
