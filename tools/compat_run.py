@@ -135,7 +135,9 @@ def binary_target(name, wrapper, zip_path, out, cache):
 
     def farm(blend, args, integrator):
         # The farm command line; the integrator is a scene setting, REFERENCE set by --python-expr.
-        expr = ["--python-expr", f"import bpy; bpy.context.scene.lightcuts.integrator = '{integrator}'"]
+        # One sample, no adaptive sampling, as the bpy targets render (the worker above).
+        expr = ["--python-expr", f"import bpy; lc = bpy.context.scene.lightcuts; lc.integrator = '{integrator}'; "
+                                 f"lc.samples = 1; lc.adaptive_threshold = 0.0"]
         t1 = time.perf_counter()
         stdout = run([wrapper, "run", "-b", scenes / f"{blend}.blend", "-E", "LIGHTCUTS", *expr,
                       "-o", f"//{args[0]}", "-F", "OPEN_EXR_MULTILAYER", *args[1:]], log, env=env)
