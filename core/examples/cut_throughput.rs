@@ -6,8 +6,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use lightcuts_core::cut::LightcutIntegrator;
-use lightcuts_core::light_tree::{splitmix64, LightTree};
+use lightcuts_core::light_tree::LightTree;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
+use lightcuts_core::sampler::splitmix64;
 use lightcuts_core::shading::{ShadingParams, ShadingPoint};
 use lightcuts_core::vec3::Vec3;
 use lightcuts_core::wavefront::{run_with, Integrator};

@@ -53,7 +53,7 @@ static A: Counting = Counting;
 struct Rng(u64);
 impl Rng {
     fn next(&mut self) -> f32 {
-        self.0 = lightcuts_core::light_tree::splitmix64(self.0);
+        self.0 = lightcuts_core::sampler::splitmix64(self.0);
         (self.0 >> 40) as f32 / (1u64 << 24) as f32
     }
     fn unit(&mut self) -> Vec3 {

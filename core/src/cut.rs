@@ -913,7 +913,7 @@ mod tests {
         // complement): the d-ary heap must pop exactly the sequence BinaryHeap pops.
         let mut st = 99u64;
         let mut next = || {
-            st = crate::light_tree::splitmix64(st);
+            st = crate::sampler::splitmix64(st);
             st
         };
         let mut h = Heap::default();

@@ -501,7 +501,7 @@ mod tests {
         let mut st = 0x1234_5678u64;
         let mut u = || {
             st = st.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            (crate::light_tree::splitmix64(st) >> 11) as f64 / (1u64 << 53) as f64
+            (crate::sampler::splitmix64(st) >> 11) as f64 / (1u64 << 53) as f64
         };
         let (mut n, mut mid) = (0, 0);
         for _ in 0..200_000 {

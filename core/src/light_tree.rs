@@ -19,6 +19,7 @@ use rayon::prelude::*;
 use crate::emitter::LeafBounds;
 use crate::geometry::{Aabb, Cone};
 use crate::lights::{LightKind, LightSet, PointLight};
+use crate::sampler::splitmix64; // the mixer of every seeded decision (layer 1)
 use crate::shading::{GROUP_DIRECT, GROUP_INDIRECT};
 use crate::vec3::{rgb_add, rgb_sum, Rgb};
 
@@ -52,15 +53,6 @@ impl Node {
     pub fn is_leaf(&self) -> bool {
         self.left == NONE
     }
-}
-
-/// SplitMix64 (Steele et al. 2014): a tiny, good-enough mixer for seeded decisions.
-#[inline]
-pub fn splitmix64(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
 }
 
 /// Uniform in [0, 1) from (seed, node id): the representative choice of a node does

@@ -2,8 +2,8 @@
 #![allow(dead_code)]
 
 use lightcuts_core::geometry::Aabb;
-use lightcuts_core::light_tree::splitmix64;
 use lightcuts_core::lights::{LightKind, LightSet, PointLight, Spot};
+use lightcuts_core::sampler::splitmix64;
 use lightcuts_core::shading::ShadingPoint;
 use lightcuts_core::vec3::Vec3;
 use lightcuts_core::wavefront::RayBatch;
