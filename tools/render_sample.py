@@ -37,7 +37,8 @@ def render(blend, out_dir, integrator=None, percent=None, samples=None):
     bpy.data.images['Render Result'].save_render(str(stem) + ".png", scene=sc)
     stats = dict(addon.engine.LAST_STATS, wall_seconds=wall, blend=str(blend))
     (pathlib.Path(str(stem) + "_stats.json")).write_text(json.dumps(stats, indent=2))
-    lights = (f"{stats['emitters']} emitters" if stats.get("emitters") else f"{stats['point_lights']} point lights")
+    n, kind = (stats["emitters"], "emitter") if stats.get("emitters") else (stats["point_lights"], "point light")
+    lights = f"{n} {kind}{'s' if n != 1 else ''}"
     print(f"{pathlib.Path(blend).name}: {stats['integrator']} {stats['resolution']} in {wall:.2f} s, "
           f"{lights}, {stats['shadow_rays_per_pixel']:.1f} shadow rays/pixel, "
           f"{stats['shadow_rays_per_second'] / 1e6:.2f} M rays/s -> {stem}.exr, {stem}.png")
