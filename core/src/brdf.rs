@@ -289,6 +289,44 @@ fn ggx_lambda(a2: f64, c: f64) -> f64 {
     0.5 * ((1.0 + a2 * tan2).sqrt() - 1.0)
 }
 
+/// A visible normal of the GGX distribution of roughness `alpha` seen from `wo` (local
+/// frame, z the normal): Heitz 2018, "Sampling the GGX Distribution of Visible Normals":
+/// stretch the view to the unit-roughness configuration, sample the projected hemisphere
+/// there, unstretch.
+fn ggx_visible_normal(wo: DVec3, alpha: f64, u0: f64, u1: f64) -> DVec3 {
+    let v = DVec3::new(alpha * wo.x, alpha * wo.y, wo.z).normalized_recip();
+    let len2 = v.x * v.x + v.y * v.y;
+    let t1 = if len2 > 0.0 { DVec3::new(-v.y, v.x, 0.0) * (1.0 / len2.sqrt()) } else { DVec3::new(1.0, 0.0, 0.0) };
+    let t2 = v.cross(t1);
+    let r = u0.sqrt();
+    let phi = std::f64::consts::TAU * u1;
+    let p1 = r * phi.cos();
+    let s = 0.5 * (1.0 + v.z);
+    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * r * phi.sin();
+    let nh = t1 * p1 + t2 * p2 + v * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
+    DVec3::new(alpha * nh.x, alpha * nh.y, nh.z.max(0.0)).normalized_recip()
+}
+
+/// `wo` mirrored about the unit `h`, `None` when `wo` is behind `h`'s side.
+#[inline]
+fn reflect(wo: DVec3, h: DVec3) -> Option<DVec3> {
+    let c = wo.dot(h);
+    if c > 0.0 {
+        Some(h * (2.0 * c) - wo)
+    } else {
+        None
+    }
+}
+
+/// Two unit vectors completing unit `n` to an orthonormal frame (Duff et al. 2017).
+#[inline]
+fn frame(n: DVec3) -> (DVec3, DVec3) {
+    let s = if n.z >= 0.0 { 1.0 } else { -1.0 };
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    (DVec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x), DVec3::new(b, s + n.y * n.y * a, -n.y))
+}
+
 // ---------------------------------------------------------------------------------------
 // Albedo tables: white GGX directional albedo E(mu, r) and the Fresnel-weighted albedo
 // S(mu, r, f0) = int F_dielectric(wo.h; ior(f0)) f_white cos dwi, by VNDF quadrature.
@@ -735,6 +773,111 @@ impl Bsdf {
             return [0.0; 3];
         }
         self.kd.map(|k| k * ci)
+    }
+
+    /// The glossy part of `eval64` (`eval64 - diffuse64`): what BSDF sampling and multiple
+    /// importance sampling work on (issue 14); the Lambertian part stays with the light tree.
+    pub fn lobe64(&self, wi: Vec3) -> [f64; 3] {
+        let (f, d) = (self.eval64(wi), self.diffuse64(wi));
+        [(f[0] - d[0]).max(0.0), (f[1] - d[1]).max(0.0), (f[2] - d[2]).max(0.0)]
+    }
+
+    /// Whether the material has a glossy lobe that can reflect light towards `wo` (a lobe
+    /// with some reflectance, `wo` above the surface): only then is it worth BSDF samples.
+    pub fn has_lobe(&self) -> bool {
+        if self.cos_o <= 0.0 {
+            return false;
+        }
+        match self.lobe {
+            Lobe::None => false,
+            Lobe::Ggx(g) => {
+                g.diel.is_some() || g.metal.is_some() || g.plain.is_some_and(|w| w.iter().any(|&v| v > 0.0))
+            }
+            Lobe::Phong { ks, .. } | Lobe::Ward { ks, .. } => ks.iter().any(|&v| v > 0.0),
+        }
+    }
+
+    /// A direction drawn from the glossy lobe with uniforms `u` (visible normals for GGX,
+    /// Heitz 2018; `cos^e` around the mirror direction for Phong; Walter's half-vector
+    /// sampling for Ward), or `None` when the lobe has none. The density is `lobe_pdf`,
+    /// evaluated by the caller at the returned (f32) direction together with `lobe64`, so
+    /// that the two always describe the same direction.
+    pub fn sample_lobe(&self, u: [f64; 2]) -> Option<Vec3> {
+        if !self.has_lobe() {
+            return None;
+        }
+        let (t, b) = frame(self.n);
+        let local = |v: DVec3| DVec3::new(v.dot(t), v.dot(b), v.dot(self.n));
+        let world = |v: DVec3| t * v.x + b * v.y + self.n * v.z;
+        let (u0, u1) = (u[0].clamp(0.0, 1.0 - f64::EPSILON), u[1].clamp(0.0, 1.0));
+        let wi = match self.lobe {
+            Lobe::None => return None,
+            Lobe::Ggx(g) => {
+                let alpha = g.a2.sqrt();
+                let h = world(ggx_visible_normal(local(self.wo), alpha, u0, u1));
+                reflect(self.wo, h)?
+            }
+            Lobe::Phong { e, r, .. } => {
+                let (rt, rb) = frame(r);
+                let c = u0.powf(1.0 / (e + 1.0));
+                let s = ((1.0 - c) * (1.0 + c)).max(0.0).sqrt();
+                let phi = std::f64::consts::TAU * u1;
+                rt * (s * phi.cos()) + rb * (s * phi.sin()) + r * c
+            }
+            Lobe::Ward { a2, .. } => {
+                let tan2 = -a2 * (1.0 - u0).ln();
+                let c = 1.0 / (1.0 + tan2).sqrt();
+                let s = (tan2 / (1.0 + tan2)).sqrt();
+                let phi = std::f64::consts::TAU * u1;
+                reflect(self.wo, world(DVec3::new(s * phi.cos(), s * phi.sin(), c)))?
+            }
+        };
+        let w = wi.normalized_recip().to_f32();
+        if w.is_finite() && w.length_squared() > 0.0 {
+            Some(w)
+        } else {
+            None
+        }
+    }
+
+    /// The solid-angle density with which `sample_lobe` draws `wi` (0 where it never does).
+    pub fn lobe_pdf(&self, wi: Vec3) -> f64 {
+        if !self.has_lobe() {
+            return 0.0;
+        }
+        let wi = DVec3::from(wi).normalized_recip();
+        let pdf = match self.lobe {
+            Lobe::None => 0.0,
+            Lobe::Ggx(g) => {
+                // D_wo(h) / (4 wo.h) with D_wo = G1(wo) max(0, wo.h) D(h) / cos_o (Heitz 2018).
+                let h = (wi + self.wo).normalized_recip();
+                if self.wo.dot(h) <= 0.0 {
+                    return 0.0;
+                }
+                ggx_d(g.a2, self.n.dot(h)) / ((1.0 + g.lambda_o) * 4.0 * self.cos_o)
+            }
+            Lobe::Phong { e, r, .. } => {
+                let c = r.dot(wi);
+                if c <= 0.0 {
+                    return 0.0;
+                }
+                (e + 1.0) * 0.5 * FRAC_1_PI * c.powf(e)
+            }
+            Lobe::Ward { a2, .. } => {
+                let h = (wi + self.wo).normalized_recip();
+                let (ch, oh) = (self.n.dot(h), self.wo.dot(h));
+                if ch <= 0.0 || oh <= 0.0 {
+                    return 0.0;
+                }
+                let tan2 = (1.0 / (ch * ch) - 1.0).max(0.0);
+                (-tan2 / a2).exp() / (PI * a2 * ch * ch * ch) / (4.0 * oh)
+            }
+        };
+        if pdf.is_finite() && pdf > 0.0 {
+            pdf
+        } else {
+            0.0
+        }
     }
 
     /// `f(wo, wi) cos(n, wi)`, RGB f32.

@@ -12,7 +12,7 @@
 //! visibility answers, never on batching or threads, so results are bit-identical
 //! for any `max_rays`, any number of points in flight and any thread count.
 //!
-//! Layer 8 (see `lib.rs`): the tree comes from `light_tree.rs`, the bounds from `bounds.rs`,
+//! Layer 9 (see `lib.rs`): the tree comes from `light_tree.rs`, the bounds from `bounds.rs`,
 //! each light's term from `shading.rs`; `reconstruction.rs` runs this integrator at its
 //! corner samples and shares `error_bound`.
 

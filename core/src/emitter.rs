@@ -24,9 +24,12 @@
 use crate::environment::{EnvMap, EnvRegion};
 use crate::geometry::{Aabb, Cone};
 use crate::lights::{LightKind, Spot};
-use crate::shapes::{sample_cone, sample_ellipse, sample_rectangle, sample_sphere, sample_triangle};
+use crate::shapes::{
+    ellipse_pdf, rectangle_pdf, sample_cone, sample_ellipse, sample_rectangle, sample_sphere, sample_triangle,
+    sphere_pdf, triangle_pdf,
+};
 use crate::texture::Texture;
-use crate::vec3::{Rgb, Vec3};
+use crate::vec3::{DVec3, Rgb, Vec3};
 
 /// "No texture" in `Shape::Triangle::texture`.
 pub const NO_TEXTURE: u32 = u32::MAX;
@@ -83,6 +86,20 @@ pub struct EmitterSample {
     /// `M(wi) * value` (M the material term, cosine included). For delta lights the
     /// inverse square law and the spot cone are in it.
     pub value: Rgb,
+    /// The solid-angle density of `wi` (what `Emitter::hit` returns for it); infinite for
+    /// delta emitters, which no BSDF sample can find.
+    pub pdf: f32,
+}
+
+/// Where a ray from a shading point meets an emitter (`Emitter::hit`).
+#[derive(Clone, Copy, Debug)]
+pub struct EmitterHit {
+    /// Distance along the ray (infinite for directional emitters).
+    pub dist: f32,
+    /// The radiance arriving along the ray.
+    pub radiance: Rgb,
+    /// The solid-angle density with which `Emitter::sample` gives this direction.
+    pub pdf: f32,
 }
 
 /// All emitters of a render and what they refer to.
@@ -218,7 +235,7 @@ impl Emitter {
                     return None;
                 }
                 let dc = dist.max(min_distance);
-                Some(EmitterSample { wi, dist, value: scale(self.radiance, att / (dc * dc)) })
+                Some(EmitterSample { wi, dist, value: scale(self.radiance, att / (dc * dc)), pdf: f32::INFINITY })
             }
             Shape::Vpl => {
                 let (wi, dist) = towards(x, self.position)?;
@@ -227,7 +244,7 @@ impl Emitter {
                     return None;
                 }
                 let dc = dist.max(min_distance);
-                Some(EmitterSample { wi, dist, value: scale(self.radiance, cos_e / (dc * dc)) })
+                Some(EmitterSample { wi, dist, value: scale(self.radiance, cos_e / (dc * dc)), pdf: f32::INFINITY })
             }
             Shape::Sphere { radius, soft } => {
                 let s = if soft {
@@ -277,16 +294,20 @@ impl Emitter {
             }
             Shape::Sun { cos_half } => {
                 if cos_half >= 1.0 {
-                    return Some(EmitterSample { wi: self.position, dist: f32::INFINITY, value: self.radiance });
+                    return Some(EmitterSample {
+                        wi: self.position,
+                        dist: f32::INFINITY,
+                        value: self.radiance,
+                        pdf: f32::INFINITY,
+                    });
                 }
                 let (wi, pdf) = sample_cone(self.position, cos_half, uv);
                 if !(pdf > 0.0) {
                     return None;
                 }
                 // Radiance E / (pi sin^2 a): the irradiance at normal incidence is E.
-                let sin2 = (1.0 - cos_half as f64 * cos_half as f64).max(1e-30);
-                let l = (1.0 / (std::f64::consts::PI * sin2 * pdf as f64)) as f32;
-                Some(EmitterSample { wi, dist: f32::INFINITY, value: scale(self.radiance, l) })
+                let l = (sun_radiance_scale(cos_half) / pdf as f64) as f32;
+                Some(EmitterSample { wi, dist: f32::INFINITY, value: scale(self.radiance, l), pdf })
             }
             Shape::Env { region } => {
                 let env = set.env.as_ref()?;
@@ -294,8 +315,166 @@ impl Emitter {
                 if !(pdf > 0.0) {
                     return None;
                 }
-                Some(EmitterSample { wi, dist: f32::INFINITY, value: scale(l, 1.0 / pdf) })
+                Some(EmitterSample { wi, dist: f32::INFINITY, value: scale(l, 1.0 / pdf), pdf })
             }
+        }
+    }
+
+    /// Where the ray from `x` along unit `w` meets this emitter's emitting side, with the
+    /// radiance it sends back along the ray and the density `sample` gives that direction
+    /// (issue 14: BSDF samples that find an emitter). `None` for delta emitters (no ray finds
+    /// them), a miss, the back of a one-sided shape, and wherever `sample` sends nothing
+    /// (x inside a sphere, outside a spot cone). Environment regions answer for the
+    /// directions of their own pixels.
+    pub fn hit(&self, set: &EmitterSet, x: Vec3, w: Vec3) -> Option<EmitterHit> {
+        let (xd, wd) = (DVec3::from(x), DVec3::from(w));
+        let surface = |y: DVec3, pdf: f32, l: Rgb| -> Option<EmitterHit> {
+            let dist = (y - xd).length() as f32;
+            if !(dist > 0.0 && dist.is_finite()) {
+                return None;
+            }
+            Some(EmitterHit { dist, radiance: l, pdf })
+        };
+        match self.shape {
+            Shape::Point | Shape::Vpl => None,
+            Shape::Sphere { radius, soft } => {
+                let c = DVec3::from(self.position);
+                let y = if soft {
+                    // The disk through c facing x (`facing_disk`).
+                    let to_c = c - xd;
+                    let d = to_c.length();
+                    if !(d > 0.0) {
+                        return None;
+                    }
+                    let axis = to_c * (1.0 / d);
+                    let cw = wd.dot(axis);
+                    if !(cw > 0.0) {
+                        return None;
+                    }
+                    let y = xd + wd * (d / cw);
+                    if (y - c).length_squared() > (radius as f64) * (radius as f64) {
+                        return None;
+                    }
+                    y
+                } else {
+                    xd + wd * ray_sphere(xd, wd, c, radius as f64)?
+                };
+                let pdf = if soft {
+                    let (d, r) = ((c - xd).length(), radius as f64);
+                    let cos_max = (d / (d * d + r * r).sqrt()) as f32;
+                    crate::shapes::cone_pdf((c - xd).to_f32(), cos_max, w)
+                } else {
+                    sphere_pdf(x, self.position, radius, w)
+                };
+                let att = self.spot_attenuation((xd - y).normalized_recip().to_f32());
+                if att <= 0.0 {
+                    return None;
+                }
+                surface(y, pdf, scale(self.radiance, att))
+            }
+            Shape::Rect { corner, ex, ey } => {
+                let (o, ex, ey) = (DVec3::from(corner), DVec3::from(ex), DVec3::from(ey));
+                let y = self.plane_hit(xd, wd, o)?;
+                let d = y - o;
+                let (s, t) = (d.dot(ex) / ex.length_squared(), d.dot(ey) / ey.length_squared());
+                if !((0.0..=1.0).contains(&s) && (0.0..=1.0).contains(&t)) {
+                    return None;
+                }
+                surface(y, rectangle_pdf(x, corner, ex.to_f32(), ey.to_f32(), y.to_f32()), self.radiance)
+            }
+            Shape::Ellipse { ax, ay } => {
+                let (o, axd, ayd) = (DVec3::from(self.position), DVec3::from(ax), DVec3::from(ay));
+                let y = self.plane_hit(xd, wd, o)?;
+                let d = y - o;
+                let (s, t) = (d.dot(axd) / axd.length_squared(), d.dot(ayd) / ayd.length_squared());
+                if s * s + t * t > 1.0 {
+                    return None;
+                }
+                surface(y, ellipse_pdf(x, self.position, ax, ay, y.to_f32()), self.radiance)
+            }
+            Shape::Triangle { a, b, c, uv: tuv, texture } => {
+                let y = self.triangle_hit(xd, wd, a, b, c)?;
+                let yf = y.to_f32();
+                let mut l = self.radiance;
+                if let Some(t) = set.textures.get(texture as usize) {
+                    let wb = barycentric(a, b, c, yf);
+                    let st = [
+                        wb[0] * tuv[0][0] + wb[1] * tuv[1][0] + wb[2] * tuv[2][0],
+                        wb[0] * tuv[0][1] + wb[1] * tuv[1][1] + wb[2] * tuv[2][1],
+                    ];
+                    let m = t.sample(st);
+                    l = [l[0] * m[0], l[1] * m[1], l[2] * m[2]];
+                }
+                surface(y, triangle_pdf(x, a, b, c, yf), l)
+            }
+            Shape::Sun { cos_half } => {
+                if cos_half >= 1.0 {
+                    return None;
+                }
+                let pdf = crate::shapes::cone_pdf(self.position, cos_half, w);
+                if !(pdf > 0.0) {
+                    return None;
+                }
+                let l = sun_radiance_scale(cos_half) as f32;
+                Some(EmitterHit { dist: f32::INFINITY, radiance: scale(self.radiance, l), pdf })
+            }
+            Shape::Env { region } => {
+                let env = set.env.as_ref()?;
+                let pdf = env.pdf(set.env_regions.get(region as usize)?, w);
+                if !(pdf > 0.0) {
+                    return None;
+                }
+                Some(EmitterHit { dist: f32::INFINITY, radiance: env.radiance(w), pdf })
+            }
+        }
+    }
+
+    /// Where the ray meets the plane through `o` of a one-sided shape from its emitting side.
+    #[inline]
+    fn plane_hit(&self, x: DVec3, w: DVec3, o: DVec3) -> Option<DVec3> {
+        let n = DVec3::from(self.normal);
+        let (h, dn) = (n.dot(x - o), n.dot(w));
+        if !(h > 0.0 && dn < 0.0) {
+            return None;
+        }
+        let t = -h / dn;
+        if t.is_finite() {
+            Some(x + w * t)
+        } else {
+            None
+        }
+    }
+
+    /// Ray and one-sided triangle (Moller and Trumbore 1997, in f64), front side only.
+    #[inline]
+    fn triangle_hit(&self, x: DVec3, w: DVec3, a: Vec3, b: Vec3, c: Vec3) -> Option<DVec3> {
+        let n = DVec3::from(self.normal);
+        let (a, b, c) = (DVec3::from(a), DVec3::from(b), DVec3::from(c));
+        if !(n.dot(x - a) > 0.0 && n.dot(w) < 0.0) {
+            return None;
+        }
+        let (e1, e2) = (b - a, c - a);
+        let p = w.cross(e2);
+        let det = e1.dot(p);
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let s = x - a;
+        let u = s.dot(p) * inv;
+        if !(0.0..=1.0).contains(&u) {
+            return None;
+        }
+        let q = s.cross(e1);
+        let v = w.dot(q) * inv;
+        if !(v >= 0.0 && u + v <= 1.0) {
+            return None;
+        }
+        let t = e2.dot(q) * inv;
+        if t > 0.0 && t.is_finite() {
+            Some(x + w * t)
+        } else {
+            None
         }
     }
 
@@ -324,7 +503,7 @@ impl Emitter {
         if !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite()) {
             return None;
         }
-        Some(EmitterSample { wi, dist, value: v })
+        Some(EmitterSample { wi, dist, value: v, pdf })
     }
 }
 
@@ -347,6 +526,43 @@ fn facing_disk(x: Vec3, c: Vec3, r: f32, u: [f32; 2]) -> Option<(Vec3, f32)> {
     }
     // Where the direction meets the disk's plane (through c, normal `axis`).
     Some((x + w * (d / cw), pdf))
+}
+
+/// A sun's radiance per unit irradiance, 1 / (pi sin^2 a), for a cone of half-angle a:
+/// its irradiance at normal incidence is then the light's.
+#[inline]
+fn sun_radiance_scale(cos_half: f32) -> f64 {
+    let sin2 = (1.0 - cos_half as f64 * cos_half as f64).max(1e-30);
+    1.0 / (std::f64::consts::PI * sin2)
+}
+
+/// Distance to where the ray from `x` along unit `w` enters the sphere (c, r) from outside,
+/// `None` on a miss or from inside (a point inside a sphere light gets nothing from it, as
+/// `sample_sphere`).
+#[inline]
+fn ray_sphere(x: DVec3, w: DVec3, c: DVec3, r: f64) -> Option<f64> {
+    let oc = x - c;
+    let cc = oc.length_squared() - r * r;
+    if !(cc > 0.0) {
+        return None;
+    }
+    let b = oc.dot(w);
+    if b >= 0.0 {
+        return None;
+    }
+    // Distance to the line's nearest point, squared, against r^2 (no cancellation of b^2 - cc).
+    let perp = oc - w * b;
+    let disc = r * r - perp.length_squared();
+    if disc < 0.0 {
+        return None;
+    }
+    // The nearer root cc / (-b + sqrt(disc)), which does not cancel.
+    let t = cc / (-b + disc.sqrt());
+    if t > 0.0 && t.is_finite() {
+        Some(t)
+    } else {
+        None
+    }
 }
 
 /// Unit direction and distance from x to y (`None` when they coincide).

@@ -194,6 +194,12 @@ impl EnvMap {
         Some((c, r))
     }
 
+    /// The pixel (column, row) a direction (any length) falls in; `None` for a zero or
+    /// non-finite one.
+    pub fn pixel(&self, dir: Vec3) -> Option<(u32, u32)> {
+        self.pixel_of(DVec3::from(dir))
+    }
+
     /// The map cut into `tile` x `tile` pixel blocks (the last column and row of blocks
     /// smaller), without the blocks that carry no power. `tile = 0` counts as 1.
     pub fn regions(&self, tile: u32) -> Vec<EnvRegion> {

@@ -11,6 +11,7 @@ const LAYERS: &[&[&str]] = &[
     &["shading"],
     &["bounds"],
     &["light_tree", "wavefront"],
+    &["emitter_hits"],
     &["cut", "reference", "stochastic"],
     &["reconstruction"],
     &["python"],

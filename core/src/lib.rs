@@ -12,10 +12,11 @@
 //! 5. `shading`: shading points, parameters, one light's term and shadow ray.
 //! 6. `bounds`: the cluster error bounds `M_ub G_ub`.
 //! 7. `light_tree`, `wavefront`: the light tree; the ray-batch protocol and results.
-//! 8. `cut`, `reference`: the lightcut and the reference integrators; `stochastic`: stochastic
+//! 8. `emitter_hits`: the emitters a ray meets (BSDF samples) and the paths to their leaves.
+//! 9. `cut`, `reference`: the lightcut and the reference integrators; `stochastic`: stochastic
 //!    lightcuts over emitters and the emitter reference.
-//! 9. `reconstruction`: reconstruction cuts (corner lightcuts, then eye rays).
-//! 10. `python` (feature `python`): the PyO3 bindings, `python/mod.rs` and its files.
+//! 10. `reconstruction`: reconstruction cuts (corner lightcuts, then eye rays).
+//! 11. `python` (feature `python`): the PyO3 bindings, `python/mod.rs` and its files.
 
 pub mod sampler;
 pub mod vec3;
@@ -36,6 +37,8 @@ pub mod bounds;
 
 pub mod light_tree;
 pub mod wavefront;
+
+pub mod emitter_hits;
 
 pub mod cut;
 pub mod reference;

@@ -1,7 +1,7 @@
 //! The reference integrator: every point light at every shading point, with a shadow
 //! ray each. Exact up to float rounding; the ground truth lightcuts are checked against.
 //!
-//! Layer 8 (see `lib.rs`): each light's term and ray come from `shading.rs` (the same code
+//! Layer 9 (see `lib.rs`): each light's term and ray come from `shading.rs` (the same code
 //! the lightcut integrator of `cut.rs` evaluates its representatives with).
 
 use std::sync::Arc;

@@ -207,6 +207,42 @@ pub fn clamp_material(m: Rgb, params: &ShadingParams) -> Rgb {
     [m[0].min(k), m[1].min(k), m[2].min(k)]
 }
 
+/// The material term `M(w)` of a point towards unit `w`, its Lambertian part scaled by
+/// `weights[0]` and its glossy lobe by `weights[1]` (multiple-importance-sampling weights;
+/// `[1, 1]` for the whole term), Cycles' bump terminator rules applied (`bump_shadowing`),
+/// clamped by `clamp_material`. `None`: the Lambertian point with its albedo (`cos / pi *
+/// albedo`, times `weights[0]`).
+#[inline]
+pub fn material_term(
+    sp: &ShadingPoint, glossy: Option<&Bsdf>, w: Vec3, weights: [f64; 2], params: &ShadingParams,
+) -> Rgb {
+    match glossy {
+        None => {
+            let cos = sp.normal.dot(w);
+            if cos <= 0.0 {
+                return [0.0; 3];
+            }
+            let mut k = cos * INV_PI * bump_shadowing(sp, w, true);
+            if weights[0] != 1.0 {
+                k = (k as f64 * weights[0]) as f32;
+            }
+            [sp.albedo[0] * k, sp.albedo[1] * k, sp.albedo[2] * k]
+        }
+        Some(b) => {
+            let soft = bump_shadowing(sp, w, true) as f64;
+            if soft == 1.0 && weights == [1.0, 1.0] {
+                return clamp_material(b.eval(w), params);
+            }
+            if soft != 1.0 && bump_shadowing(sp, w, false) == 0.0 {
+                return [0.0; 3];
+            }
+            let (f, d) = (b.eval64(w), b.diffuse64(w));
+            let m = [0, 1, 2].map(|c| (d[c] * soft * weights[0] + (f[c] - d[c]).max(0.0) * weights[1]).max(0.0) as f32);
+            clamp_material(m, params)
+        }
+    }
+}
+
 /// A shadow ray: origin already offset off the surface, unit direction, and `tfar`.
 #[derive(Clone, Copy, Debug)]
 pub struct ShadowRay {

@@ -17,6 +17,15 @@
 //! 3. **Visibility.** One shadow ray per sample, all in one wave (the protocol of
 //!    `wavefront.rs`), scaled by the ray's transmittance.
 //!
+//! 4. **BSDF samples** (issue 14). A glossy point also draws one direction from its lobe
+//!    (`Bsdf::sample_lobe`) and takes every emitter that direction meets (`emitter_hits.rs`):
+//!    area lights, spheres, emissive triangles, suns with a cone, the world's regions. The lobe
+//!    part of the material term is shared between the two strategies by the power heuristic
+//!    (Veach 1995); the light strategy's density of a direction is the walk's probability of
+//!    choosing its emitter (`leaf_probability`, the same arithmetic as the walk) times the
+//!    emitter's own pdf. The Lambertian part stays with the light samples alone, so diffuse
+//!    points are unchanged and take no BSDF sample.
+//!
 //! The importance of a node at a point is its error bound with the inverse square taken at
 //! the distance to the box centre, clamped to half the box diagonal, instead of the distance
 //! to the box (the bound would give a huge weight to every box the point is near or inside).
@@ -27,9 +36,10 @@
 //! same scene and seed give the same pixels in any batch, thread or tile.
 //!
 //! `EmitterReference`: every emitter at every point, `samples` points each (delta emitters
-//! one), with a shadow ray each: the ground truth the stochastic cut converges to.
+//! one), with a shadow ray each, and `samples` BSDF samples per glossy point (multi-sample
+//! MIS): the ground truth the stochastic cut converges to.
 //!
-//! Layer 8 (see `lib.rs`): the tree of `light_tree.rs` over `emitter.rs`'s leaves, the
+//! Layer 9 (see `lib.rs`): the tree of `light_tree.rs` over `emitter.rs`'s leaves, the
 //! bounds of `bounds.rs`, the points and materials of `shading.rs`, the protocol of
 //! `wavefront.rs`, the numbers of `sampler.rs`.
 
@@ -45,12 +55,11 @@ use rayon::prelude::*;
 use crate::bounds::{cluster_bound_at, cluster_bound_bsdf, inverse_square_bound, PointFrame};
 use crate::brdf::Bsdf;
 use crate::emitter::{EmitterSample, EmitterSet};
-use crate::light_tree::{LightTree, Node};
+use crate::emitter_hits::{EmitterIndex, RayHit};
+use crate::light_tree::{LightTree, Node, NONE};
 use crate::lights::LightKind;
 use crate::sampler::{to_f32_unit, SampleKey};
-use crate::shading::{
-    clamp_material, shadow_ray, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay, INV_PI,
-};
+use crate::shading::{material_term, shadow_ray, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay};
 use crate::vec3::Rgb;
 use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, Parts, RayBatch};
 
@@ -75,19 +84,24 @@ fn tree_infos(set: &EmitterSet, tree: &LightTree) -> Vec<TreeInfo> {
         .collect()
 }
 
-/// The unshadowed material term `M(wi)` (cosine included) at a point, per channel.
+/// The random-number stream of a point's BSDF samples (node streams are below 2^32).
+const BSDF_STREAM: u64 = 1 << 40;
+
+/// The power heuristic with exponent 2 (Veach 1995; what Cycles and pbrt-v4 use) for a
+/// sample drawn with density `own` when the other strategy would have drawn it with density
+/// `other` (each strategy's sample count folded into its density). Written as a ratio, so
+/// that the densities of a near-mirror lobe (1e12) do not overflow when squared.
 #[inline]
-fn material_term(sp: &ShadingPoint, b: Option<&Bsdf>, s: &EmitterSample, prm: &ShadingParams) -> Rgb {
-    match b {
-        None => {
-            let cos = sp.normal.dot(s.wi);
-            if cos <= 0.0 {
-                return [0.0; 3];
-            }
-            let k = cos * INV_PI;
-            [sp.albedo[0] * k, sp.albedo[1] * k, sp.albedo[2] * k]
-        }
-        Some(b) => clamp_material(b.eval(s.wi), prm),
+fn mis_weight(own: f64, other: f64) -> f64 {
+    if !(own > 0.0) {
+        return 0.0;
+    }
+    let r = other.max(0.0) / own;
+    let w = 1.0 / (1.0 + r * r);
+    if w.is_finite() {
+        w
+    } else {
+        1.0
     }
 }
 
@@ -251,14 +265,15 @@ fn choose_leaf(
     }
 }
 
-/// Adds a sample of weight `w` (1 / the probability it was drawn with) to a point's work.
+/// Adds a sample of weight `w` (1 / the probability it was drawn with) to a point's work,
+/// the material's Lambertian part and glossy lobe weighted by `weights` (`material_term`).
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn add_sample(
     work: &mut PointWork, set: &EmitterSet, rep: usize, s: &EmitterSample, w: f64, comp: Component, sp: &ShadingPoint,
-    b: Option<&Bsdf>, prm: &ShadingParams,
+    b: Option<&Bsdf>, prm: &ShadingParams, weights: [f64; 2],
 ) {
-    let m = material_term(sp, b, s, prm);
+    let m = material_term(sp, b, s.wi, weights, prm);
     let v: [f64; 3] = std::array::from_fn(|c| m[c] as f64 * s.value[c] as f64 * w);
     if !(v[0] > 0.0 || v[1] > 0.0 || v[2] > 0.0) || !v.iter().all(|x| x.is_finite()) {
         return;
@@ -367,15 +382,21 @@ pub struct StochasticIntegrator {
     infos: Vec<TreeInfo>,
     error_ratio: f32,
     max_cut: u32,
+    /// BSDF samples with multiple importance sampling (`None`: light samples only).
+    index: Option<EmitterIndex>,
 }
 
 impl StochasticIntegrator {
-    /// `keys`: one per point (seed, pixel, sample); `error_ratio` and `max_cut` choose the cut.
+    /// `keys`: one per point (seed, pixel, sample); `error_ratio` and `max_cut` choose the cut;
+    /// `bsdf_sampling`: one BSDF sample per glossy point, combined with the cut's samples by
+    /// multiple importance sampling (module doc).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         set: Arc<EmitterSet>, tree: Arc<LightTree>, rx: Receivers, params: ShadingParams, keys: Vec<SampleKey>,
-        error_ratio: f32, max_cut: u32,
+        error_ratio: f32, max_cut: u32, bsdf_sampling: bool,
     ) -> Self {
         let infos = tree_infos(&set, &tree);
+        let index = (bsdf_sampling && rx.bsdfs.is_some()).then(|| EmitterIndex::new(&set, Some(&tree)));
         let n = rx.len();
         StochasticIntegrator {
             scene: Scene::new(set, rx, params, keys),
@@ -384,12 +405,104 @@ impl StochasticIntegrator {
             infos,
             error_ratio,
             max_cut: max_cut.max(1),
+            index,
         }
     }
 }
 
+/// The probability that the walk of `choose_leaf` from the cut reaches `leaf`: the product
+/// of the child probabilities from the cut node above it down to it (0 when no cut node is
+/// above it). `cut` is sorted by node. The same arithmetic as `choose_leaf`, so that the
+/// two agree exactly (pbrt-v4's `BVHLightSampler::PMF` does the same from the root).
+#[allow(clippy::too_many_arguments)]
+fn leaf_probability(
+    tree: &LightTree, infos: &[TreeInfo], index: &EmitterIndex, cut: &[(u32, u16)], leaf: u32, sp: &ShadingPoint,
+    pf: &PointFrame, b: Option<&Bsdf>, params: &GroupParams,
+) -> f64 {
+    let mut path: Vec<u32> = Vec::with_capacity(32);
+    let mut k = leaf;
+    let (top, tk) = loop {
+        if k == NONE {
+            return 0.0;
+        }
+        if let Ok(i) = cut.binary_search_by_key(&k, |c| c.0) {
+            break (k, cut[i].1);
+        }
+        path.push(k);
+        k = index.parent[k as usize];
+    };
+    let t = &infos[tk as usize];
+    let prm = params.of(t.group);
+    let mut p = 1.0f64;
+    let mut node = top;
+    for &child in path.iter().rev() {
+        let n = &tree.nodes[node as usize];
+        let ia = bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, b, prm).1;
+        let ib = bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, b, prm).1;
+        let s = ia + ib;
+        if !(s > 0.0) {
+            return 0.0;
+        }
+        let pa = ia / s;
+        p *= if child == n.left { pa } else { 1.0 - pa };
+        node = child;
+    }
+    p
+}
+
+/// Adds one BSDF sample of a glossy point (`u` its uniforms): every emitter its direction
+/// meets, weighted by the power heuristic against `light_pdf(hit)` (the density with which
+/// the light strategy draws the same direction, its sample count folded in), times
+/// `1 / (count * pdf)`, `count` the BSDF samples the point takes.
+#[allow(clippy::too_many_arguments)]
+fn add_bsdf_sample<F>(
+    work: &mut PointWork, set: &EmitterSet, tree: Option<&LightTree>, index: &EmitterIndex, params: &GroupParams,
+    sp: &ShadingPoint, b: &Bsdf, u: [f64; 3], count: u32, light_pdf: F,
+) where
+    F: Fn(&RayHit) -> f64,
+{
+    let Some(wi) = b.sample_lobe([u[0], u[1]]) else { return };
+    let pb = b.lobe_pdf(wi);
+    if !(pb > 0.0) {
+        return;
+    }
+    let mut hits = Vec::new();
+    index.hits(set, tree, sp.position, wi, &mut hits);
+    let mb = pb * count as f64;
+    for h in &hits {
+        let e = &set.emitters[h.emitter as usize];
+        let group = set.groups.get(h.emitter as usize).copied().unwrap_or(0);
+        let prm = params.of(group);
+        let w = mis_weight(mb, light_pdf(h)) / mb;
+        let m = material_term(sp, Some(b), wi, [0.0, w], prm);
+        let v: [f64; 3] = std::array::from_fn(|c| m[c] as f64 * h.radiance[c] as f64);
+        if !(v[0] > 0.0 || v[1] > 0.0 || v[2] > 0.0) || !v.iter().all(|x| x.is_finite()) {
+            continue;
+        }
+        let comp = Component::of(e.kind(), group);
+        if e.cast_shadow {
+            let vf = [v[0] as f32, v[1] as f32, v[2] as f32];
+            work.rays.push((shadow_ray(sp, wi, h.dist, prm, e.touching), vf, comp));
+        } else {
+            work.open.add(comp, v);
+        }
+    }
+}
+
+/// The material weights of a light sample drawn with density `light` (its count folded in):
+/// the Lambertian part is the light tree's alone; the lobe shares with `count` BSDF samples.
+#[inline]
+fn light_weights(lobe: Option<&Bsdf>, s: &EmitterSample, light: f64, count: u32) -> [f64; 2] {
+    match lobe {
+        Some(b) if s.pdf.is_finite() => [1.0, mis_weight(light, b.lobe_pdf(s.wi) * count as f64)],
+        _ => [1.0, 1.0],
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 fn shade_stochastic(
-    c: &Scene, tree: &LightTree, infos: &[TreeInfo], error_ratio: f32, max_cut: u32, i: usize,
+    c: &Scene, tree: &LightTree, infos: &[TreeInfo], error_ratio: f32, max_cut: u32, index: Option<&EmitterIndex>,
+    i: usize,
 ) -> PointWork {
     let sp = &c.rx.points[i];
     let b = c.rx.glossy(i);
@@ -397,7 +510,8 @@ fn shade_stochastic(
     let key = c.keys[i];
     let cut = select_cut(tree, infos, &c.params, sp, &pf, b, error_ratio as f64, max_cut as usize);
     let mut work = PointWork { cut_size: cut.len() as u32, ..PointWork::default() };
-    for (node, tk, _) in cut {
+    let lobe = index.and(b).filter(|b| b.has_lobe());
+    for &(node, tk, _) in &cut {
         let t = &infos[tk as usize];
         let prm = c.params.of(t.group);
         let u = key.get3(node as u64);
@@ -409,16 +523,27 @@ fn shade_stochastic(
         // regions, whose third number picks a pixel).
         let uv = [to_f32_unit(u[1]), to_f32_unit(u[2]), to_f32_unit(u[0])];
         let Some(s) = e.sample(&c.set, sp.position, uv, prm.min_distance) else { continue };
-        add_sample(&mut work, &c.set, rep, &s, 1.0 / p, Component::of(t.kind, t.group), sp, b, prm);
+        let weights = light_weights(lobe, &s, p * s.pdf as f64, 1);
+        add_sample(&mut work, &c.set, rep, &s, 1.0 / p, Component::of(t.kind, t.group), sp, b, prm, weights);
+    }
+    if let (Some(bb), Some(index)) = (lobe, index) {
+        let mut sorted: Vec<(u32, u16)> = cut.iter().map(|&(n, t, _)| (n, t)).collect();
+        sorted.sort_unstable_by_key(|c| c.0);
+        let light_pdf = |h: &RayHit| {
+            let leaf = index.leaf_of.get(h.emitter as usize).copied().unwrap_or(NONE);
+            leaf_probability(tree, infos, index, &sorted, leaf, sp, &pf, b, &c.params) * h.pdf as f64
+        };
+        let u = key.get3(BSDF_STREAM);
+        add_bsdf_sample(&mut work, &c.set, Some(tree), index, &c.params, sp, bb, u, 1, light_pdf);
     }
     work
 }
 
 impl Integrator for StochasticIntegrator {
     fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch> {
-        let (c, tree, infos, ratio, max_cut) =
-            (&self.scene, &*self.tree, &self.infos[..], self.error_ratio, self.max_cut);
-        self.batches.next_rays(c.rx.len(), max_rays, |i| shade_stochastic(c, tree, infos, ratio, max_cut, i))
+        let (c, tree, infos, ratio, max_cut, index) =
+            (&self.scene, &*self.tree, &self.infos[..], self.error_ratio, self.max_cut, self.index.as_ref());
+        self.batches.next_rays(c.rx.len(), max_rays, |i| shade_stochastic(c, tree, infos, ratio, max_cut, index, i))
     }
 
     fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String> {
@@ -440,39 +565,59 @@ pub struct EmitterReference {
     batches: Batches,
     kinds_groups: Vec<(LightKind, u8)>,
     samples: u32,
+    index: Option<EmitterIndex>,
 }
 
 impl EmitterReference {
-    /// `samples`: points per emitter per shading point (delta emitters take one).
-    pub fn new(set: Arc<EmitterSet>, rx: Receivers, params: ShadingParams, keys: Vec<SampleKey>, samples: u32) -> Self {
+    /// `samples`: points per emitter per shading point (delta emitters take one), and with
+    /// `bsdf_sampling` as many BSDF samples per glossy point, combined by multiple importance
+    /// sampling.
+    pub fn new(
+        set: Arc<EmitterSet>, rx: Receivers, params: ShadingParams, keys: Vec<SampleKey>, samples: u32,
+        bsdf_sampling: bool,
+    ) -> Self {
         let kinds_groups =
             set.emitters.iter().enumerate().map(|(i, e)| (e.kind(), set.groups.get(i).copied().unwrap_or(0))).collect();
+        let index = (bsdf_sampling && rx.bsdfs.is_some()).then(|| EmitterIndex::new(&set, None));
         let n = rx.len();
         EmitterReference {
             scene: Scene::new(set, rx, params, keys),
             batches: Batches::new(n),
             kinds_groups,
             samples: samples.max(1),
+            index,
         }
     }
 }
 
-fn shade_reference(c: &Scene, kinds_groups: &[(LightKind, u8)], samples: u32, i: usize) -> PointWork {
+fn shade_reference(
+    c: &Scene, kinds_groups: &[(LightKind, u8)], samples: u32, index: Option<&EmitterIndex>, i: usize,
+) -> PointWork {
     let sp = &c.rx.points[i];
     let b = c.rx.glossy(i);
     let key = c.keys[i];
     let mut work = PointWork::default();
+    let lobe = index.and(b).filter(|b| b.has_lobe());
+    let count = |e: &crate::emitter::Emitter| if e.is_delta() { 1 } else { samples };
     for (k, e) in c.set.emitters.iter().enumerate() {
         let (kind, group) = kinds_groups[k];
         let prm = c.params.of(group);
-        let n = if e.is_delta() { 1 } else { samples };
+        let n = count(e);
         work.evaluated += 1;
         for j in 0..n {
             let u = key.get3_at(k as u64, j, n);
             let uv = [to_f32_unit(u[0]), to_f32_unit(u[1]), to_f32_unit(u[2])];
             if let Some(s) = e.sample(&c.set, sp.position, uv, prm.min_distance) {
-                add_sample(&mut work, &c.set, k, &s, 1.0 / n as f64, Component::of(kind, group), sp, b, prm);
+                let weights = light_weights(lobe, &s, n as f64 * s.pdf as f64, samples);
+                add_sample(&mut work, &c.set, k, &s, 1.0 / n as f64, Component::of(kind, group), sp, b, prm, weights);
             }
+        }
+    }
+    if let (Some(bb), Some(index)) = (lobe, index) {
+        let light_pdf = |h: &RayHit| count(&c.set.emitters[h.emitter as usize]) as f64 * h.pdf as f64;
+        for j in 0..samples {
+            let u = key.get3_at(BSDF_STREAM, j, samples);
+            add_bsdf_sample(&mut work, &c.set, None, index, &c.params, sp, bb, u, samples, light_pdf);
         }
     }
     work.cut_size = c.set.emitters.len() as u32;
@@ -481,8 +626,8 @@ fn shade_reference(c: &Scene, kinds_groups: &[(LightKind, u8)], samples: u32, i:
 
 impl Integrator for EmitterReference {
     fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch> {
-        let (c, kg, samples) = (&self.scene, &self.kinds_groups[..], self.samples);
-        self.batches.next_rays(c.rx.len(), max_rays, |i| shade_reference(c, kg, samples, i))
+        let (c, kg, samples, index) = (&self.scene, &self.kinds_groups[..], self.samples, self.index.as_ref());
+        self.batches.next_rays(c.rx.len(), max_rays, |i| shade_reference(c, kg, samples, index, i))
     }
 
     fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String> {
@@ -495,5 +640,310 @@ impl Integrator for EmitterReference {
 
     fn estimate(&self) -> &Estimate {
         &self.batches.estimate
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::brdf::{Material, Principled};
+    use crate::emitter::{Emitter, Shape};
+    use crate::environment::EnvMap;
+    use crate::lights::Spot;
+    use crate::vec3::Vec3;
+    use crate::wavefront::run_with;
+
+    fn v(x: f32, y: f32, z: f32) -> Vec3 {
+        Vec3::new(x, y, z)
+    }
+
+    fn emitter(shape: Shape, position: Vec3, normal: Vec3, radiance: Rgb) -> Emitter {
+        Emitter { shape, position, normal, radiance, spot: Spot::NONE, cast_shadow: true, touching: false }
+    }
+
+    /// A rectangle, a disk, a sphere, a soft sphere, an emissive triangle, a sun with a cone
+    /// and a world map: every kind a BSDF sample can meet.
+    fn scene() -> EmitterSet {
+        let down = v(0.0, 0.0, -1.0);
+        let mut set = EmitterSet::default();
+        set.emitters.push(emitter(
+            Shape::Rect { corner: v(-0.6, -0.4, 2.0), ex: v(1.2, 0.0, 0.0), ey: v(0.0, 0.8, 0.0) },
+            v(0.0, 0.0, 2.0),
+            down,
+            [4.0, 3.0, 2.0],
+        ));
+        set.emitters.push(emitter(
+            Shape::Ellipse { ax: v(0.3, 0.0, 0.0), ay: v(0.0, 0.2, 0.0) },
+            v(-1.5, 0.5, 1.2),
+            down,
+            [6.0; 3],
+        ));
+        set.emitters.push(emitter(
+            Shape::Sphere { radius: 0.25, soft: false },
+            v(1.4, 0.2, 1.0),
+            down,
+            [20.0, 10.0, 5.0],
+        ));
+        set.emitters.push(emitter(Shape::Sphere { radius: 0.15, soft: true }, v(-0.3, -1.6, 0.9), down, [30.0; 3]));
+        let (a, b, c) = (v(0.5, 1.0, 1.5), v(1.5, 1.2, 1.6), v(0.8, 1.8, 1.4));
+        let n = (b - a).cross(c - a).normalized();
+        let n = if n.z > 0.0 { -n } else { n };
+        let (b, c) = if (b - a).cross(c - a).dot(n) > 0.0 { (b, c) } else { (c, b) };
+        set.emitters.push(emitter(
+            Shape::Triangle { a, b, c, uv: [[0.0; 2]; 3], texture: crate::emitter::NO_TEXTURE },
+            a,
+            n,
+            [3.0; 3],
+        ));
+        let sun = v(0.3, -0.2, 0.9).normalized();
+        set.emitters.push(emitter(Shape::Sun { cos_half: 0.995 }, sun, sun, [2.0, 2.0, 1.5]));
+        let (w, h) = (16u32, 8u32);
+        let pixels = (0..w * h).map(|i| [0.05 + 0.02 * (i % w) as f32, 0.1, 0.02 * (i / w) as f32 + 0.01]).collect();
+        let map = EnvMap::new(w, h, pixels).unwrap();
+        set.env_regions = map.regions(4);
+        for r in 0..set.env_regions.len() {
+            set.emitters.push(emitter(Shape::Env { region: r as u32 }, v(0.0, 0.0, 1.0), v(0.0, 0.0, 1.0), [1.0; 3]));
+        }
+        set.env = Some(map);
+        set
+    }
+
+    fn receivers() -> Receivers {
+        let up = v(0.0, 0.0, 1.0);
+        let mats = [
+            Material::Glossy { color: [0.9, 0.8, 0.7], roughness: 0.15, multiscatter: false },
+            Material::Principled(Principled {
+                base_color: [0.8, 0.6, 0.3],
+                metallic: 1.0,
+                roughness: 0.3,
+                specular_ior_level: 0.5,
+                ior: 1.5,
+                specular_tint: [1.0; 3],
+                multiscatter: true,
+            }),
+            Material::Principled(Principled {
+                base_color: [0.2, 0.4, 0.6],
+                metallic: 0.0,
+                roughness: 0.2,
+                specular_ior_level: 0.5,
+                ior: 1.5,
+                specular_tint: [1.0; 3],
+                multiscatter: true,
+            }),
+            Material::Phong { kd: [0.2; 3], ks: [0.6; 3], exponent: 60.0 },
+            Material::Ward { kd: [0.1; 3], ks: [0.5; 3], alpha: 0.15 },
+        ];
+        let mut points = Vec::new();
+        let mut bsdfs = Vec::new();
+        for (k, m) in mats.iter().enumerate() {
+            let p = v(-0.4 + 0.2 * k as f32, 0.1 * k as f32 - 0.2, 0.0);
+            let eye = v(2.5 - k as f32, -2.0, 1.5);
+            points.push(ShadingPoint::new(p, up, up, [0.5; 3]));
+            bsdfs.push(Bsdf::new(&m.sanitized().unwrap(), (eye - p).normalized(), up));
+        }
+        let mut rx = Receivers::diffuse(points);
+        rx.set_materials(bsdfs);
+        rx
+    }
+
+    fn tree_of(set: &EmitterSet) -> LightTree {
+        let leaves: Vec<_> = set.emitters.iter().map(|e| e.leaf(set)).collect();
+        LightTree::build_leaves(&leaves, &[], 7)
+    }
+
+    /// Per point: the mean and standard error (per channel sum) of `keys` independent
+    /// estimates of an integrator built by `make(keys of one sample index)`.
+    fn mean_and_error<F, I>(n: usize, runs: u32, make: F) -> Vec<(f64, f64)>
+    where
+        F: Fn(Vec<SampleKey>) -> I,
+        I: Integrator,
+    {
+        let mut sum = vec![0.0f64; n];
+        let mut sum2 = vec![0.0f64; n];
+        for s in 0..runs {
+            let keys = (0..n).map(|i| SampleKey { seed: 11, pixel: i as u64, sample: s }).collect();
+            let mut integ = make(keys);
+            run_with(&mut integ, 1 << 16, |b| vec![true; b.len()]);
+            for (i, r) in integ.estimate().radiance.iter().enumerate() {
+                let x = (r[0] + r[1] + r[2]) as f64;
+                sum[i] += x;
+                sum2[i] += x * x;
+            }
+        }
+        let r = runs as f64;
+        sum.iter()
+            .zip(&sum2)
+            .map(|(&s, &s2)| {
+                let m = s / r;
+                (m, ((s2 / r - m * m).max(0.0) / (r - 1.0)).sqrt())
+            })
+            .collect()
+    }
+
+    /// Per point, `int M(w) L(w) dw` over the upper hemisphere (every point's normal is +Z)
+    /// by the midpoint rule on an equal-area grid of `m` x `2 m` cells (z, azimuth), L the
+    /// radiance of every emitter the direction meets (all visible), summed over RGB.
+    fn quadrature(set: &EmitterSet, tree: &LightTree, rx: &Receivers, m: usize) -> Vec<f64> {
+        let index = EmitterIndex::new(set, Some(tree));
+        let params = ShadingParams::default();
+        (0..rx.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut hits = Vec::new();
+                let mut acc = 0.0f64;
+                for a in 0..m {
+                    let z = (a as f64 + 0.5) / m as f64;
+                    let r = (1.0 - z * z).sqrt();
+                    for c in 0..2 * m {
+                        let phi = std::f64::consts::PI * (c as f64 + 0.5) / m as f64;
+                        let w = Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32);
+                        hits.clear();
+                        index.hits(set, Some(tree), rx.points[i].position, w, &mut hits);
+                        if hits.is_empty() {
+                            continue;
+                        }
+                        let f = material_term(&rx.points[i], rx.glossy(i), w, [1.0, 1.0], &params);
+                        for h in &hits {
+                            acc += (0..3).map(|k| f[k] as f64 * h.radiance[k] as f64).sum::<f64>();
+                        }
+                    }
+                }
+                acc * std::f64::consts::TAU / (2 * m * m) as f64
+            })
+            .collect()
+    }
+
+    #[test]
+    fn bsdf_sampling_with_mis_is_unbiased_for_every_emitter_kind() {
+        let set = Arc::new(scene());
+        let tree = Arc::new(tree_of(&set));
+        let rx = receivers();
+        let n = rx.len();
+        let p = ShadingParams::default();
+        let truth = quadrature(&set, &tree, &rx, 1024);
+        let light_only = mean_and_error(n, 400, |k| EmitterReference::new(set.clone(), rx.clone(), p, k, 16, false));
+        let reference_mis = mean_and_error(n, 400, |k| EmitterReference::new(set.clone(), rx.clone(), p, k, 16, true));
+        let stochastic_mis = mean_and_error(n, 4000, |k| {
+            StochasticIntegrator::new(set.clone(), tree.clone(), rx.clone(), p, k, 0.02, 64, true)
+        });
+        for i in 0..n {
+            let a = truth[i];
+            assert!(a > 0.0, "point {i}: no light");
+            for (name, (b, sb)) in [
+                ("light sampling", light_only[i]),
+                ("reference+MIS", reference_mis[i]),
+                ("stochastic+MIS", stochastic_mis[i]),
+            ] {
+                // 4 standard errors, and 0.3% for the quadrature (edges of the shapes).
+                let tol = 4.0 * sb + 3e-3 * a;
+                assert!((a - b).abs() <= tol, "point {i}: {name} {b} +- {sb} vs quadrature {a} (tol {tol})");
+            }
+        }
+    }
+
+    #[test]
+    fn mis_lowers_the_noise_of_sharp_reflections() {
+        let set = Arc::new(scene());
+        let tree = Arc::new(tree_of(&set));
+        let rx = receivers();
+        let p = ShadingParams::default();
+        let off = mean_and_error(rx.len(), 300, |k| {
+            StochasticIntegrator::new(set.clone(), tree.clone(), rx.clone(), p, k, 0.02, 64, false)
+        });
+        let on = mean_and_error(rx.len(), 300, |k| {
+            StochasticIntegrator::new(set.clone(), tree.clone(), rx.clone(), p, k, 0.02, 64, true)
+        });
+        // Point 0 is the sharpest GGX lobe (roughness 0.15) facing the rectangle and the world.
+        assert!(on[0].1 < 0.7 * off[0].1, "standard error with MIS {} vs without {}", on[0].1, off[0].1);
+    }
+
+    #[test]
+    fn leaf_probability_matches_the_walk() {
+        let set = scene();
+        let tree = tree_of(&set);
+        let infos = tree_infos(&set, &tree);
+        let index = EmitterIndex::new(&set, Some(&tree));
+        let rx = receivers();
+        let params = GroupParams::new(ShadingParams::default());
+        for i in 0..rx.len() {
+            let (sp, b) = (&rx.points[i], rx.glossy(i));
+            let pf = PointFrame::new(sp);
+            // A coarse cut, so that the walks go several levels deep.
+            let cut = select_cut(&tree, &infos, &params, sp, &pf, b, 0.5, 4);
+            let mut sorted: Vec<(u32, u16)> = cut.iter().map(|&(n, t, _)| (n, t)).collect();
+            sorted.sort_unstable_by_key(|c| c.0);
+            let mut counts = vec![0u32; set.emitters.len()];
+            let walks = 20_000u32;
+            for &(node, tk, _) in &cut {
+                let t = &infos[tk as usize];
+                for j in 0..walks {
+                    let u = (j as f64 + 0.5) / walks as f64;
+                    if let Some((leaf, p)) = choose_leaf(&tree, t, node, u, sp, &pf, b, params.of(t.group)) {
+                        let e = tree.nodes[leaf as usize].rep as usize;
+                        counts[e] += 1;
+                        let q = leaf_probability(&tree, &infos, &index, &sorted, leaf, sp, &pf, b, &params);
+                        assert_eq!(p, q, "point {i}: the walk's probability and the PMF differ");
+                    }
+                }
+            }
+            for (e, &c) in counts.iter().enumerate() {
+                let q = leaf_probability(&tree, &infos, &index, &sorted, index.leaf_of[e], sp, &pf, b, &params);
+                let f = c as f64 / walks as f64;
+                assert!((f - q).abs() <= 2.0 / walks as f64 + 1e-9, "point {i}, emitter {e}: frequency {f} vs PMF {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_ray_finds_what_the_light_samples_reach() {
+        // Every light sample's direction, traced back, meets its own emitter with the same
+        // pdf and (value * pdf) radiance: `hit` inverts `sample`.
+        let set = scene();
+        let tree = tree_of(&set);
+        let index = EmitterIndex::new(&set, Some(&tree));
+        let x = v(0.1, -0.1, 0.0);
+        let mut hits = Vec::new();
+        for (k, e) in set.emitters.iter().enumerate() {
+            for j in 0..64u32 {
+                let u = [(j as f32 + 0.5) / 64.0, ((j * 37) % 64) as f32 / 64.0 + 0.007, ((j * 11) % 64) as f32 / 64.0];
+                let Some(s) = e.sample(&set, x, u, 0.0) else { continue };
+                hits.clear();
+                index.hits(&set, Some(&tree), x, s.wi, &mut hits);
+                let Some(h) = hits.iter().find(|h| h.emitter as usize == k) else {
+                    // Only the emissive triangle (emitter 4, geometry) may hide what is behind it.
+                    let t = hits.iter().find(|h| h.emitter == 4 && h.dist < s.dist);
+                    assert!(t.is_some(), "emitter {k} sample {j}: the ray along {:?} misses it", s.wi);
+                    continue;
+                };
+                assert!((h.pdf - s.pdf).abs() <= 1e-3 * s.pdf, "emitter {k}: pdf {} vs {}", h.pdf, s.pdf);
+                for c in 0..3 {
+                    let l = s.value[c] * s.pdf;
+                    assert!(
+                        (h.radiance[c] - l).abs() <= 1e-3 * l.max(1e-6),
+                        "emitter {k}: radiance {} vs {l}",
+                        h.radiance[c]
+                    );
+                }
+                if s.dist.is_finite() {
+                    assert!((h.dist - s.dist).abs() <= 1e-4 * s.dist, "emitter {k}: distance {} vs {}", h.dist, s.dist);
+                }
+            }
+        }
+        // Brute force finds the same.
+        let brute = EmitterIndex::new(&set, None);
+        for j in 0..500u32 {
+            let z = (j as f32 + 0.5) / 500.0;
+            let phi = j as f32 * 2.399_963;
+            let r = (1.0 - z * z).sqrt();
+            let w = v(r * phi.cos(), r * phi.sin(), z);
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            index.hits(&set, Some(&tree), x, w, &mut a);
+            brute.hits(&set, None, x, w, &mut b);
+            let mut ea: Vec<u32> = a.iter().map(|h| h.emitter).collect();
+            let mut eb: Vec<u32> = b.iter().map(|h| h.emitter).collect();
+            ea.sort_unstable();
+            eb.sort_unstable();
+            assert_eq!(ea, eb, "direction {w:?}");
+        }
     }
 }

@@ -385,3 +385,63 @@ fn vpl_glossy_clamp_is_applied_to_estimates_and_bounds_alike() {
     }
     assert!(checked > 100_000, "{checked} cases");
 }
+
+/// BSDF sampling (issue 14): for random materials of every lobe (lobes at least a few
+/// degrees wide, so that a quadrature resolves them), directions drawn by `sample_lobe` and
+/// weighted by `lobe64 / lobe_pdf` integrate the lobe: their mean equals the lobe's
+/// integral over the sphere by an equal-area midpoint rule, and where `lobe64` is nonzero
+/// `lobe_pdf` is too (no direction the lobe reflects into is missed by the sampler).
+#[test]
+fn lobe_samples_integrate_the_lobe() {
+    let mut r = Rng(99);
+    for lobe in [Lobe::Dielectric, Lobe::Metal, Lobe::Glossy, Lobe::Phong, Lobe::Ward] {
+        for case in 0..8 {
+            let m = match material(&mut r, lobe) {
+                Material::Principled(p) => {
+                    Material::Principled(Principled { roughness: r.range(0.15, 1.0) as f32, ..p })
+                }
+                Material::Glossy { color, multiscatter, .. } => {
+                    Material::Glossy { color, roughness: r.range(0.15, 1.0) as f32, multiscatter }
+                }
+                Material::Phong { kd, ks, .. } => Material::Phong { kd, ks, exponent: r.range(1.0, 150.0) as f32 },
+                Material::Ward { kd, ks, .. } => Material::Ward { kd, ks, alpha: r.range(0.15, 0.8) as f32 },
+                d => d,
+            };
+            let n = r.unit();
+            let b = Bsdf::new(&m, view(&mut r, n), n);
+            if !b.has_lobe() {
+                continue;
+            }
+            // Monte Carlo over the sampler (stratified in u0).
+            let k = 200_000;
+            let mut mc = 0.0f64;
+            for j in 0..k {
+                let u = [(j as f64 + r.f()) / k as f64, r.f()];
+                if let Some(w) = b.sample_lobe(u) {
+                    let p = b.lobe_pdf(w);
+                    assert!(p > 0.0, "{lobe:?} case {case}: a sampled direction has pdf 0");
+                    mc += b.lobe64(w).iter().sum::<f64>() / p;
+                }
+            }
+            mc /= k as f64;
+            // Quadrature over the whole sphere (z, azimuth), equal-area cells.
+            let (mz, mp) = (600usize, 1200usize);
+            let mut q = 0.0f64;
+            for a in 0..mz {
+                let z = -1.0 + 2.0 * (a as f64 + 0.5) / mz as f64;
+                let s = (1.0 - z * z).sqrt();
+                for c in 0..mp {
+                    let phi = std::f64::consts::TAU * (c as f64 + 0.5) / mp as f64;
+                    let w = Vec3::new((s * phi.cos()) as f32, (s * phi.sin()) as f32, z as f32);
+                    let f = b.lobe64(w).iter().sum::<f64>();
+                    if f > 0.0 {
+                        assert!(b.lobe_pdf(w) > 0.0, "{lobe:?} case {case}: lobe {f} where the pdf is 0");
+                        q += f;
+                    }
+                }
+            }
+            q *= 4.0 * std::f64::consts::PI / (mz * mp) as f64;
+            assert!((mc - q).abs() <= 0.01 * q + 1e-6, "{lobe:?} case {case}: sampled {mc} vs quadrature {q} ({m:?})");
+        }
+    }
+}

@@ -116,33 +116,39 @@ impl Integrator {
     /// the error bounds under `error_ratio` (at most `max_cut_size` nodes), one emitter per
     /// cut node drawn by importance and one point on it, one shadow ray each. Unbiased;
     /// `pixel` (n,) uint64 (index in the whole image) and `sample` (n,) uint32 with `seed`
-    /// key the random numbers: the same keys give the same estimate.
+    /// key the random numbers: the same keys give the same estimate. `bsdf_sampling`: glossy
+    /// points also take one direction from their lobe, combined by multiple importance
+    /// sampling (sharp reflections of area lights, spheres and the world).
     #[staticmethod]
-    #[pyo3(signature = (tree, points, params, *, pixel, sample, seed, error_ratio, max_cut_size, threads=0))]
+    #[pyo3(signature = (tree, points, params, *, pixel, sample, seed, error_ratio, max_cut_size, threads=0, bsdf_sampling=true))]
     #[allow(clippy::too_many_arguments)]
     fn stochastic(
         py: Python<'_>, tree: &EmitterTree, points: &ShadingInput, params: &ShadingParamsPy,
         pixel: PyReadonlyArray1<u64>, sample: PyReadonlyArray1<u32>, seed: u64, error_ratio: f32, max_cut_size: i64,
-        threads: i64,
+        threads: i64, bsdf_sampling: bool,
     ) -> PyResult<Self> {
         let (ratio, max_cut) = cut_settings(error_ratio, max_cut_size)?;
         let keys = sample_keys(points.rx.len(), &pixel, &sample, seed)?;
         let (set, tr, rx, p) = (tree.set.clone(), tree.tree.clone(), points.rx.clone(), params.inner);
-        Integrator::build(py, threads, || StochasticIntegrator::new(set, tr, rx, p, keys, ratio, max_cut))
+        Integrator::build(py, threads, || {
+            StochasticIntegrator::new(set, tr, rx, p, keys, ratio, max_cut, bsdf_sampling)
+        })
     }
 
     /// Every emitter at every point with `samples` points each (delta emitters one) and a
-    /// shadow ray each: the ground truth of `stochastic`, keyed like it.
+    /// shadow ray each: the ground truth of `stochastic`, keyed like it; with `bsdf_sampling`
+    /// also `samples` BSDF samples per glossy point, combined by multiple importance sampling.
     #[staticmethod]
-    #[pyo3(signature = (emitters, points, params, *, pixel, sample, seed, samples=1, threads=0))]
+    #[pyo3(signature = (emitters, points, params, *, pixel, sample, seed, samples=1, threads=0, bsdf_sampling=true))]
     #[allow(clippy::too_many_arguments)]
     fn emitter_reference(
         py: Python<'_>, emitters: &Emitters, points: &ShadingInput, params: &ShadingParamsPy,
         pixel: PyReadonlyArray1<u64>, sample: PyReadonlyArray1<u32>, seed: u64, samples: u32, threads: i64,
+        bsdf_sampling: bool,
     ) -> PyResult<Self> {
         let keys = sample_keys(points.rx.len(), &pixel, &sample, seed)?;
         let (set, rx, p) = (emitters.set.clone(), points.rx.clone(), params.inner);
-        Integrator::build(py, threads, || EmitterReference::new(set, rx, p, keys, samples))
+        Integrator::build(py, threads, || EmitterReference::new(set, rx, p, keys, samples, bsdf_sampling))
     }
 
     /// The next batch `(origins (n,3), directions (n,3), tfar (n,))` as float32, or
