@@ -84,6 +84,9 @@ def simulation_report(lights, world, renderer, wanted, settings):
     """What this render simulates and what it skips, with counts (stats and log)."""
     if settings.uses_emitters and getattr(renderer, "emitter_export", None) is not None:
         out = _emitter_report(renderer.emitter_export, world, renderer)
+        out["glossy reflections"] = ("light samples and one BSDF sample per glossy shading point, by multiple "
+                                     "importance sampling (diffuse points: light samples only)"
+                                     if settings.bsdf_sampling else "light samples only (BSDF Sampling off)")
         return _report_rest(out, renderer, wanted, settings)
     out = {}
     for key, label in _LIGHT_LABELS.items():

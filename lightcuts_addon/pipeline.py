@@ -307,7 +307,7 @@ class Renderer:
             if keys is None:
                 keys = (np.zeros(len(points), np.uint64), np.zeros(len(points), np.uint32))
             kw = dict(pixel=np.ascontiguousarray(keys[0], np.uint64), sample=np.ascontiguousarray(keys[1], np.uint32),
-                      seed=int(st.seed), threads=st.threads)
+                      seed=int(st.seed), threads=st.threads, bsdf_sampling=bool(st.bsdf_sampling))
             if st.integrator == "REFERENCE":
                 return core.Integrator.emitter_reference(self.emitters, points, self.params,
                                                          samples=int(st.reference_samples), **kw)

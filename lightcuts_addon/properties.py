@@ -65,6 +65,13 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
         name="Reference Samples", description="Reference integrator: points per emitter per eye sample",
         default=DEFAULTS.reference_samples, min=1, max=4096, soft_max=64,
     )
+    bsdf_sampling: BoolProperty(
+        name="BSDF Sampling",
+        description="Glossy surfaces also trace directions drawn from their reflection lobe, weighted against the "
+                    "light samples by multiple importance sampling: sharp reflections of area lights, spheres, "
+                    "emissive meshes and the world (Stochastic and Reference; diffuse surfaces never pay for it)",
+        default=DEFAULTS.bsdf_sampling,
+    )
     samples: IntProperty(
         name="Samples", description="Eye rays per pixel (1 = pixel centre; more = stratified, box filtered)",
         default=DEFAULTS.samples, min=1, max=4096, soft_max=64,

@@ -43,6 +43,9 @@ class Settings:
     adaptive_min_samples: int = 16
     #: REFERENCE: points per emitter per eye sample (delta lights one).
     reference_samples: int = 1
+    #: STOCHASTIC and REFERENCE: glossy points also sample their lobe, combined with the light
+    #: samples by multiple importance sampling (sharp reflections of lights and of the world).
+    bsdf_sampling: bool = True
     area_light_samples: int = 64  # oriented point lights per area light
     soft_light_samples: int = 16  # points per point/spot light with a radius, directions per sun with an angle
     emission_samples: int = 1024  # oriented point lights for all emissive meshes together

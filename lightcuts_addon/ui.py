@@ -78,6 +78,9 @@ class RENDER_PT_lightcuts_sampling(_Sub, bpy.types.Panel):
         row = col.row()
         row.active = s.integrator == 'REFERENCE'
         row.prop(s, "reference_samples")
+        row = col.row()
+        row.active = s.integrator in {'STOCHASTIC', 'REFERENCE'}
+        row.prop(s, "bsdf_sampling")
         col.prop(s, "seed")
 
 

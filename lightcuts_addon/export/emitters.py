@@ -281,8 +281,13 @@ def world_emitters(world):
         pdirs, pomega = patch.directions_and_solid_angles()
         irr = patch.radiance * pomega[..., None]
         lit = irr.sum(-1) > 0
-        for d, e in zip(pdirs[lit], irr[lit]):
-            b.add(SUN, d, (0.0, 0.0, 0.0), e, scalar=1.0, contact=False, name=name)
+        # Each pixel of the zoomed disc is a sun of the pixel's own solid angle, not a delta
+        # direction: a glossy reflection's BSDF samples must be able to find the disc (issue 14).
+        # Below f32's resolution of cos near 1 the cone falls back to the smallest one above 0.
+        one_below = float(np.nextafter(np.float32(1.0), np.float32(0.0)))
+        for d, e, om in zip(pdirs[lit], irr[lit], pomega[lit]):
+            cos_half = min(float(np.float32(1.0 - float(om) / (2.0 * math.pi))), one_below)
+            b.add(SUN, d, (0.0, 0.0, 0.0), e, scalar=cos_half, contact=False, name=name)
     out = b.finish()
     out.env = np.ascontiguousarray(env)
     out.counts = {'WORLD': (1, len(out))}

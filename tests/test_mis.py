@@ -1,0 +1,142 @@
+"""Glossy reflections of lights and of the world (issue 14): BSDF sampling combined with the
+light tree's samples by multiple importance sampling, against Cycles rendered in the test.
+
+The error measure is the per-pixel relative RMSE against Cycles, RMSE / mean, with both
+images' noise (each measured from a second seed) subtracted in quadrature: what is left is
+a difference that noise does not explain. The means must agree, and our noise per sample
+must be close to Cycles' (whose path tracer combines BSDF and light samples the same way).
+The worlds are Blender's own studio HDRIs (forest: no sun far brighter than the rest, whose
+reflection's fireflies two seeds cannot measure). The
+Rust tests check the estimator itself (unbiased against a quadrature over every emitter kind,
+the light tree's PMF against its walk, `hit` against `sample`)."""
+import pathlib
+
+import bpy
+import numpy as np
+import pytest
+import scenes as S
+
+WORLDS = pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world"
+
+
+def principled(name, base, metallic, roughness):
+    m = bpy.data.materials.new(name)
+    nt = m.node_tree
+    nt.nodes.clear()
+    p = nt.nodes.new('ShaderNodeBsdfPrincipled')
+    p.inputs['Base Color'].default_value = (*base, 1.0)
+    p.inputs['Metallic'].default_value = metallic
+    p.inputs['Roughness'].default_value = roughness
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(p.outputs[0], out.inputs['Surface'])
+    return m
+
+
+def metal_sphere(roughness, res=(40, 30)):
+    """A metal sphere filling most of the frame on a grey floor."""
+    sc = S.new_scene(res)
+    S.add_plane(8.0, S.diffuse_material("Floor", (0.4, 0.4, 0.4)))
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=0.8, location=(0, 0, 0.8), segments=64, ring_count=32)
+    bpy.ops.object.shade_smooth()
+    bpy.context.object.data.materials.append(principled("Metal", (0.95, 0.8, 0.6), 1.0, roughness))
+    S.add_camera((0.0, -3.2, 1.4), (0.0, 0.0, 0.75), lens=50.0)
+    return sc
+
+
+def hdri(sc, name="forest.exr"):
+    nt = sc.world.node_tree
+    env = nt.nodes.new('ShaderNodeTexEnvironment')
+    env.image = bpy.data.images.load(str(WORLDS / name))
+    nt.links.new(env.outputs['Color'], nt.nodes["Background"].inputs['Color'])
+    nt.nodes["Background"].inputs['Strength'].default_value = 1.0
+
+
+def error_against_cycles(sc, samples, cycles_samples, bsdf_sampling=True):
+    """Our image against Cycles' with both noises measured (two seeds each) and subtracted:
+    (relative RMSE of the difference that noise does not explain, mean ratio, our relative
+    noise, Cycles' relative noise), each of the mean of two seeds, over the mean of Cycles'."""
+    o0, o1 = (_stochastic(sc, samples, bsdf_sampling, seed=s).mean(-1) for s in (0, 1))
+    r0, r1 = (S.rgb(S.render_cycles(sc, samples=cycles_samples, seed=s, box_filter=True)).mean(-1) for s in (0, 1))
+    assert np.isfinite(o0).all() and np.isfinite(o1).all()
+    ours, ref = 0.5 * (o0 + o1), 0.5 * (r0 + r1)
+    # The mean of two seeds has a quarter of the variance of their difference.
+    n_ours, n_ref = np.mean((o0 - o1) ** 2) / 4.0, np.mean((r0 - r1) ** 2) / 4.0
+    bias2 = max(0.0, np.mean((ours - ref) ** 2) - n_ours - n_ref)
+    m = ref.mean()
+    return np.sqrt(bias2) / m, ours.mean() / m, np.sqrt(n_ours) / m, np.sqrt(n_ref) / m
+
+
+def _stochastic(sc, samples, bsdf_sampling=True, seed=0):
+    sc.lightcuts.bsdf_sampling = bsdf_sampling
+    return S.rgb(S.render_lightcuts(sc, 'STOCHASTIC', samples=samples, adaptive_threshold=0.0, seed=seed))
+
+
+def _report(what, err, ratio, n_ours, n_ref):
+    print(f"{what}: relative RMSE beyond noise {err:.4f}, mean ratio {ratio:.4f}, our noise {n_ours:.4f}, "
+          f"Cycles noise {n_ref:.4f}")
+
+
+@pytest.mark.parametrize("roughness", [0.02, 0.1, 0.3])
+def test_metal_sphere_reflects_the_hdri_as_cycles(empty_scene, roughness):
+    sc = metal_sphere(roughness)
+    hdri(sc)
+    err, ratio, n_ours, n_ref = error_against_cycles(sc, 32, 128)
+    _report(f"HDRI, roughness {roughness}", err, ratio, n_ours, n_ref)
+    assert abs(ratio - 1.0) < 0.03
+    # Our noise per sample within 2x Cycles' (its noise at 128 samples is half that at 32).
+    # Measured (README): 1.6x at roughness 0.02, 1.4x at 0.1, 0.3x at 0.3.
+    assert n_ours < 2.0 * 2.0 * n_ref
+    if roughness >= 0.1:
+        # At 0.02 the reflection's few very bright pixels (the forest's sky through leaves)
+        # make two seeds too few to measure the noise per pixel: the mean and the noise say it.
+        assert err < 0.08
+
+
+@pytest.mark.parametrize("roughness", [0.02, 0.1, 0.3])
+def test_metal_sphere_reflects_an_area_light_as_cycles(empty_scene, roughness):
+    sc = metal_sphere(roughness)
+    S.add_light('AREA', (1.2, -1.6, 2.6), 300.0, rotation=(0.9, 0.0, 0.6), shape='RECTANGLE', size=1.2, size_y=0.6)
+    err, ratio, n_ours, n_ref = error_against_cycles(sc, 256, 1024)
+    _report(f"area light, roughness {roughness}", err, ratio, n_ours, n_ref)
+    assert abs(ratio - 1.0) < 0.02
+    assert err < 0.08
+    assert n_ours < 2.0 * 2.0 * n_ref
+
+
+def veach_plates(res=(48, 32)):
+    """Veach's multiple-importance-sampling scene (1995, fig. 9.2), after his layout: four
+    metal plates from near-mirror to rough, tilted so that each reflects four sphere lights
+    of very different radii and equal power towards the camera."""
+    sc = S.new_scene(res)
+    S.add_camera((0.0, -6.0, 2.2), (0.0, 0.0, 0.6), lens=40.0)
+    for k, r in enumerate((0.02, 0.06, 0.15, 0.3)):
+        z = 0.1 + 0.45 * k
+        y = -0.9 * k
+        m = principled(f"Plate{k}", (0.9, 0.9, 0.9), 1.0, r)
+        S.add_mesh(f"Plate{k}", [(-2.4, -0.35, 0), (2.4, -0.35, 0), (2.4, 0.35, 0), (-2.4, 0.35, 0)], [(0, 1, 2, 3)],
+                   m, location=(0.0, y, z), rotation=(0.35 - 0.07 * k, 0.0, 0.0))
+    for k, (x, radius) in enumerate(zip((-1.8, -0.6, 0.6, 1.8), (0.03, 0.1, 0.3, 0.9))):
+        S.add_light('POINT', (x, 2.5, 3.0), 200.0, color=(1.0, 0.9 - 0.15 * k, 0.5 + 0.15 * k),
+                    shadow_soft_size=radius)
+    return sc
+
+
+def test_veach_plates_match_cycles_and_mis_beats_light_sampling(empty_scene):
+    sc = veach_plates()
+    err, ratio, n_on, n_ref = error_against_cycles(sc, 32, 512)
+    _report("Veach plates, MIS", err, ratio, n_on, n_ref)
+    err_off, ratio_off, n_off, _ = error_against_cycles(sc, 32, 512, bsdf_sampling=False)
+    _report("Veach plates, light samples only", err_off, ratio_off, n_off, n_ref)
+    assert abs(ratio - 1.0) < 0.02 and abs(ratio_off - 1.0) < 0.03
+    # The sharp plates reflect the large spheres through BSDF samples: less noise. (Per pixel,
+    # the small spheres' highlights are fireflies in both images: too few seeds to measure.)
+    assert n_on < 0.9 * n_off
+
+
+def test_bsdf_sampling_costs_nothing_on_diffuse_scenes(empty_scene):
+    """Simulate only what the scene calls for: no glossy lobe, no BSDF sample, the same pixels."""
+    sc = S.plane_scene((16, 12))
+    S.add_light('AREA', (0, 0, 2.0), 150.0, shape='DISK', size=1.0)
+    a = _stochastic(sc, 4)
+    b = _stochastic(sc, 4, bsdf_sampling=False)
+    np.testing.assert_array_equal(a, b)
