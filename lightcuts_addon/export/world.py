@@ -126,6 +126,9 @@ sc.camera = ob
 sc.render.engine = 'CYCLES'
 c = sc.cycles
 c.device = 'CPU'; c.use_denoising = False; c.use_adaptive_sampling = False; c.seed = 0
+# A map pixel holds the mean radiance over its own solid angle (what the core samples and the
+# background shows), not Cycles' default 1.5-pixel Blackman-Harris blur of its neighbours.
+c.pixel_filter_type = 'BOX'; c.filter_width = 1.0
 sc.render.resolution_percentage = 100
 sc.render.image_settings.file_format = 'OPEN_EXR'
 sc.render.image_settings.color_depth = '32'
@@ -216,8 +219,9 @@ class Patch:
             return (z > 0) & (np.abs(local[..., 0] / z) < t) & (np.abs(local[..., 1] / z) < t)
 
 
-#: Changes when the bake cache's files change (2: the maps as .npy beside the EXRs).
-BAKE_FORMAT = 2
+#: Changes when the bake cache's files change (2: the maps as .npy beside the EXRs; 3: box-filtered
+#: map pixels instead of Cycles' default 1.5-pixel Blackman-Harris filter).
+BAKE_FORMAT = 3
 
 
 class BakeJob:
