@@ -50,7 +50,10 @@ pub struct EmitterIndex {
     spatial_roots: Vec<u32>,
     /// Without a tree: every emitter with a surface a ray can meet (tested one by one).
     surfaces: Vec<u32>,
-    /// Suns with a cone (a delta sun cannot be met).
+    /// Roots of the directional trees holding a sun with a cone (their boxes are boxes of
+    /// unit directions: a direction meets a leaf only inside its box).
+    directional_roots: Vec<u32>,
+    /// Without a tree: every sun with a cone (a delta sun cannot be met).
     suns: Vec<u32>,
     /// World regions by their block's top-left pixel, and the block size.
     regions: HashMap<(u32, u32), u32>,
@@ -84,7 +87,8 @@ impl EmitterIndex {
                     Shape::Sphere { .. } | Shape::Rect { .. } | Shape::Ellipse { .. } | Shape::Triangle { .. }
                 )
         };
-        let surfaces = if tree.is_none() {
+        let tree_is_none = tree.is_none();
+        let surfaces = if tree_is_none {
             (0..set.emitters.len()).filter(|&e| meetable(e)).map(|e| e as u32).collect()
         } else {
             Vec::new()
@@ -99,12 +103,22 @@ impl EmitterIndex {
                 set.emitters[rep].kind() != LightKind::Directional && subtree_any(tree, r, &meetable)
             })
             .collect();
+        let is_cone_sun = |e: usize| matches!(set.emitters[e].shape, Shape::Sun { cos_half } if cos_half < 1.0);
+        let directional_roots = tree
+            .roots
+            .iter()
+            .copied()
+            .filter(|&r| {
+                let rep = tree.nodes[r as usize].rep as usize;
+                set.emitters[rep].kind() == LightKind::Directional && subtree_any(tree, r, &is_cone_sun)
+            })
+            .collect();
         let mut suns = Vec::new();
         let mut regions = HashMap::new();
         let mut tile = 0u32;
         for (i, e) in set.emitters.iter().enumerate() {
             match e.shape {
-                Shape::Sun { cos_half } if cos_half < 1.0 => suns.push(i as u32),
+                Shape::Sun { cos_half } if cos_half < 1.0 && tree_is_none => suns.push(i as u32),
                 Shape::Env { region } => {
                     if let Some(r) = set.env_regions.get(region as usize) {
                         regions.insert((r.x0, r.y0), i as u32);
@@ -114,7 +128,7 @@ impl EmitterIndex {
                 _ => {}
             }
         }
-        EmitterIndex { parent, leaf_of, spatial_roots, surfaces, suns, regions, tile }
+        EmitterIndex { parent, leaf_of, spatial_roots, surfaces, directional_roots, suns, regions, tile }
     }
 
     /// Every emitter the ray from `x` along unit `w` meets and that counts (module doc),
@@ -170,9 +184,32 @@ impl EmitterIndex {
             out.push(t);
             return;
         }
-        for &s in &self.suns {
+        let sun = |s: u32, out: &mut Vec<RayHit>| {
             if let Some(h) = set.emitters[s as usize].hit(set, x, w) {
                 out.push(RayHit { emitter: s, dist: h.dist, radiance: h.radiance, pdf: h.pdf });
+            }
+        };
+        for &s in &self.suns {
+            sun(s, out);
+        }
+        if let Some(tree) = tree {
+            // A baked sun disc is thousands of small suns: only the boxes holding w are opened.
+            for &root in &self.directional_roots {
+                stack.push(root);
+                while let Some(k) = stack.pop() {
+                    let node = &tree.nodes[k as usize];
+                    if !node.bbox.contains(w) {
+                        continue;
+                    }
+                    if node.is_leaf() {
+                        if matches!(set.emitters[node.rep as usize].shape, Shape::Sun { .. }) {
+                            sun(node.rep, out);
+                        }
+                    } else {
+                        stack.push(node.left);
+                        stack.push(node.right);
+                    }
+                }
             }
         }
         if let (Some(env), true) = (set.env.as_ref(), self.tile > 0) {
