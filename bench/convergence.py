@@ -103,6 +103,14 @@ CONFIGS = [
     EngineConfig("stochastic", "LIGHTCUTS", {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0},
                  grid(samples=(1, 4, 16, 64, 256)),
                  quick_runs=grid(samples=(1, 16))),
+    # Issue 14: the same without BSDF samples (light samples only), on the glossy scenes: what MIS buys.
+    EngineConfig("no_bsdf_sampling", "LIGHTCUTS",
+                 {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0, "bsdf_sampling": False},
+                 grid(samples=(4, 16, 64)), scenes=("glossy_hdri", "veach_plates"), quick_runs=[{"samples": 16}]),
+    # What the per-sample cut costs and buys: the error ratio at fixed samples (the sample's cut is chosen
+    # under error_ratio x sqrt(samples), at most 0.5: Settings.sample_error_ratio).
+    EngineConfig("stochastic_ratio", "LIGHTCUTS", {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0},
+                 grid(samples=(16, 64), error_ratio=(0.005, 0.02, 0.1)), quick_runs=[{"samples": 16}]),
     # The same with adaptive sampling: at most 256 samples, each pixel until its LC Error is below the target.
     EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC", "samples": 256},
                  grid(adaptive_threshold=(0.1, 0.05, 0.02), adaptive_min_samples=(16,)),
@@ -128,7 +136,7 @@ class Scene:
 
 SAMPLE_SCENES = ["cornell_box", "spot_and_sun", "many_lights", "hdri_objects", "sun_sky"]
 GENERATED_SCENES = ["emissive_cornell", "ceiling_strips", "area_by_wall", "hdri_courtyard", "hall_4096",
-                    "mixed_lights"]
+                    "mixed_lights", "glossy_hdri", "veach_plates"]
 REFERENCE_SAMPLES = {}  # per-scene overrides of Scene.reference_samples
 # Scenes lit only by point and spot lights of radius 0 (no area light, emission or world): their point truth is
 # the REFERENCE integrator, exact, where Cycles at 512 samples still has 10-13% noise.

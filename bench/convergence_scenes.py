@@ -13,7 +13,9 @@ where it is expected to shine:
 - hdri_courtyard: Blender's CC0 courtyard.exr as the world, its background filling half the
   frame, diffuse objects casting soft shadows;
 - hall_4096: a hall with columns lit by 4,096 point lights of radius 0 (the Lightcuts case);
-- mixed_lights: a room of soft point lights, spots with a radius and disk area lights.
+- mixed_lights: a room of soft point lights, spots with a radius and disk area lights;
+- glossy_hdri, veach_plates (issue 14): sharp and blurred reflections of the world and of sphere
+  lights of very different sizes, where light samples alone fail and BSDF samples must take over.
 
 Deterministic (fixed random seeds). bench/convergence.py regenerates the files when this script
 or sample_blends/make_scenes.py (its helpers) changes.
@@ -181,17 +183,22 @@ def area_by_wall():
     return sc
 
 
-def hdri_courtyard():
-    """Blender's CC0 courtyard.exr (packed) as the only light, its background filling the top half
-    of the frame; diffuse spheres and boxes on an 8 m ground plane cast soft shadows."""
-    sc = ms.reset("hdri_courtyard", RES)
+def studio_world(sc, name):
+    """One of Blender's CC0 studio-light HDRIs (packed into the file) as the world's colour."""
     nt, bg = ms._world_background(sc)
-    hdri = pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world" / "courtyard.exr"
-    img = bpy.data.images.load(str(hdri))
+    img = bpy.data.images.load(str(pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world"
+                                   / name))
     img.pack()
     env = nt.nodes.new('ShaderNodeTexEnvironment')
     env.image = img
     nt.links.new(env.outputs['Color'], bg.inputs['Color'])
+
+
+def hdri_courtyard():
+    """Blender's CC0 courtyard.exr (packed) as the only light, its background filling the top half
+    of the frame; diffuse spheres and boxes on an 8 m ground plane cast soft shadows."""
+    sc = ms.reset("hdri_courtyard", RES)
+    studio_world(sc, "courtyard.exr")
     ms.quad("Ground", [(-4, -4, 0), (4, -4, 0), (4, 4, 0), (-4, 4, 0)], ms.diffuse("Ground", (0.5, 0.5, 0.5)))
     rng = np.random.default_rng(7)
     for i in range(5):
@@ -255,8 +262,49 @@ def mixed_lights():
     return sc
 
 
+def glossy_hdri():
+    """Issue 14: three metal spheres of roughness 0.02, 0.1 and 0.3 and a glossy dielectric one on a
+    diffuse floor under Blender's CC0 forest.exr (packed), its background in the top of the frame:
+    sharp and blurred reflections of the world, which light samples alone render as dots."""
+    sc = ms.reset("glossy_hdri", RES)
+    studio_world(sc, "forest.exr")
+    ms.quad("Floor", [(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)], ms.diffuse("Floor", (0.45, 0.45, 0.45)))
+    for i, (r, metallic, col) in enumerate([(0.02, 1.0, (0.95, 0.8, 0.6)), (0.1, 1.0, (0.9, 0.9, 0.92)),
+                                            (0.3, 1.0, (0.95, 0.6, 0.4)), (0.05, 0.0, (0.1, 0.2, 0.6))]):
+        sphere(f"Ball{i}", (-1.65 + 1.1 * i, 0.0, 0.5), 0.5, ms.principled(f"Ball{i}", col, metallic, r),
+               segments=64, rings=32)
+    ms.camera(sc, (0.0, -4.5, 1.3), (0.0, 0.0, 0.6), lens=32.0)
+    return sc
+
+
+def veach_plates():
+    """Issue 14: Veach's multiple-importance-sampling scene (1995, fig. 9.2) after his layout: four
+    metal plates from near-mirror (roughness 0.02) to rough (0.3), each tilted to reflect four sphere
+    lights of radii 0.03 to 0.9 m and equal power towards the camera, over a dark floor."""
+    sc = ms.reset("veach_plates", RES)
+    cam, lights = (0.0, -4.8, 4.6), (0.0, 2.6, 2.0)
+    for k, r in enumerate((0.02, 0.06, 0.15, 0.3)):
+        centre = np.array((0.0, -0.85 * k, 0.25 + 0.32 * k))
+        # The normal halves the angle between the camera and the lights' row, seen from the plate.
+        to_cam = np.subtract(cam, centre) / np.linalg.norm(np.subtract(cam, centre))
+        to_light = np.subtract(lights, centre) / np.linalg.norm(np.subtract(lights, centre))
+        n = to_cam + to_light
+        tilt = math.atan2(-n[1], n[2])
+        ms.mesh_object(f"Plate{k}", [(-2.4, -0.38, 0), (2.4, -0.38, 0), (2.4, 0.38, 0), (-2.4, 0.38, 0)],
+                       [(0, 1, 2, 3)], ms.principled(f"Plate{k}", (0.9, 0.9, 0.9), 1.0, r),
+                       location=tuple(centre), rotation=(tilt, 0.0, 0.0))
+    ms.quad("Floor", [(-6, -6, -0.01), (6, -6, -0.01), (6, 6, -0.01), (-6, 6, -0.01)],
+            ms.diffuse("Floor", (0.1, 0.1, 0.1)))
+    for k, (x, radius) in enumerate(zip((-1.8, -0.6, 0.6, 1.8), (0.03, 0.1, 0.3, 0.9))):
+        ms.light(sc, f"Sphere{k}", 'POINT', (x, lights[1], lights[2]), 400.0,
+                 color=(1.0, 0.9 - 0.15 * k, 0.5 + 0.15 * k), shadow_soft_size=radius)
+    ms.camera(sc, cam, (0.0, -1.1, 0.6), lens=35.0)
+    return sc
+
+
 SCENES = {"emissive_cornell": emissive_cornell, "ceiling_strips": ceiling_strips, "area_by_wall": area_by_wall,
-          "hdri_courtyard": hdri_courtyard, "hall_4096": hall_4096, "mixed_lights": mixed_lights}
+          "hdri_courtyard": hdri_courtyard, "hall_4096": hall_4096, "mixed_lights": mixed_lights,
+          "glossy_hdri": glossy_hdri, "veach_plates": veach_plates}
 
 
 def main(argv):

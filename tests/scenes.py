@@ -21,6 +21,14 @@ def diffuse_material(name, rgb):
     return m
 
 
+def principled_material(name, base, metallic, roughness):
+    """A Principled BSDF material (sample_blends/make_scenes.py's helper: one definition)."""
+    import sys
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "sample_blends"))
+    import make_scenes
+    return make_scenes.principled(name, base, metallic, roughness)
+
+
 def add_mesh(name, verts, faces, mat, location=(0, 0, 0), rotation=(0, 0, 0)):
     me = bpy.data.meshes.new(name)
     me.from_pydata(verts, [], faces)

@@ -14,17 +14,7 @@ import scenes as S
 WORLDS = pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world"
 
 
-def principled(name, base, metallic, roughness):
-    m = bpy.data.materials.new(name)
-    nt = m.node_tree
-    nt.nodes.clear()
-    p = nt.nodes.new('ShaderNodeBsdfPrincipled')
-    p.inputs['Base Color'].default_value = (*base, 1.0)
-    p.inputs['Metallic'].default_value = metallic
-    p.inputs['Roughness'].default_value = roughness
-    out = nt.nodes.new('ShaderNodeOutputMaterial')
-    nt.links.new(p.outputs[0], out.inputs['Surface'])
-    return m
+principled = S.principled_material
 
 
 def glossy_scene(roughness, res=(48, 36)):
