@@ -44,16 +44,19 @@ def hdri(sc, name="forest.exr"):
 def error_against_cycles(sc, samples, cycles_samples, bsdf_sampling=True):
     """Our image against Cycles' with both noises measured (two seeds each) and subtracted:
     (relative RMSE of the difference that noise does not explain, mean ratio, our relative
-    noise, Cycles' relative noise), each of the mean of two seeds, over the mean of Cycles'."""
+    noise, Cycles' relative noise at our sample count), each of the mean of two seeds, over the
+    mean of Cycles'. The noises compare at equal samples: a reflected sun is one pixel of
+    fireflies in both, and Cycles' quasi-Monte Carlo sampling does not fall as 1/sqrt(n) there."""
     o0, o1 = (_stochastic(sc, samples, bsdf_sampling, seed=s).mean(-1) for s in (0, 1))
     r0, r1 = (S.rgb(S.render_cycles(sc, samples=cycles_samples, seed=s, box_filter=True)).mean(-1) for s in (0, 1))
+    e0, e1 = (S.rgb(S.render_cycles(sc, samples=samples, seed=s + 2, box_filter=True)).mean(-1) for s in (0, 1))
     assert np.isfinite(o0).all() and np.isfinite(o1).all()
     ours, ref = 0.5 * (o0 + o1), 0.5 * (r0 + r1)
     # The mean of two seeds has a quarter of the variance of their difference.
     n_ours, n_ref = np.mean((o0 - o1) ** 2) / 4.0, np.mean((r0 - r1) ** 2) / 4.0
     bias2 = max(0.0, np.mean((ours - ref) ** 2) - n_ours - n_ref)
     m = ref.mean()
-    return np.sqrt(bias2) / m, ours.mean() / m, np.sqrt(n_ours) / m, np.sqrt(n_ref) / m
+    return np.sqrt(bias2) / m, ours.mean() / m, np.sqrt(n_ours) / m, np.sqrt(np.mean((e0 - e1) ** 2) / 4.0) / m
 
 
 def _stochastic(sc, samples, bsdf_sampling=True, seed=0):
@@ -66,19 +69,20 @@ def _report(what, err, ratio, n_ours, n_ref):
           f"Cycles noise {n_ref:.4f}")
 
 
-@pytest.mark.parametrize("roughness", [0.02, 0.1, 0.3])
+@pytest.mark.parametrize("roughness", [0.0, 0.02, 0.1, 0.3])
 def test_metal_sphere_reflects_the_hdri_as_cycles(empty_scene, roughness):
     sc = metal_sphere(roughness)
     hdri(sc)
     err, ratio, n_ours, n_ref = error_against_cycles(sc, 32, 128)
     _report(f"HDRI, roughness {roughness}", err, ratio, n_ours, n_ref)
     assert abs(ratio - 1.0) < 0.03
-    # Our noise per sample within 2x Cycles' (its noise at 128 samples is half that at 32).
-    # Measured (README): 1.6x at roughness 0.02, 1.4x at 0.1, 0.3x at 0.3.
-    assert n_ours < 2.0 * 2.0 * n_ref
+    # Our noise within 2x Cycles' at the same samples (measured 0.2x-1.5x: README; a reflected
+    # sun pixel carries most of either, so the ratio itself is noisy).
+    assert n_ours < 2.0 * n_ref
     if roughness >= 0.1:
-        # At 0.02 the reflection's few very bright pixels (the forest's sky through leaves)
-        # make two seeds too few to measure the noise per pixel: the mean and the noise say it.
+        # At 0.02 and below (0 is Cycles' perfect mirror; ours a GGX lobe of roughness 1e-3
+        # reflected through the BSDF sample) one pixel of reflected sun carries most of the
+        # difference: two seeds cannot measure its noise, the mean and the noise say it.
         assert err < 0.08
 
 
@@ -90,7 +94,7 @@ def test_metal_sphere_reflects_an_area_light_as_cycles(empty_scene, roughness):
     _report(f"area light, roughness {roughness}", err, ratio, n_ours, n_ref)
     assert abs(ratio - 1.0) < 0.02
     assert err < 0.08
-    assert n_ours < 2.0 * 2.0 * n_ref
+    assert n_ours < 2.0 * n_ref
 
 
 def veach_plates(res=(48, 32)):
@@ -121,6 +125,7 @@ def test_veach_plates_match_cycles_and_mis_beats_light_sampling(empty_scene):
     # The sharp plates reflect the large spheres through BSDF samples: less noise. (Per pixel,
     # the small spheres' highlights are fireflies in both images: too few seeds to measure.)
     assert n_on < 0.9 * n_off
+    assert n_on < n_ref  # Cycles' noise at the same 32 samples
 
 
 def test_bsdf_sampling_costs_nothing_on_diffuse_scenes(empty_scene):
