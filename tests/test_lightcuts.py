@@ -19,9 +19,11 @@ import scenes as S
 
 P99_BOUND, MEAN_BOUND = 0.02, 0.005
 #: scene -> (mean bound, p99 bound) at error ratio 2%; measured (README): cornell_box 0.17% / 1.6%,
-#: spot_and_sun 0.04% / 0.5%, many_lights 3.0% / 11.5%.
+#: spot_and_sun 0.04% / 0.5%, many_lights 3.0% / 11.5%, hdri_objects 1.34% / 4.2% (since the world bake
+#: box-filters its pixels, 2026-12-24: the sharper map has more contrast between its 256 directions;
+#: below 1% before), all within the 2% each point's cut is chosen for.
 BOUNDS = {"cornell_box": (0.005, 0.025), "spot_and_sun": (0.002, 0.01), "many_lights": (0.04, 0.15),
-          "hdri_objects": (0.01, 0.05), "sun_sky": (0.01, 0.05)}
+          "hdri_objects": (0.016, 0.05), "sun_sky": (0.01, 0.05)}
 
 
 def open_sample(name, res):
