@@ -132,8 +132,7 @@ impl EmitterIndex {
     }
 
     /// Every emitter the ray from `x` along unit `w` meets and that counts (module doc),
-    /// appended to `out`.
-    /// `tree`: the one the index was built with (or `None` likewise).
+    /// appended to `out`; `tree` is the one the index was built with (or `None` likewise).
     pub fn hits(&self, set: &EmitterSet, tree: Option<&LightTree>, x: Vec3, w: Vec3, out: &mut Vec<RayHit>) {
         let start = out.len();
         let inv = Vec3::new(1.0 / w.x, 1.0 / w.y, 1.0 / w.z);
@@ -153,22 +152,22 @@ impl EmitterIndex {
             consider(e, out, &mut nearest_triangle);
         }
         let mut stack: Vec<u32> = Vec::with_capacity(64);
-        let roots = if tree.is_some() { &self.spatial_roots[..] } else { &[][..] };
-        for &root in roots {
-            let tree = tree.expect("roots only with a tree");
-            stack.push(root);
-            while let Some(k) = stack.pop() {
-                let node = &tree.nodes[k as usize];
-                let far = nearest_triangle.map_or(f32::INFINITY, |h| h.dist);
-                if !slab(&node.bbox, x, inv, far) {
-                    continue;
+        if let Some(tree) = tree {
+            for &root in &self.spatial_roots {
+                stack.push(root);
+                while let Some(k) = stack.pop() {
+                    let node = &tree.nodes[k as usize];
+                    let far = nearest_triangle.map_or(f32::INFINITY, |h| h.dist);
+                    if !slab(&node.bbox, x, inv, far) {
+                        continue;
+                    }
+                    if node.is_leaf() {
+                        consider(node.rep, out, &mut nearest_triangle);
+                    } else {
+                        stack.push(node.left);
+                        stack.push(node.right);
+                    }
                 }
-                if !node.is_leaf() {
-                    stack.push(node.left);
-                    stack.push(node.right);
-                    continue;
-                }
-                consider(node.rep, out, &mut nearest_triangle);
             }
         }
         if let Some(t) = nearest_triangle {
