@@ -302,3 +302,27 @@ def test_each_sample_cut_is_looser_by_the_square_root_of_the_samples(addon):
     assert a.sample_error_ratio == pytest.approx(0.08)
     assert Settings(error_ratio=0.2, samples=1024, adaptive_threshold=0.0).sample_error_ratio == \
         Settings.MAX_SAMPLE_ERROR_RATIO
+
+
+def test_the_visible_world_against_cycles(empty_scene):
+    """The background seen by the camera (Blender's forest.exr, no geometry, about one texel per pixel): the
+    world is a bake at the image's own width whose pixels are box filtered; Cycles shows the image bilinearly
+    interpolated, so ours is a little blurred. Measured: 9.3% relative RMSE per pixel beyond both noises, means
+    within 0.3%. A regression bound, not the goal: the goal is Cycles' image (README "Glossy reflections")."""
+    import pathlib
+    sc = S.new_scene((64, 48))
+    S.add_camera((0.0, 0.0, 1.0), (0.0, 5.0, 1.6), lens=32.0)
+    nt = sc.world.node_tree
+    env = nt.nodes.new('ShaderNodeTexEnvironment')
+    env.image = bpy.data.images.load(str(pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights"
+                                         / "world" / "forest.exr"))
+    nt.links.new(env.outputs['Color'], nt.nodes["Background"].inputs['Color'])
+    nt.nodes["Background"].inputs['Strength'].default_value = 1.0
+    o0, o1 = (S.rgb(_stochastic(sc, samples=16, seed=s)).mean(-1) for s in (0, 1))
+    r0, r1 = (S.rgb(S.render_cycles(sc, samples=16, seed=s, box_filter=True)).mean(-1) for s in (0, 1))
+    ours, ref = 0.5 * (o0 + o1), 0.5 * (r0 + r1)
+    noise = (np.mean((o0 - o1) ** 2) + np.mean((r0 - r1) ** 2)) / 4.0
+    err = np.sqrt(max(0.0, np.mean((ours - ref) ** 2) - noise)) / ref.mean()
+    print(f"visible world: relative RMSE beyond noise {err:.4f}, mean ratio {ours.mean() / ref.mean():.4f}")
+    np.testing.assert_allclose(ours.mean(), ref.mean(), rtol=0.01)
+    assert err < 0.15
