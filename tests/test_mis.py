@@ -76,15 +76,19 @@ def test_metal_sphere_reflects_the_hdri_as_cycles(empty_scene, roughness):
     err, ratio, n_ours, n_ref = error_against_cycles(sc, 32, 128)
     _report(f"HDRI, roughness {roughness}", err, ratio, n_ours, n_ref)
     assert abs(ratio - 1.0) < 0.03
-    # Our noise within 2x Cycles' at the same samples (measured 0.2x-1.5x: README; a reflected
-    # sun pixel carries most of either, so the ratio itself is noisy).
-    assert n_ours < 2.0 * n_ref
+    # Our noise within 2.5x Cycles' at the same samples (measured 0.2x-2.0x: README; the reflected
+    # sun's two or three pixels carry 90% of either's variance, so the ratio of two seeds' estimates
+    # is itself noisy: at roughness 0.1, 1.2x to 2.0x over seeds).
+    assert n_ours < 2.5 * n_ref
     if roughness == 0.02:
         # Light samples alone: the reflection is a field of dots (issue 14's first case).
-        err_off, ratio_off, _, _ = error_against_cycles(sc, 32, 128, bsdf_sampling=False)
-        _report("HDRI, roughness 0.02, light samples only", err_off, ratio_off, 0.0, 0.0)
-        # Measured: 222% beyond noise and a mean 15% low, against 62% (one sun pixel) and 1.3% with MIS.
-        assert err_off > 3.0 * err and abs(ratio_off - 1.0) > 0.1
+        err_off, ratio_off, n_off, _ = error_against_cycles(sc, 32, 128, bsdf_sampling=False)
+        _report("HDRI, roughness 0.02, light samples only", err_off, ratio_off, n_off, 0.0)
+        # Measured: a mean 17% low against 1.8% with MIS, and fireflies: a relative noise of 635%
+        # against 19% (so large that what is beyond it cannot be measured from two seeds; with the
+        # box-filtered bake of BAKE_FORMAT 3 it was 222% beyond noise against 62%).
+        assert abs(ratio_off - 1.0) > 0.1
+        assert max(err_off, n_off) > 3.0 * max(err, n_ours)
     if roughness >= 0.1:
         # At 0.02 and below (0 is Cycles' perfect mirror; ours a GGX lobe of roughness 1e-3
         # reflected through the BSDF sample) one pixel of reflected sun carries most of the

@@ -306,9 +306,10 @@ def test_each_sample_cut_is_looser_by_the_square_root_of_the_samples(addon):
 
 def test_the_visible_world_against_cycles(empty_scene):
     """The background seen by the camera (Blender's forest.exr, no geometry, about one texel per pixel): the
-    world is a bake at the image's own width whose pixels are box filtered; Cycles shows the image bilinearly
-    interpolated, so ours is a little blurred. Measured: 9.3% relative RMSE per pixel beyond both noises, means
-    within 0.3%. A regression bound, not the goal: the goal is Cycles' image (README "Glossy reflections")."""
+    world is baked at the image's own width with point-sampled pixels, so the map holds the image's texels and
+    the background interpolates them bilinearly as Cycles does. Measured at 64 samples: 1.98% relative RMSE
+    per pixel against 1.99% of the two renders' noise, so 0.0% beyond it, means within 0.1% (with box-filtered
+    map pixels, BAKE_FORMAT 3, it was 9.3% beyond the noise: a blur)."""
     import pathlib
     sc = S.new_scene((64, 48))
     S.add_camera((0.0, 0.0, 1.0), (0.0, 5.0, 1.6), lens=32.0)
@@ -318,11 +319,13 @@ def test_the_visible_world_against_cycles(empty_scene):
                                          / "world" / "forest.exr"))
     nt.links.new(env.outputs['Color'], nt.nodes["Background"].inputs['Color'])
     nt.nodes["Background"].inputs['Strength'].default_value = 1.0
-    o0, o1 = (S.rgb(_stochastic(sc, samples=16, seed=s)).mean(-1) for s in (0, 1))
-    r0, r1 = (S.rgb(S.render_cycles(sc, samples=16, seed=s, box_filter=True)).mean(-1) for s in (0, 1))
+    o0, o1 = (S.rgb(_stochastic(sc, samples=64, seed=s)).mean(-1) for s in (0, 1))
+    r0, r1 = (S.rgb(S.render_cycles(sc, samples=64, seed=s, box_filter=True)).mean(-1) for s in (0, 1))
     ours, ref = 0.5 * (o0 + o1), 0.5 * (r0 + r1)
     noise = (np.mean((o0 - o1) ** 2) + np.mean((r0 - r1) ** 2)) / 4.0
     err = np.sqrt(max(0.0, np.mean((ours - ref) ** 2) - noise)) / ref.mean()
-    print(f"visible world: relative RMSE beyond noise {err:.4f}, mean ratio {ours.mean() / ref.mean():.4f}")
+    raw = np.sqrt(np.mean((ours - ref) ** 2)) / ref.mean()
+    print(f"visible world: relative RMSE {raw:.4f} raw, noise {np.sqrt(noise) / ref.mean():.4f}, "
+          f"beyond noise {err:.4f}; mean ratio {ours.mean() / ref.mean():.4f}")
     np.testing.assert_allclose(ours.mean(), ref.mean(), rtol=0.01)
-    assert err < 0.15
+    assert err < 0.01

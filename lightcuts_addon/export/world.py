@@ -108,8 +108,9 @@ _BAKE_SCRIPT = r'''
 import json, math, sys, bpy
 import numpy as np
 from mathutils import Vector
-src, name, out_dir, w, h, samples, frame, patch_res, patch_fov, space = sys.argv[sys.argv.index("--") + 1:]
+src, name, out_dir, w, h, samples, frame, patch_res, patch_fov, space, point = sys.argv[sys.argv.index("--") + 1:]
 w, h, samples, patch_res, patch_fov = int(w), int(h), int(samples), int(patch_res), float(patch_fov)
+point = point == "1"
 bpy.ops.wm.read_factory_settings(use_empty=True)
 if hasattr(bpy.data, "colorspace") and bpy.data.colorspace.working_space != space:
     # Blender 5.0+: the map in the file's working space (the world's colours are in it already).
@@ -126,16 +127,16 @@ sc.camera = ob
 sc.render.engine = 'CYCLES'
 c = sc.cycles
 c.device = 'CPU'; c.use_denoising = False; c.use_adaptive_sampling = False; c.seed = 0
-# A map pixel holds the mean radiance over its own solid angle (what the core samples and the
-# background shows), not Cycles' default 1.5-pixel Blackman-Harris blur of its neighbours.
-c.pixel_filter_type = 'BOX'; c.filter_width = 1.0
 sc.render.resolution_percentage = 100
 sc.render.image_settings.file_format = 'OPEN_EXR'
 sc.render.image_settings.color_depth = '32'
 
-def render(path, rx, ry, spp):
+def render(path, rx, ry, spp, point):
+    """One map: point samples at the pixel centres (a Gaussian 0.01 pixel wide: Cycles renders
+    any Box filter 1 pixel wide, whatever its width) or the mean over each pixel (a 1-pixel box)."""
     sc.render.resolution_x, sc.render.resolution_y = rx, ry
     c.samples = spp
+    c.pixel_filter_type, c.filter_width = ('GAUSSIAN', 0.01) if point else ('BOX', 1.0)
     sc.render.filepath = path
     bpy.ops.render.render(write_still=True)
     img = bpy.data.images.load(path)
@@ -146,7 +147,14 @@ def render(path, rx, ry, spp):
 cam.type = 'PANO'
 cam.panorama_type = 'EQUIRECTANGULAR'
 ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)  # Blender's equirectangular convention
-env = render(out_dir + "/env.exr", w, h, samples)
+# A world made of an image (an Environment Texture): map pixels are point samples at the pixel
+# centres (a 0.01-pixel filter, one sample: the world has no noise to average). Baked at the
+# image's own width, a pixel centre falls on a texel centre and the map holds the texels
+# themselves, which the background's bilinear look-up interpolates as Cycles does; a 1-pixel box
+# averaged each texel with its neighbours (a B-spline blur; BAKE_FORMAT 3). A procedural world (a
+# sky, gradients) keeps the box: a map pixel is then its mean over the pixel, whose sum is the
+# world's exact power; point samples of a peaked sky (Hosek-Wilkie's circumsolar glow) missed it by 3%.
+env = render(out_dir + "/env.exr", w, h, 1, True) if point else render(out_dir + "/env.exr", w, h, samples, False)
 # The parent reads these .npy files, not the EXRs: an OpenEXR module loaded into a Blender built
 # against another OpenEXR library crashes (Debian's Blender 4.3: SIGBUS).
 np.save(out_dir + "/env.npy", np.ascontiguousarray(env, np.float32))
@@ -164,8 +172,9 @@ if lum[r, col] > 100.0 * max(float(np.median(lum)), 1e-12):
     cam.angle = math.radians(patch_fov)
     ob.rotation_euler = d.to_track_quat('-Z', 'Y').to_euler()
     bpy.context.view_layer.update()
+    # The hot spot's pixels keep a 1-pixel box: a sun disc's edge pixels then carry its exact area.
     np.save(out_dir + "/patch.npy", np.ascontiguousarray(render(out_dir + "/patch.exr", patch_res, patch_res,
-                                                               max(samples, 16)), np.float32))
+                                                               max(samples, 16), False), np.float32))
     info = {"patch": True, "fov": math.radians(patch_fov), "matrix": [list(v) for v in ob.matrix_world.to_3x3()]}
 with open(out_dir + "/info.json", "w") as f:
     json.dump(info, f)
@@ -220,8 +229,9 @@ class Patch:
 
 
 #: Changes when the bake cache's files change (2: the maps as .npy beside the EXRs; 3: box-filtered
-#: map pixels instead of Cycles' default 1.5-pixel Blackman-Harris filter).
-BAKE_FORMAT = 3
+#: map pixels instead of Cycles' default 1.5-pixel Blackman-Harris filter; 4: point-sampled map pixels
+#: where the world uses an Environment Texture, the texels of an image baked at its width).
+BAKE_FORMAT = 4
 
 
 class BakeJob:
@@ -235,7 +245,8 @@ class BakeJob:
                  cache_dir=None, prepare=True):
         """`prepare=False`: only look the bake up in the cache (`run` then does nothing)."""
         import bpy
-        key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov, BAKE_FORMAT)
+        self.point = uses_environment_texture(world)
+        key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov, BAKE_FORMAT, self.point)
         self.cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
         self.name = world.name
         self._tmp = None
@@ -250,7 +261,7 @@ class BakeJob:
             os.makedirs(os.path.join(self._tmp, "out"))
             self._cmd = _blender_command(script, [src, world.name, os.path.join(self._tmp, "out"), str(width),
                                                   str(height), str(samples), str(frame), str(patch_res),
-                                                  str(patch_fov), working_space()])
+                                                  str(patch_fov), working_space(), "1" if self.point else "0"])
 
     @property
     def cached(self):
@@ -435,6 +446,14 @@ def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', 
         source=np.zeros(n, np.int32),
         source_names=[name],
     )
+
+
+def uses_environment_texture(world):
+    """Whether the world's node graph has an Environment Texture with an image (its map is then
+    point-sampled at the image's texels, see _BAKE_SCRIPT)."""
+    tree = compat.shader_tree(world)
+    return tree is not None and any(n.bl_idname == 'ShaderNodeTexEnvironment'
+                                    and getattr(n, "image", None) is not None for n in tree.nodes)
 
 
 #: Widest map a world is baked into (an 8K HDRI keeps its resolution).
