@@ -196,12 +196,8 @@ def worker_main():
             setattr(sc.lightcuts, k, v)
         s = job["settings"]
         if job["engine"] == "CYCLES":
-            cycles.configure_cycles(sc, int(s.get("samples", 1)), int(job.get("seed", 0)), world=state["world"])
-            c = sc.cycles
-            if s.get("filter", "box") == "point":
-                c.filter_width = 0.01   # point samples at pixel centres
-            else:
-                c.pixel_filter_type, c.filter_width = 'BOX', 1.0
+            cycles.configure_cycles(sc, int(s.get("samples", 1)), int(job.get("seed", 0)), world=state["world"],
+                                    pixel_filter=s.get("filter", "box").upper())
         else:
             sc.render.engine = 'LIGHTCUTS'
             sc.world = state["world"]

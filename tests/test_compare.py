@@ -260,3 +260,24 @@ def test_compare_job_steps_between_renders_and_cancels(addon, tmp_path, monkeypa
     assert before == (sc.render.engine, sc.cycles.samples, sc.render.filepath, sc.lightcuts.error_ratio)
     assert not (tmp_path / "cancelled" / "cycles_reference.exr").exists()
     assert len(made) == 2 and not any(os.path.exists(d) for d in made)
+
+
+def test_cycles_pixel_filter_is_the_truth_asked_for(cmp, empty_scene):
+    """The truth of a 1-sample render is the pixel centre, of a render with more samples the
+    pixel's area; asked explicitly it does not depend on the scene's own Lightcuts samples
+    (the validation suite judges 1-sample and default renders of one scene)."""
+    sc = empty_scene
+    sc.lightcuts.samples = 128
+    cmp.cycles.configure_cycles(sc, 4, 0, None, pixel_filter='POINT')
+    # not a Box: Cycles renders any Box filter 1 pixel wide
+    assert sc.cycles.pixel_filter_type != 'BOX' and sc.cycles.filter_width == pytest.approx(0.01)
+    sc.lightcuts.samples = 1
+    cmp.cycles.configure_cycles(sc, 4, 0, None, pixel_filter='BOX')
+    assert sc.cycles.pixel_filter_type == 'BOX' and sc.cycles.filter_width == pytest.approx(1.0)
+    cmp.cycles.configure_cycles(sc, 4, 0, None)
+    assert sc.cycles.filter_width == pytest.approx(0.01)  # from the scene's samples
+    sc.lightcuts.samples = 16
+    cmp.cycles.configure_cycles(sc, 4, 0, None)
+    assert sc.cycles.filter_width == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="pixel_filter"):
+        cmp.cycles.configure_cycles(sc, 4, 0, None, pixel_filter='GAUSSIAN')

@@ -141,3 +141,45 @@ def test_a_light_leak_into_black_counts_as_off():
     img = np.full((50, 50, 3), 0.1)
     fig = run.image_figures(img, ref, 0.0, np.zeros((50, 50)))
     assert fig["off2x_fraction"] == pytest.approx(0.5) and fig["brighter_2x_fraction"] == pytest.approx(0.5)
+
+
+def _fig(mean_ratio, rel_rmse, seconds):
+    f = {"mean_ratio": mean_ratio, "rel_rmse": rel_rmse, "rel_rmse_corrected": rel_rmse, "off2x_fraction": 0.0,
+         "brighter_2x_fraction": 0.0, "judged_fraction": 1.0, "seconds": seconds, "point_lights": 10,
+         "shadow_rays_per_pixel": 3.0, "warnings": [], "simulated": {}}
+    f["mean_ok"], f["rmse_ok"] = run.targets_met(f, 0.01)
+    return f
+
+
+def test_each_engine_is_judged_against_its_own_truth(tmp_path):
+    """1-sample renders against point-filtered Cycles, the defaults against the 1-pixel box: the
+    table shows both targets, the CSV gives each engine's row the noise and filter of its truth,
+    and the images difference each engine against its own truth."""
+    assert run.TRUTH == {"reference": "point", "lightcuts": "point", "default": "box"}
+    cy = {"samples": 1024, "noise_rel": 0.004, "seconds": 10.0, "cached": False, "noise_seconds": 3.0,
+          "noise_cached": False}
+    r = {"scene": "demo", "kind": "a test", "triangles": 12, "resolution": [8, 6], "errors": [],
+         "source": {"repository": "a/b", "commit": "0" * 40, "licence": "CC0"},
+         "cycles": dict(cy, filter="point"), "cycles_box": dict(cy, noise_rel=0.003, filter="box"),
+         "reference": _fig(1.002, 0.01, 1.0), "lightcuts": _fig(0.99, 0.03, 0.5), "default": _fig(1.05, 0.2, 9.0)}
+    row = run.table_row(r)
+    assert len(row) == len(run.HEADER)
+    assert row[run.HEADER.index("targets REF / DEF")] == "met / **not met**"
+    assert "0.4% / 0.3%" in row[run.HEADER.index("Cycles spp (noise point / box)")]
+    assert row[run.HEADER.index("DEF mean ratio")] == "1.050 **x**"
+    run.write_csv([r], tmp_path / "r.csv")
+    import csv
+    rows = {x["engine"]: x for x in csv.DictReader(open(tmp_path / "r.csv"))}
+    assert set(rows) == {"reference", "lightcuts", "default"}
+    assert rows["default"]["cycles_filter"] == "box" and float(rows["default"]["cycles_noise_rel"]) == 0.003
+    assert rows["reference"]["cycles_filter"] == "point" and float(rows["reference"]["cycles_noise_rel"]) == 0.004
+    failed = run.table_row({"scene": "x", "errors": ["import: broken"]})
+    assert len(failed) == len(run.HEADER) and failed[-1] == "failed: import: broken"
+    # The difference images: an engine equal to its own truth is black there.
+    point, box = np.full((6, 8, 3), 0.5), np.full((6, 8, 3), 0.25)
+    run.write_images(tmp_path, {"point": point, "box": box}, {"reference": point, "default": box})
+    assert (tmp_path / "side_by_side.png").exists()
+    Image = pytest.importorskip("PIL.Image")
+    diff = np.asarray(Image.open(tmp_path / "difference_x4.png").convert("RGB"))[14:]  # below the labels
+    assert diff.shape[1] == 8 + 4 + 8  # two panels and the gap
+    assert diff[:, :8].max() == 0 and diff[:, 12:].max() == 0  # each against its own truth: no difference

@@ -4,13 +4,15 @@ it, the .blend opened, Cycles or Lightcuts set up with the project's comparison 
 (lightcuts_addon.compare.cycles), and the render written as a multilayer EXR plus a JSON of its figures.
 
     python validate/render.py BLEND ENGINE OUT.exr OUT.json [--samples N] [--seed S] [--world keep|off]
+                              [--filter point|box]
 
-ENGINE: cycles (direct light, compare's settings), reference or lightcuts (the scene's Lightcuts
-settings, i.e. the defaults, with only the integrator chosen; --set NAME=VALUE overrides one).
-*reference* is POINTS_REFERENCE (every point light of the 2005 integrators, one shadow ray each),
-the integrator the suite was built to judge; both take one sample per pixel at the pixel centre
-(the truth is point-filtered Cycles), not the add-on's default of 128 samples with adaptive
-sampling.
+ENGINE: cycles (direct light, compare's settings; --filter: the pixel centre, the truth of the
+1-sample renders, or the pixel's area, the truth of the defaults), reference or lightcuts (the
+scene's Lightcuts settings with only the integrator chosen, one sample per pixel at the pixel
+centre; --set NAME=VALUE overrides one), or default (the scene's Lightcuts settings as they are:
+the add-on's defaults, Stochastic lightcuts with 128 samples and adaptive sampling, what a user
+gets). *reference* is POINTS_REFERENCE (every point light of the 2005 integrators, one shadow ray
+each), the integrator the suite was built to judge.
 """
 import argparse
 import importlib
@@ -28,13 +30,15 @@ import bpy  # noqa: E402
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("blend")
-    ap.add_argument("engine", choices=["cycles", "reference", "lightcuts"])
+    ap.add_argument("engine", choices=["cycles", "reference", "lightcuts", "default"])
     ap.add_argument("exr")
     ap.add_argument("json")
     ap.add_argument("--samples", type=int, default=1024)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--world", choices=["keep", "off"], default="off",
                     help="Cycles: keep the scene's world (Lightcuts simulates it) or render without")
+    ap.add_argument("--filter", choices=["point", "box"], default="point",
+                    help="Cycles: point samples at the pixel centres or a 1-pixel box")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="Lightcuts: override one scene.lightcuts setting (diagnosis; the suite uses none)")
     a = ap.parse_args()
@@ -46,17 +50,20 @@ def main():
     t0 = time.perf_counter()
     if a.engine == "cycles":
         world = scene.world if a.world == "keep" else None
-        _, wall = compare.render_cycles(scene, a.samples, a.seed, a.exr, world=world, bounces=0)
-        info = {"engine": "cycles", "samples": a.samples, "seed": a.seed, "world": a.world}
+        _, wall = compare.render_cycles(scene, a.samples, a.seed, a.exr, world=world, bounces=0,
+                                        pixel_filter=a.filter.upper())
+        info = {"engine": "cycles", "samples": a.samples, "seed": a.seed, "world": a.world, "filter": a.filter}
     else:
-        # One sample at the pixel centre against point-filtered Cycles (see the module doc).
-        overrides = {"samples": 1, "adaptive_threshold": 0.0}
+        # One sample at the pixel centre against point-filtered Cycles (see the module doc); the
+        # defaults as they are.
+        overrides = {} if a.engine == "default" else {"samples": 1, "adaptive_threshold": 0.0}
         for item in a.set:
             key, value = item.split("=", 1)
             current = getattr(scene.lightcuts, key)
             overrides[key] = value.lower() in ("1", "true", "on") if isinstance(current, bool) else type(current)(value)
-        integrator = {"reference": "POINTS_REFERENCE"}.get(a.engine, a.engine.upper())
-        _, stats, wall = compare.render_lightcuts(scene, a.exr, integrator=integrator, **overrides)
+        if a.engine != "default":
+            overrides["integrator"] = {"reference": "POINTS_REFERENCE"}.get(a.engine, a.engine.upper())
+        _, stats, wall = compare.render_lightcuts(scene, a.exr, **overrides)
         info = {"engine": a.engine, **stats,
                 "settings": {k: getattr(scene.lightcuts, k) for k in scene.lightcuts.bl_rna.properties.keys()
                              if k != "rna_type"}}

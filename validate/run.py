@@ -7,11 +7,14 @@ measured), REFERENCE and LIGHTCUTS (defaults); figures, images and a report.
 Per scene (validate/scenes/<name>/: import_scene.py + SOURCE):
 1. assets from the repository snapshots into $LC_CACHE/validate/<name>/src (fetch_assets.py),
 2. the .blend, rebuilt when the import script, the shared kit or SOURCE change,
-3. REFERENCE and LIGHTCUTS with the scene's (default) Lightcuts settings, each in its own process,
-4. Cycles at the scene's sample count N (seed 0) and at N/4 (seed 1), cached by scene and settings:
-   var_N = mse(c_N/4, c_N) / 5 (noise ~ 1/spp; NOTES.md "Measuring against Cycles honestly"),
-5. metrics against c_N: image mean ratio, relative RMSE (RMSE / mean of c_N) raw and with var_N
-   subtracted, the fraction of pixels more than 2x off among the pixels where Cycles is converged
+3. REFERENCE and LIGHTCUTS (one sample per pixel at its centre, the scene's other Lightcuts settings)
+   and DEFAULT (the scene's settings as they are: the add-on's defaults, Stochastic lightcuts with
+   128 samples and adaptive sampling), each in its own process,
+4. Cycles at the scene's sample count N (seed 0) and at N/4 (seed 1), cached by scene and settings,
+   twice: point-filtered (the truth of the 1-sample renders) and with a 1-pixel box (the truth of
+   DEFAULT): var_N = mse(c_N/4, c_N) / 5 (noise ~ 1/spp; NOTES.md "Measuring against Cycles honestly"),
+5. metrics against its truth's c_N: image mean ratio, relative RMSE (RMSE / mean of c_N) raw and with
+   var_N subtracted, the fraction of pixels more than 2x off among the pixels where Cycles is converged
    enough to judge, render times; PNGs; out/validate/report.md, results.csv, results.json.
 """
 import argparse
@@ -52,6 +55,9 @@ OFF_FACTOR = 2.0         # "more than 2x off"
 JUDGE_NOISE = 0.2        # a pixel is judged when Cycles' noise there is below 20% of its value
 DARK_FLOOR = 0.01        # of the image mean: values below count as this dark (no 0/0)
 TIMEOUT = 3600
+#: The engines judged and the pixel filter of the Cycles render each is judged against.
+ENGINES = ("reference", "lightcuts", "default")
+TRUTH = {"reference": "point", "lightcuts": "point", "default": "box"}
 
 
 def log(msg):
@@ -129,26 +135,27 @@ def render(blend, engine, exr, info_json, sets=(), **kw):
     return info, None
 
 
-def cycles_key(blend_key, samples, seed, world, resolution):
+def cycles_key(blend_key, samples, seed, world, resolution, pixel_filter="point"):
     """Cycles renders are cached by the scene (its .blend's inputs), the render settings and
     the code that sets Cycles up."""
-    settings = json.dumps(dict(samples=samples, seed=seed, world=world, resolution=resolution,
+    settings = json.dumps(dict(samples=samples, seed=seed, world=world, resolution=resolution, filter=pixel_filter,
                                bpy=bpy_version(), configure=inspect.getsource(compare_cycles.configure_cycles)),
                           sort_keys=True)
     return hashlib.sha256((blend_key + settings).encode()).hexdigest()[:24]
 
 
-def cycles_cached(name, blend, blend_key, samples, seed, world, resolution, use_cache=True):
+def cycles_cached(name, blend, blend_key, samples, seed, world, resolution, use_cache=True, pixel_filter="point"):
     folder = sources.cache_root() / "cycles" / name
     folder.mkdir(parents=True, exist_ok=True)
-    key = cycles_key(blend_key, samples, seed, world, resolution)
-    exr, info_json = folder / f"{samples}spp_seed{seed}_{key}.exr", folder / f"{samples}spp_seed{seed}_{key}.json"
+    key = cycles_key(blend_key, samples, seed, world, resolution, pixel_filter)
+    stem = f"{samples}spp_seed{seed}_{pixel_filter}_{key}"
+    exr, info_json = folder / f"{stem}.exr", folder / f"{stem}.json"
     if use_cache and exr.exists() and info_json.exists():
         info = json.loads(info_json.read_text())
         info["cached"] = True
         return exr, info, None
-    log(f"{name}: Cycles {samples} spp, seed {seed}")
-    info, err = render(blend, "cycles", exr, info_json, samples=samples, seed=seed, world=world)
+    log(f"{name}: Cycles {samples} spp, seed {seed}, {pixel_filter} filter")
+    info, err = render(blend, "cycles", exr, info_json, samples=samples, seed=seed, world=world, filter=pixel_filter)
     if info is not None:
         info["cached"] = False
     return exr, info, err
@@ -241,22 +248,24 @@ def ratio_colours(img, ref, floor):
     return np.where(r > 0, white * (1 - r) + red * r, white * (1 + r) - blue * r)
 
 
-def write_images(out, c_n, images):
-    """side_by_side.png (Cycles, REFERENCE, LIGHTCUTS), difference_x4.png (|X - Cycles| x 4),
-    ratio.png (log2 ratio to Cycles); one exposure for all, from Cycles' 95th percentile."""
+def write_images(out, truths, images):
+    """side_by_side.png (Cycles, REFERENCE, LIGHTCUTS, DEFAULT), difference_x4.png (|X - Cycles| x 4),
+    ratio.png (log2 ratio to Cycles), each engine against the Cycles render of its own pixel filter
+    (`truths`: filter -> image, `TRUTH`); one exposure for all, from the point truth's 95th percentile."""
+    c_n = truths.get("point", next(iter(truths.values())))
     lum = c_n.mean(-1)
     p95 = float(np.percentile(lum, 95)) if lum.size else 0.0
     k = 0.7 / p95 if p95 > 0 else 1.0
     floor = DARK_FLOOR * float(lum.mean())
-    names = [n for n in ("reference", "lightcuts") if n in images]
+    names = [n for n in ENGINES if n in images and TRUTH[n] in truths]
     pngs.write_png(out / "side_by_side.png", _labelled(
         [pngs.srgb_encode(k * c_n)] + [pngs.srgb_encode(k * images[n]) for n in names],
         ["Cycles"] + [n.upper() for n in names]))
     pngs.write_png(out / "difference_x4.png", _labelled(
-        [pngs.srgb_encode(4.0 * k * np.abs(images[n] - c_n)) for n in names],
-        [f"|{n.upper()} - Cycles| x4" for n in names]))
+        [pngs.srgb_encode(4.0 * k * np.abs(images[n] - truths[TRUTH[n]])) for n in names],
+        [f"|{n.upper()} - Cycles {TRUTH[n]}| x4" for n in names]))
     pngs.write_png(out / "ratio.png", _labelled(
-        [ratio_colours(images[n], c_n, floor) for n in names],
+        [ratio_colours(images[n], truths[TRUTH[n]], floor) for n in names],
         [f"{n.upper()} / Cycles: blue 1/2 .. red 2" for n in names]))
     return k
 
@@ -264,6 +273,11 @@ def write_images(out, c_n, images):
 # --------------------------------------------------------------------------------------------
 # One scene
 # --------------------------------------------------------------------------------------------
+
+def _truth(r, engine):
+    """The Cycles figures (samples, noise, time) `engine` is judged against."""
+    return r["cycles"] if TRUTH[engine] == "point" else r[f"cycles_{TRUTH[engine]}"]
+
 
 def run_scene(name, out_root, use_cache=True):
     out = out_root / name
@@ -279,7 +293,7 @@ def run_scene(name, out_root, use_cache=True):
         return res
     res["blend"] = str(blend)
     images, infos = {}, {}
-    for engine in ("reference", "lightcuts"):
+    for engine in ENGINES:
         log(f"{name}: {engine.upper()}")
         info, err = render(blend, engine, out / f"{engine}.exr", out / f"{engine}.json")
         if err:
@@ -287,7 +301,7 @@ def run_scene(name, out_root, use_cache=True):
             continue
         infos[engine] = info
         images[engine] = read_exr(out / f"{engine}.exr")["Combined"][..., :3]
-    first = infos.get("reference") or infos.get("lightcuts")
+    first = next((infos[e] for e in ENGINES if e in infos), None)
     if first is None:
         return res
     props = first.get("scene", {})
@@ -297,35 +311,41 @@ def run_scene(name, out_root, use_cache=True):
     world = "keep" if world_kind in ("CONSTANT", "MAP") else "off"
     n = int(props.get("validate_cycles_samples", 1024))
     m = max(1, n // NOISE_FRACTION)
-    c = {}
-    for samples, seed in ((n, 0), (m, 1)):
-        exr, info, err = cycles_cached(name, blend, blend_key, samples, seed, world, first["resolution"], use_cache)
-        if err:
-            res["errors"].append(err)
-            return res
-        shutil.copyfile(exr, out / f"cycles_{samples}spp_seed{seed}.exr")
-        c[seed] = read_exr(exr)["Combined"][..., :3]
-        infos[f"cycles_{seed}"] = info
-    var_n, sigma = cycles_noise(c[0], c[1], n, m)
-    mean_c = float(np.mean(c[0]))
-    res["cycles"] = {"samples": n, "noise_samples": m, "world": world, "mean": mean_c,
-                     "noise_rel": math.sqrt(var_n) / mean_c if mean_c > 0 else float("nan"),
-                     "seconds": infos["cycles_0"]["wall_seconds"], "cached": infos["cycles_0"]["cached"],
-                     "noise_seconds": infos["cycles_1"]["wall_seconds"], "noise_cached": infos["cycles_1"]["cached"]}
+    truths, noise = {}, {}  # pixel filter -> Cycles' N-sample image; (var_N, per-pixel sigma)
+    for pixel_filter in dict.fromkeys(TRUTH[e] for e in images):
+        c, cinfo = {}, {}
+        for samples, seed in ((n, 0), (m, 1)):
+            exr, info, err = cycles_cached(name, blend, blend_key, samples, seed, world, first["resolution"],
+                                           use_cache, pixel_filter)
+            if err:
+                res["errors"].append(err)
+                return res
+            shutil.copyfile(exr, out / f"cycles_{pixel_filter}_{samples}spp_seed{seed}.exr")
+            c[seed] = read_exr(exr)["Combined"][..., :3]
+            cinfo[seed] = info
+        var_n, sigma = cycles_noise(c[0], c[1], n, m)
+        mean_c = float(np.mean(c[0]))
+        truths[pixel_filter], noise[pixel_filter] = c[0], (var_n, sigma)
+        res["cycles" if pixel_filter == "point" else f"cycles_{pixel_filter}"] = {
+            "samples": n, "noise_samples": m, "world": world, "mean": mean_c, "filter": pixel_filter,
+            "noise_rel": math.sqrt(var_n) / mean_c if mean_c > 0 else float("nan"),
+            "seconds": cinfo[0]["wall_seconds"], "cached": cinfo[0]["cached"],
+            "noise_seconds": cinfo[1]["wall_seconds"], "noise_cached": cinfo[1]["cached"]}
     for engine, img in images.items():
-        fig = image_figures(img, c[0], var_n, sigma)
+        var_n, sigma = noise[TRUTH[engine]]
+        fig = image_figures(img, truths[TRUTH[engine]], var_n, sigma)
         info = infos[engine]
         fig.update(seconds=info["wall_seconds"], render_seconds=info.get("render_seconds"),
                    point_lights=info.get("point_lights"), shadow_rays_per_pixel=info.get("shadow_rays_per_pixel"),
                    warnings=info.get("warnings", []), simulated=info.get("simulated", {}))
-        fig["mean_ok"], fig["rmse_ok"] = targets_met(fig, res["cycles"]["noise_rel"])
+        fig["mean_ok"], fig["rmse_ok"] = targets_met(fig, _truth(res, engine)["noise_rel"])
         res[engine] = fig
     if "reference" in images and "lightcuts" in images:
         ref = images["reference"]
         mr = float(np.mean(ref))
         res["lightcuts"]["vs_reference_rel_rmse"] = metrics.rmse(images["lightcuts"], ref) / mr if mr > 0 else None
         res["lightcuts"]["vs_reference_mean_ratio"] = float(np.mean(images["lightcuts"])) / mr if mr > 0 else None
-    res["exposure"] = write_images(out, c[0], images)
+    res["exposure"] = write_images(out, truths, images)
     (out / "result.json").write_text(json.dumps(res, indent=2, default=str))
     return res
 
@@ -348,29 +368,38 @@ def _mark(ok):
     return "" if ok else " **x**"
 
 
-HEADER = ["scene", "what it tests", "tris", "pixels", "Cycles spp (noise)", "REF mean ratio", "REF rel. RMSE (corr.)",
-          "REF >2x off", "LC mean ratio", "LC rel. RMSE (corr.)", "LC >2x off", "LC vs REF rel. RMSE",
-          "time Cy / REF / LC", "REF targets"]
+HEADER = ["scene", "what it tests", "tris", "pixels", "Cycles spp (noise point / box)", "REF mean ratio",
+          "REF rel. RMSE (corr.)", "REF >2x off", "LC mean ratio", "LC rel. RMSE (corr.)", "LC >2x off",
+          "LC vs REF rel. RMSE", "DEF mean ratio", "DEF rel. RMSE (corr.)", "DEF >2x off",
+          "time Cy / REF / LC / DEF", "targets REF / DEF"]
 
 
 def table_row(r):
     if "cycles" not in r or "reference" not in r:
-        return [r["scene"], r.get("kind", ""), "", "", "", "", "", "", "", "", "", "", "",
-                "failed: " + "; ".join(e.splitlines()[0] for e in r["errors"])]
+        return [r["scene"], r.get("kind", "")] + [""] * (len(HEADER) - 3) + [
+            "failed: " + "; ".join(e.splitlines()[0] for e in r["errors"])]
     cy, ref = r["cycles"], r["reference"]
-    lc = r.get("lightcuts", {})
-    met = ref["mean_ok"] and ref["rmse_ok"]
+    lc, de, cy_box = r.get("lightcuts", {}), r.get("default", {}), r.get("cycles_box", {})
+
+    def met(f):
+        return "-" if not f else ("met" if f["mean_ok"] and f["rmse_ok"] else "**not met**")
+
+    def secs(f):
+        return f"{f['seconds']:.1f}" if f else "-"
 
     def rmse(f):
         return f"{_pct(f.get('rel_rmse'))} ({_pct(f.get('rel_rmse_corrected'))})" if f else "-"
     return [r["scene"], r.get("kind", ""), f"{r['triangles']:,}" if r.get("triangles") else "-",
-            f"{r['resolution'][0]}x{r['resolution'][1]}", f"{cy['samples']} ({_pct(cy['noise_rel'])})",
+            f"{r['resolution'][0]}x{r['resolution'][1]}",
+            f"{cy['samples']} ({_pct(cy['noise_rel'])} / {_pct(cy_box.get('noise_rel'))})",
             _ratio(ref["mean_ratio"]) + _mark(ref["mean_ok"]), rmse(ref) + _mark(ref["rmse_ok"]),
             _pct(ref["off2x_fraction"]), _ratio(lc.get("mean_ratio")), rmse(lc), _pct(lc.get("off2x_fraction")),
             _pct(lc.get("vs_reference_rel_rmse")),
-            f"{cy['seconds']:.0f}{' (cached)' if cy['cached'] else ''} / {ref['seconds']:.1f} / "
-            + (f"{lc['seconds']:.1f}" if lc else "-"),
-            "met" if met else "**not met**"]
+            _ratio(de.get("mean_ratio")) + (_mark(de["mean_ok"]) if de else ""),
+            rmse(de) + (_mark(de["rmse_ok"]) if de else ""), _pct(de.get("off2x_fraction")),
+            f"{cy['seconds']:.0f}{' (cached)' if cy['cached'] else ''} / {ref['seconds']:.1f} / {secs(lc)} / "
+            f"{secs(de)}",
+            f"{met(ref)} / {met(de)}"]
 
 
 def markdown_table(results):
@@ -380,7 +409,7 @@ def markdown_table(results):
 def not_simulated(r):
     """What the engine reported it does not simulate as Cycles does (its warnings)."""
     seen = []
-    for engine in ("reference", "lightcuts"):
+    for engine in ENGINES:
         for w in r.get(engine, {}).get("warnings", []):
             if w not in seen:
                 seen.append(w)
@@ -394,14 +423,18 @@ def write_report(results, out_root, meta):
          f"Cycles renders from the cache; 5-minute load average {meta['load'][0]:.1f} at the start, "
          f"{meta['load'][1]:.1f} at the end, on {os.cpu_count()} cores).", "",
          "Cycles: direct light only, the settings of `lightcuts_addon/compare/cycles.py` (`configure_cycles`: all "
-         "bounces 0, no denoising, adaptive sampling, guiding or clamping, light tree on, pixel filter width 0.01), "
+         "bounces 0, no denoising, adaptive sampling, guiding or clamping, light tree on), "
          f"seed 0 at N samples; its noise from a second render at N/{NOISE_FRACTION} samples with seed 1: "
          f"var_N = mse(c_N/{NOISE_FRACTION}, c_N) / {NOISE_FRACTION + 1} (noise = sqrt(var_N) / mean). "
-         "REFERENCE and LIGHTCUTS: the engine's default settings. *rel. RMSE*: RMSE over Cycles' image mean, raw "
+         "REFERENCE (POINTS_REFERENCE: every point light, one shadow ray each) and LIGHTCUTS (2005): one sample "
+         "per pixel at its centre, the scene's other settings, against point-filtered Cycles (a Gaussian "
+         "filter 0.01 pixel wide); DEFAULT: the add-on's "
+         "defaults as the scene has them (Stochastic lightcuts, 128 samples, adaptive sampling), against Cycles "
+         "with a 1-pixel box filter (a second pair of renders). *rel. RMSE*: RMSE over Cycles' image mean, raw "
          "and (in brackets) with var_N subtracted. *>2x off*: pixels whose channel mean differs from Cycles' by "
          f"more than {OFF_FACTOR:g}x (values below {DARK_FLOOR:g} x the image mean count as that floor), among the "
          f"pixels where Cycles' own noise (5x5 window) is below {100 * JUDGE_NOISE:.0f}% of its value. "
-         f"Targets (REFERENCE): mean ratio within {100 * MEAN_TARGET:g}% and raw relative RMSE within "
+         f"Targets (REFERENCE, DEFAULT): mean ratio within {100 * MEAN_TARGET:g}% and raw relative RMSE within "
          f"{100 * RMSE_TARGET:g}% plus Cycles' noise; **x** marks a miss. Times: wall seconds of the render "
          "(scene export and EXR writing included).", "",
          markdown_table(results), ""]
@@ -413,7 +446,8 @@ def write_report(results, out_root, meta):
         for e in r["errors"]:
             L += ["```", e, "```", ""]
         if "cycles" in r:
-            L += ["Cycles | REFERENCE | LIGHTCUTS (one exposure: Cycles' 95th percentile at 0.7, plain sRGB):", "",
+            L += ["Cycles | REFERENCE | LIGHTCUTS | DEFAULT (one exposure: Cycles' 95th percentile at 0.7, plain sRGB; "
+                  "each difference against the Cycles render of its own pixel filter):", "",
                   f"![{r['scene']}]({r['scene']}/side_by_side.png)", "",
                   f"![difference x4]({r['scene']}/difference_x4.png)", "",
                   f"![ratio]({r['scene']}/ratio.png)", ""]
@@ -425,12 +459,17 @@ def write_report(results, out_root, meta):
         lsim = r.get("lightcuts", {}).get("simulated") or {}
         if lsim.get("light trees"):
             L += [f"LIGHTCUTS: light trees {lsim['light trees']}; {r['lightcuts'].get('shadow_rays_per_pixel', 0):.1f} "
-                  f"shadow rays per pixel (REFERENCE: {r['reference'].get('shadow_rays_per_pixel', 0):.1f}).", ""]
+                  f"shadow rays per pixel (REFERENCE: "
+                  f"{r.get('reference', {}).get('shadow_rays_per_pixel', 0):.1f}).", ""]
+        if "default" in r:
+            L += [f"DEFAULT: {r['default'].get('shadow_rays_per_pixel', 0):.1f} shadow rays per pixel in "
+                  f"{r['default']['seconds']:.1f} s.", ""]
     (out_root / "report.md").write_text("\n".join(L))
 
 
 CSV_FIELDS = ["scene", "kind", "triangles", "width", "height", "cycles_samples", "cycles_noise_rel", "cycles_seconds",
-              "engine", "mean_ratio", "rel_rmse", "rel_rmse_corrected", "off2x_fraction", "brighter_2x_fraction",
+              "engine", "cycles_filter", "mean_ratio", "rel_rmse", "rel_rmse_corrected", "off2x_fraction",
+              "brighter_2x_fraction",
               "judged_fraction", "seconds", "point_lights", "shadow_rays_per_pixel", "mean_ok", "rmse_ok",
               "vs_reference_rel_rmse", "errors"]
 
@@ -444,13 +483,13 @@ def write_csv(results, path):
             base = {"scene": r["scene"], "kind": r.get("kind"), "triangles": r.get("triangles"),
                     "width": width, "height": height,
                     "errors": " | ".join(e.splitlines()[0] for e in r["errors"])}
-            if "cycles" in r:
-                base.update(cycles_samples=r["cycles"]["samples"], cycles_noise_rel=r["cycles"]["noise_rel"],
-                            cycles_seconds=r["cycles"]["seconds"])
-            engines = [e for e in ("reference", "lightcuts") if e in r] or [None]
+            engines = [e for e in ENGINES if e in r] or [None]
             for e in engines:
                 row = dict(base, engine=e)
                 if e:
+                    truth = _truth(r, e) if ("cycles" if TRUTH[e] == "point" else f"cycles_{TRUTH[e]}") in r else {}
+                    row.update(cycles_samples=truth.get("samples"), cycles_noise_rel=truth.get("noise_rel"),
+                               cycles_seconds=truth.get("seconds"), cycles_filter=TRUTH[e])
                     row.update({k: r[e].get(k) for k in CSV_FIELDS if k in r[e]})
                 w.writerow(row)
 
@@ -490,7 +529,7 @@ def main(argv=None):
     for name in names:
         results.append(run_scene(name, out_root, use_cache=not a.no_cache))
         print(report.markdown_table(HEADER, [table_row(results[-1])]), flush=True)
-    cy = [r["cycles"] for r in results if "cycles" in r]
+    cy = [r[k] for r in results for k in ("cycles", "cycles_box") if k in r]
     meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": _machine(), "blender": bpy_version(),
             "command": ("make validate" if os.environ.get("MAKELEVEL")
                         else " ".join(["python validate/run.py", *sys.argv[1:]])),

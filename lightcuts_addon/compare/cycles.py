@@ -97,10 +97,16 @@ def _engine_module():
     return engine
 
 
-def configure_cycles(scene, samples, seed, world=None, bounces=0):
+def configure_cycles(scene, samples, seed, world=None, bounces=0, pixel_filter=None):
     """Cycles set to what Lightcuts computes: direct light plus `bounces` diffuse bounces (the
     indirect light Lightcuts simulated with VPLs), no denoising; `world` is the world Cycles
-    sees (None: black, for engines that do not simulate world light)."""
+    sees (None: black, for engines that do not simulate world light). `pixel_filter`: 'POINT'
+    (the pixel centre, the truth of a 1-sample render) or 'BOX' (the pixel's area); None picks
+    the one that matches the scene's own Lightcuts samples."""
+    if pixel_filter is None:
+        pixel_filter = 'POINT' if scene.lightcuts.samples <= 1 else 'BOX'
+    if pixel_filter not in ('POINT', 'BOX'):
+        raise ValueError(f"pixel_filter must be 'POINT' or 'BOX', not {pixel_filter!r}")
     scene.render.engine = 'CYCLES'
     c = scene.cycles
     c.device = 'CPU'
@@ -110,8 +116,11 @@ def configure_cycles(scene, samples, seed, world=None, bounces=0):
     c.use_denoising = False
     c.use_adaptive_sampling = False
     c.time_limit = 0.0
-    if scene.lightcuts.samples <= 1:
-        c.filter_width = 0.01       # point samples at pixel centres, like 1-spp Lightcuts
+    if pixel_filter == 'POINT':
+        # Point samples at pixel centres, like 1-spp Lightcuts. Not a narrow Box: Cycles' sync
+        # forces a Box filter's width to 1 pixel whatever filter_width says.
+        c.pixel_filter_type = 'GAUSSIAN'
+        c.filter_width = 0.01
     else:
         c.pixel_filter_type = 'BOX'  # Lightcuts' jittered strata are box filtered
         c.filter_width = 1.0
@@ -138,9 +147,9 @@ def configure_cycles(scene, samples, seed, world=None, bounces=0):
     scene.world = world
 
 
-def render_cycles(scene, samples, seed, exr_path, png_path=None, world=None, bounces=0):
+def render_cycles(scene, samples, seed, exr_path, png_path=None, world=None, bounces=0, pixel_filter=None):
     """(linear RGB (h, w, 3), wall seconds)."""
-    configure_cycles(scene, samples, seed, world, bounces)
+    configure_cycles(scene, samples, seed, world, bounces, pixel_filter)
     passes, wall = _render(scene, exr_path, png_path)
     return passes["Combined"][..., :3], wall
 
