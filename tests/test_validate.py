@@ -183,3 +183,21 @@ def test_each_engine_is_judged_against_its_own_truth(tmp_path):
     diff = np.asarray(Image.open(tmp_path / "difference_x4.png").convert("RGB"))[14:]  # below the labels
     assert diff.shape[1] == 8 + 4 + 8  # two panels and the gap
     assert diff[:, :8].max() == 0 and diff[:, 12:].max() == 0  # each against its own truth: no difference
+
+
+def test_engines_are_asked_for_direct_light_as_cycles_is(addon, tmp_path):
+    """The imported scenes keep Blender's default Light Paths (12 bounces, 4 diffuse), which
+    Lightcuts simulates as VPLs: the suite's engine renders must ask for direct light, as its
+    Cycles truth does (until 2026-12-24 they did not: hyperion_hdri's glass ball gathered glossy
+    VPL light 30x its direct light)."""
+    import bpy
+    import scenes
+    sc = scenes.plane_scene((16, 12))
+    scenes.add_light('POINT', (0.0, 0.0, 3.0), 500.0)
+    sc.cycles.max_bounces, sc.cycles.diffuse_bounces = 12, 4
+    blend = tmp_path / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+    for engine in ("reference", "default"):
+        info, err = run.render(blend, engine, tmp_path / f"{engine}.exr", tmp_path / f"{engine}.json")
+        assert err is None, err
+        assert info["indirect_bounces"] == 0 and info["vpls"] == 0, (engine, info["simulated"])

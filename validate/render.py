@@ -63,6 +63,9 @@ def main():
             overrides[key] = value.lower() in ("1", "true", "on") if isinstance(current, bool) else type(current)(value)
         if a.engine != "default":
             overrides["integrator"] = {"reference": "POINTS_REFERENCE"}.get(a.engine, a.engine.upper())
+        # Direct light, as Cycles is asked for above: the imported scenes keep Blender's default
+        # Light Paths (4 diffuse bounces), which Lightcuts would simulate as VPLs.
+        compare.set_light_paths(scene, 0)
         _, stats, wall = compare.render_lightcuts(scene, a.exr, **overrides)
         info = {"engine": a.engine, **stats,
                 "settings": {k: getattr(scene.lightcuts, k) for k in scene.lightcuts.bl_rna.properties.keys()

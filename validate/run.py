@@ -139,7 +139,8 @@ def cycles_key(blend_key, samples, seed, world, resolution, pixel_filter="point"
     """Cycles renders are cached by the scene (its .blend's inputs), the render settings and
     the code that sets Cycles up."""
     settings = json.dumps(dict(samples=samples, seed=seed, world=world, resolution=resolution, filter=pixel_filter,
-                               bpy=bpy_version(), configure=inspect.getsource(compare_cycles.configure_cycles)),
+                               bpy=bpy_version(), configure=inspect.getsource(compare_cycles.configure_cycles)
+                               + inspect.getsource(compare_cycles.set_light_paths)),
                           sort_keys=True)
     return hashlib.sha256((blend_key + settings).encode()).hexdigest()[:24]
 

@@ -97,6 +97,26 @@ def _engine_module():
     return engine
 
 
+def set_light_paths(scene, bounces=0):
+    """Light Paths (scene.cycles) asking for direct light plus `bounces` diffuse bounces, read by
+    Cycles and by Lightcuts alike (its indirect light follows them), so that both engines are
+    asked for the same light."""
+    c = scene.cycles
+    # Transparent bounces stay as the scene has them: Lightcuts passes see-through surfaces as many
+    # times (transparency.py); min_transparent_bounces at the bound: no Russian roulette.
+    for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
+                 "volume_bounces", "min_light_bounces"):
+        if hasattr(c, attr):
+            setattr(c, attr, 0)
+    if hasattr(c, "min_transparent_bounces"):
+        c.min_transparent_bounces = c.transparent_max_bounces
+    if bounces:
+        c.max_bounces = c.diffuse_bounces = int(bounces)
+        # Lightcuts gathers VPL light at any receiver, glossy ones too: in Cycles' terms the
+        # camera ray's first scatter on a glossy surface is a glossy bounce.
+        c.glossy_bounces = 1
+
+
 def configure_cycles(scene, samples, seed, world=None, bounces=0, pixel_filter=None):
     """Cycles set to what Lightcuts computes: direct light plus `bounces` diffuse bounces (the
     indirect light Lightcuts simulated with VPLs), no denoising; `world` is the world Cycles
@@ -124,19 +144,7 @@ def configure_cycles(scene, samples, seed, world=None, bounces=0, pixel_filter=N
     else:
         c.pixel_filter_type = 'BOX'  # Lightcuts' jittered strata are box filtered
         c.filter_width = 1.0
-    # Transparent bounces stay as the scene has them: Lightcuts passes see-through surfaces as many
-    # times (transparency.py); min_transparent_bounces at the bound: no Russian roulette.
-    for attr in ("max_bounces", "diffuse_bounces", "glossy_bounces", "transmission_bounces",
-                 "volume_bounces", "min_light_bounces"):
-        if hasattr(c, attr):
-            setattr(c, attr, 0)
-    if hasattr(c, "min_transparent_bounces"):
-        c.min_transparent_bounces = c.transparent_max_bounces
-    if bounces:
-        c.max_bounces = c.diffuse_bounces = int(bounces)
-        # Lightcuts gathers VPL light at any receiver, glossy ones too: in Cycles' terms the
-        # camera ray's first scatter on a glossy surface is a glossy bounce.
-        c.glossy_bounces = 1
+    set_light_paths(scene, bounces)
     for attr in ("use_guiding", "use_light_tree"):
         if hasattr(c, attr):
             setattr(c, attr, attr == "use_light_tree")
