@@ -1,5 +1,7 @@
 """Export from the evaluated depsgraph: modifiers, instances, visibility; robust shadow rays."""
 
+import sys
+
 import bpy
 import numpy as np
 import pytest
@@ -70,3 +72,39 @@ def test_thin_wall_does_not_leak_and_lit_plane_has_no_acne(empty_scene, scale):
     # The lit side is smooth (inverse square law): no pixel darker than its neighbours by acne.
     ratio = left[:, 1:] / left[:, :-1]
     assert left.min() > 0 and np.all(np.abs(np.log(ratio)) < 0.5)
+
+
+def test_point_lights_read_fast_are_the_full_path_bit_for_bit(empty_scene, addon, monkeypatch):
+    """`blender_lights` reads point and spot lights without a radius by attribute only (the
+    viewport's first sync of 10,000 lights); every value must be the full path's, and every
+    light the fast path cannot vouch for (non-finite transform, zero-scaled spot) must get the
+    full path's verdict."""
+    emitters = sys.modules[addon.__name__ + ".export.emitters"]
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        kind = 'SPOT' if k % 3 else 'POINT'
+        extra = dict(spot_size=float(rng.uniform(0.3, 2.5)), spot_blend=float(rng.uniform(0, 1))) if kind == 'SPOT' else {}
+        ob = S.add_light(kind, tuple(rng.uniform(-5, 5, 3)), float(rng.uniform(0.0, 2000.0)),
+                         rotation=tuple(rng.uniform(-3, 3, 3)), color=tuple(rng.uniform(0, 1, 3)),
+                         shadow_soft_size=0.0, **extra)
+        ob.data.use_shadow = bool(k % 4)
+        ob.scale = tuple(rng.uniform(0.1, 3.0, 3))
+        if k % 5 == 0:
+            ob.data.use_temperature, ob.data.temperature = True, float(rng.uniform(1500, 12000))
+        if k % 7 == 0 and hasattr(ob.data, "exposure"):
+            ob.data.exposure = float(rng.uniform(-3, 3))
+    S.add_light('POINT', (0, 0, 1), 100.0, rotation=(float('nan'), 0, 0), shadow_soft_size=0.0)
+    flat = S.add_light('SPOT', (0, 0, 1), 100.0, shadow_soft_size=0.0)
+    flat.scale = (1, 1, 0)
+    S.add_light('POINT', (0, 0, 1), 1e38, color=(1e38, 1, 1), shadow_soft_size=0.0)  # sums overflow: full path
+    dg = bpy.context.evaluated_depsgraph_get()
+    fast = emitters.blender_lights(dg)
+    monkeypatch.setattr(emitters, "_add_point", lambda *a: False)
+    full = emitters.blender_lights(dg)
+    assert len(fast) == len(full) == 41  # the NaN point and the flat spot skipped by both
+    for name in ("shape", "position", "normal", "radiance", "p", "scalar", "spot_cos_half", "spot_smooth_inv",
+                 "cast_shadow", "contact", "source"):
+        a, b = getattr(fast, name), getattr(full, name)
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
+    assert fast.source_names == full.source_names and fast.counts == full.counts
+    assert fast.warnings == full.warnings and len(full.warnings) == 3  # NaN, flat, saturated

@@ -152,6 +152,8 @@ def blender_lights(depsgraph):
         if obj.type != 'LIGHT' or not obj.visible_diffuse:  # Cycles: hidden from diffuse rays, no light
             continue
         light = obj.data
+        if light.type in {'POINT', 'SPOT'} and light.shadow_soft_size <= 0 and _add_point(b, obj, light, inst):
+            continue
         m = np.array(inst.matrix_world, np.float64)
         reason = _light_problem(obj, light, m)
         if reason:
@@ -197,6 +199,44 @@ def blender_lights(depsgraph):
             continue
         b.count(light.type)
     return b.finish()
+
+
+def _add_point(b, obj, light, inst):
+    """A point or spot light without a radius added as `blender_lights` adds it, with the values
+    computed in the same order (so bit for bit the same) but from attribute reads only: scenes
+    have thousands of these, and the full path's matrix copy and checks cost 40 us each (0.35 s
+    of the viewport's first sync of 10,000 lights). False when a value is not finite or a spot
+    has no direction: the full path then says why."""
+    mw = inst.matrix_world
+    energy, c = light.energy, light.color
+    t = mw.translation
+    # The determinant is not finite when any entry is not (each appears in one of its products).
+    if not (math.isfinite(mw.determinant() + t[0] + t[1] + t[2] + energy + c[0] + c[1] + c[2]) and energy >= 0.0):
+        return False
+    if light.type == 'SPOT':
+        z = np.array(mw.col[2][:3], np.float64)
+        length = np.linalg.norm(z)
+        if length <= 1e-30:
+            return False
+        axis, spot = -z / length, spot_parameters(light)
+    else:
+        axis, spot = _DOWN, (NO_SPOT_COS, NO_SPOT_SMOOTH)
+    # light_color(light) and energy * colour / (4 pi), element by element.
+    scale = 2.0 ** compat.light_exposure(light)
+    if getattr(light, "use_temperature", False):
+        tc = light.temperature_color
+        col = (c[0] * tc[0] * scale, c[1] * tc[1] * scale, c[2] * tc[2] * scale)
+    else:
+        col = (c[0] * scale, c[1] * scale, c[2] * scale)
+    four_pi = 4.0 * math.pi
+    intensity = (energy * col[0] / four_pi, energy * col[1] / four_pi, energy * col[2] / four_pi)
+    b.add(POINT, (t[0], t[1], t[2]), axis, intensity, spot=spot,
+          shadow=bool(light.use_shadow) and bool(obj.visible_shadow), name=f"light '{obj.name}'")
+    b.count(light.type)
+    return True
+
+
+_DOWN = np.array([0.0, 0.0, -1.0])
 
 
 def mesh_emitters(mesh):
