@@ -8,7 +8,7 @@ PIP        := $(VENV)/bin/pip
 WHEELS     := build/wheels
 VERSION    := $(shell sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml)
 ZIP        := dist/lightcuts-$(VERSION).zip
-CORE_SRC   := $(shell find core/src -name '*.rs') core/Cargo.toml core/Cargo.lock core/pyproject.toml
+CORE_SRC   := $(shell find core/src -name '*.rs' -o -name '*.bin') core/Cargo.toml core/Cargo.lock core/pyproject.toml
 ADDON_SRC  := $(shell find lightcuts_addon -name '*.py') blender_manifest.toml tools/build_extension.py
 SCENES     := cornell_box spot_and_sun many_lights hdri_objects sun_sky
 BLENDS     := $(SCENES:%=sample_blends/%.blend)

@@ -448,9 +448,49 @@ fn build_tables() -> Tables {
     Tables { e, eavg, s, favg }
 }
 
+/// The tables as `build_tables` computes them, stored so that no render pays for the quadrature
+/// (0.4 s on 2 cores: the viewport's first image waited for it): a header (`TABLES_MAGIC`, then
+/// NMU, NR, NF, NFAVG, QUAD as u32) and e, eavg, s, favg as little-endian f64. After a change to
+/// the tables' code or grids, `cargo run --release --example brdf_tables` writes the file again
+/// (a test checks that it matches the code).
+static STORED_TABLES: &[u8] = include_bytes!("brdf_tables.bin");
+const TABLES_MAGIC: &[u8; 8] = b"LCGGXT01";
+
+fn table_header() -> Vec<u8> {
+    let mut out = TABLES_MAGIC.to_vec();
+    for n in [NMU, NR, NF, NFAVG, QUAD] {
+        out.extend_from_slice(&(n as u32).to_le_bytes());
+    }
+    out
+}
+
+/// The albedo tables computed from scratch, in the stored file's format.
+pub fn computed_table_bytes() -> Vec<u8> {
+    let t = build_tables();
+    let mut out = table_header();
+    for v in t.e.iter().chain(&t.eavg).chain(&t.s).chain(&t.favg) {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// Tables from the stored bytes; None when they are not for this code's grids.
+fn decode_tables(bytes: &[u8]) -> Option<Tables> {
+    let header = table_header();
+    let body = bytes.strip_prefix(header.as_slice())?;
+    let sizes = [NMU * NR, NR, NF * NR * NMU, NFAVG];
+    if body.len() != 8 * sizes.iter().sum::<usize>() {
+        return None;
+    }
+    let mut values = body.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])));
+    let mut take = |n: usize| -> Vec<f64> { values.by_ref().take(n).collect() };
+    Some(Tables { e: take(sizes[0]), eavg: take(sizes[1]), s: take(sizes[2]), favg: take(sizes[3]) })
+}
+
 fn tables() -> &'static Tables {
     static T: OnceLock<Tables> = OnceLock::new();
-    T.get_or_init(build_tables)
+    // A stale file (grids changed, not regenerated) costs time, not correctness; the test fails.
+    T.get_or_init(|| decode_tables(STORED_TABLES).unwrap_or_else(build_tables))
 }
 
 /// (index, fraction) of `x` on a uniform grid of `n` points over [0, max].
@@ -1003,6 +1043,23 @@ pub fn material_bound(m: &Material, wo: Vec3, n: Vec3, bbox: &Aabb, p: Option<Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stored_albedo_tables_are_the_computed_ones() {
+        // Regenerate with `cargo run --release --example brdf_tables` when this fails.
+        let stored = decode_tables(STORED_TABLES).expect("brdf_tables.bin is not for these grids: regenerate it");
+        let computed = build_tables();
+        let pairs = [(&stored.e, &computed.e), (&stored.eavg, &computed.eavg), (&stored.s, &computed.s),
+                     (&stored.favg, &computed.favg)];
+        for (a, b) in pairs {
+            assert_eq!(a.len(), b.len());
+            // Bit for bit where the file was written; other machines' libm may differ in the last bits.
+            let worst = a.iter().zip(b.iter()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert!(worst <= 1e-12, "stored tables differ from the code's by {worst:e}: regenerate them");
+        }
+        assert!(decode_tables(&STORED_TABLES[..STORED_TABLES.len() - 8]).is_none());
+        assert!(decode_tables(b"LCGGXT00").is_none());
+    }
 
     fn dir(theta: f64, phi: f64) -> Vec3 {
         Vec3::new((theta.sin() * phi.cos()) as f32, (theta.sin() * phi.sin()) as f32, theta.cos() as f32)
