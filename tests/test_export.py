@@ -83,7 +83,9 @@ def test_point_lights_read_fast_are_the_full_path_bit_for_bit(empty_scene, addon
     rng = np.random.default_rng(3)
     for k in range(40):
         kind = 'SPOT' if k % 3 else 'POINT'
-        extra = dict(spot_size=float(rng.uniform(0.3, 2.5)), spot_blend=float(rng.uniform(0, 1))) if kind == 'SPOT' else {}
+        extra = {}
+        if kind == 'SPOT':
+            extra = dict(spot_size=float(rng.uniform(0.3, 2.5)), spot_blend=float(rng.uniform(0, 1)))
         ob = S.add_light(kind, tuple(rng.uniform(-5, 5, 3)), float(rng.uniform(0.0, 2000.0)),
                          rotation=tuple(rng.uniform(-3, 3, 3)), color=tuple(rng.uniform(0, 1, 3)),
                          shadow_soft_size=0.0, **extra)
