@@ -82,3 +82,82 @@ def test_without_opencolorio_the_render_says_so(addon, restore_working_space, mo
     S.render_lightcuts(sc, 'REFERENCE')
     warns = addon.engine.LAST_STATS["warnings"]
     assert any("image 'Tex'" in w and "OpenColorIO" in w and "ACEScg" in w for w in warns), warns
+
+
+@pytest.mark.parametrize("space", SPACES)
+def test_byte_textures_interpolate_as_cycles_per_pixel(addon, restore_working_space, space):
+    """Cycles keeps an 8-bit sRGB image of a Rec.709 file sRGB-encoded, interpolates the
+    encoded values and decodes the result (NODE_IMAGE_COMPRESS_AS_SRGB): between a dark and a
+    bright texel the pixel is up to a third darker than interpolating decoded texels. Found on
+    Crytek Sponza (`make validate`: 7.8% relative RMSE per pixel against Cycles' pixel centres,
+    every textured surface grainy at x4). A random high-contrast 16 x 16 texture seen at 2.3
+    pixels per texel (every fraction between texel centres), sun straight above: noise-free in
+    both engines but for Cycles' sample positions (a few reach 0.1 pixel from the centre even
+    at a 0.01-pixel filter: the worst pixels, 5% at 16 samples). In an ACEScg file Cycles
+    converts the texels first and interpolates those (measured: the same bounds hold)."""
+    sc = S.new_scene(res=(37, 37))
+    set_working_space(space)
+    rng = np.random.default_rng(5)
+    img = bpy.data.images.new("Noise", 16, 16)  # a byte image
+    img.colorspace_settings.name = "sRGB"
+    px = np.ones((16, 16, 4), np.float32)
+    px[..., :3] = rng.choice([0.05, 0.3, 0.7, 0.95], size=(16, 16, 3))
+    img.pixels.foreach_set(px.ravel())
+    img.pack()
+    mat = bpy.data.materials.new("Textured")
+    nt = S.blender_env.compat.ensure_shader_tree(mat)
+    nt.nodes.clear()
+    tex = nt.nodes.new('ShaderNodeTexImage')
+    tex.image, tex.interpolation = img, 'Linear'
+    d = nt.nodes.new('ShaderNodeBsdfDiffuse')
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(tex.outputs["Color"], d.inputs["Color"])
+    nt.links.new(d.outputs[0], out.inputs["Surface"])
+    bpy.ops.mesh.primitive_plane_add(size=2.0)
+    bpy.context.object.data.materials.append(mat)
+    S.add_light('SUN', (0, 0, 5), 3.0, angle=0.0)
+    cam = S.add_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0))
+    cam.data.type, cam.data.ortho_scale = 'ORTHO', 1.6
+    ours = S.rgb(S.render_lightcuts(sc, 'POINTS_REFERENCE'))
+    ref = S.rgb(S.render_cycles(sc, samples=16))
+    rel = np.abs(ours - ref) / np.maximum(ref, 0.02 * ref.max())
+    p99 = np.percentile(rel, 99)
+    print(f"{space}: 99th percentile {p99:.4f}, worst {rel.max():.4f}, mean ratio {ours.mean() / ref.mean():.4f}")
+    # Interpolating decoded texels in the Rec.709 file: 99th percentile 3.2, mean ratio 1.29.
+    assert p99 < 0.012 and ours.mean() == pytest.approx(ref.mean(), rel=0.003)
+
+
+def test_light_from_a_byte_textured_emitter_matches_cycles(addon, restore_working_space):
+    """The core samples emission textures itself (texture.rs): it must decode sRGB texels after
+    interpolation as the exporter does. An emissive plane with the random sRGB texture above,
+    facing down over a white floor the camera sees alone (the emitter is behind it)."""
+    sc = S.new_scene(res=(32, 32))
+    set_working_space("Linear Rec.709")
+    rng = np.random.default_rng(7)
+    img = bpy.data.images.new("Glow", 8, 8)
+    px = np.ones((8, 8, 4), np.float32)
+    px[..., :3] = rng.choice([0.05, 0.95], size=(8, 8, 3))
+    img.pixels.foreach_set(px.ravel())
+    img.pack()
+    mat = bpy.data.materials.new("Glow")
+    nt = S.blender_env.compat.ensure_shader_tree(mat)
+    nt.nodes.clear()
+    tex = nt.nodes.new('ShaderNodeTexImage')
+    tex.image = img
+    em = nt.nodes.new('ShaderNodeEmission')
+    em.inputs["Strength"].default_value = 20.0
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(tex.outputs["Color"], em.inputs["Color"])
+    nt.links.new(em.outputs[0], out.inputs["Surface"])
+    bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0, 0, 1.0), rotation=(np.pi, 0, 0))
+    bpy.context.object.data.materials.append(mat)
+    S.add_plane(6.0, S.diffuse_material("White", (0.8, 0.8, 0.8)))
+    S.add_camera((0.0, 0.0, 1.05), (0.0, 0.0, 0.0), lens=20.0)
+    ours = S.rgb(S.render_lightcuts(sc, 'REFERENCE', reference_samples=64))
+    st = addon.engine.LAST_STATS
+    assert st["emitters"] > 0, st["simulated"]
+    ref = S.rgb(S.render_cycles(sc, samples=256))
+    ratio = ours.reshape(-1, 3).mean(0) / ref.reshape(-1, 3).mean(0)
+    print(f"mean ratio per channel {ratio}")
+    # Interpolating decoded texels (the core before 2026-12-25): 1.32, 1.38, 1.42.
+    assert ratio == pytest.approx(1.0, abs=0.02)

@@ -1049,8 +1049,12 @@ mod tests {
         // Regenerate with `cargo run --release --example brdf_tables` when this fails.
         let stored = decode_tables(STORED_TABLES).expect("brdf_tables.bin is not for these grids: regenerate it");
         let computed = build_tables();
-        let pairs = [(&stored.e, &computed.e), (&stored.eavg, &computed.eavg), (&stored.s, &computed.s),
-                     (&stored.favg, &computed.favg)];
+        let pairs = [
+            (&stored.e, &computed.e),
+            (&stored.eavg, &computed.eavg),
+            (&stored.s, &computed.s),
+            (&stored.favg, &computed.favg),
+        ];
         for (a, b) in pairs {
             assert_eq!(a.len(), b.len());
             // Bit for bit where the file was written; other machines' libm may differ in the last bits.

@@ -1,7 +1,8 @@
 //! Image textures looked up at UV coordinates, as the add-on's exporter reads them
 //! (`lightcuts_addon/export/textures.py`, `Texture.sample`): the same wrap modes, the same
 //! half-pixel convention (texel centres at (i + 0.5) / width) and the same bilinear weights,
-//! computed in f64 in the same order, so the two agree to the last bit; and the mean of a
+//! computed in f64 in the same order, so the two agree to the last bit (an sRGB-encoded
+//! texture's decode, `srgb_to_linear`, may differ from numpy's power in the last bit); and the mean of a
 //! texture over a triangle of UV space (the power of a textured emissive triangle).
 //!
 //! Layer 2 (see `lib.rs`): uses `vec3` only.
@@ -37,6 +38,20 @@ pub struct Texture {
     pub pixels: Vec<Rgb>,
     pub interpolation: Interp,
     pub extension: Extension,
+    /// The texels are sRGB-encoded: a lookup interpolates them and decodes the result, as
+    /// Cycles does for the 8-bit sRGB images it keeps encoded (`svm_image_texture`,
+    /// NODE_IMAGE_COMPRESS_AS_SRGB), and as the exporter's `Texture.sample` does.
+    pub srgb: bool,
+}
+
+/// The sRGB transfer function decoded (the exporter's `colour.srgb_to_linear`, in f32).
+#[inline]
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
 }
 
 /// numpy's float `mod` (`np.mod(a, b)`, b > 0): fmod, moved into [0, b).
@@ -93,7 +108,7 @@ impl Texture {
         let (x, y) = (u * w as f64 - 0.5, v * h as f64 - 0.5);
         if self.interpolation == Interp::Closest {
             let p = self.texel(self.wrap((x + 0.5).floor() as i64, w), self.wrap((y + 0.5).floor() as i64, h));
-            return p;
+            return if self.srgb { p.map(srgb_to_linear) } else { p };
         }
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
@@ -106,7 +121,7 @@ impl Texture {
         for c in 0..3 {
             // The exporter's expression and order: ((w00 p00 + w10 p10) + w01 p01) + w11 p11.
             let s = w00 * p00[c] as f64 + w10 * p10[c] as f64 + w01 * p01[c] as f64 + w11 * p11[c] as f64;
-            out[c] = s as f32;
+            out[c] = if self.srgb { srgb_to_linear(s as f32) } else { s as f32 };
         }
         out
     }

@@ -213,7 +213,7 @@ fn texture(interpolation: Interp, extension: Extension) -> Texture {
             pixels.push([(0.1 + c + 10.0 * r) as f32, (1.0 / (1.0 + c + r)) as f32, (k * 0.37 + 0.01) as f32]);
         }
     }
-    Texture { width: w, height: h, pixels, interpolation, extension }
+    Texture { width: w, height: h, pixels, interpolation, extension, srgb: false }
 }
 
 #[test]
@@ -242,8 +242,14 @@ fn sample_is_black_not_nan_for_bad_input() {
         let t = texture(Interp::Linear, ext);
         assert!(t.sample([3e38, -3e38]).iter().all(|c| c.is_finite()));
     }
-    let empty =
-        Texture { width: 0, height: 0, pixels: vec![], interpolation: Interp::Linear, extension: Extension::Repeat };
+    let empty = Texture {
+        width: 0,
+        height: 0,
+        pixels: vec![],
+        interpolation: Interp::Linear,
+        extension: Extension::Repeat,
+        srgb: false,
+    };
     assert_eq!(empty.sample([0.5, 0.5]), [0.0; 3]);
     let short = Texture { width: 4, height: 4, pixels: vec![[1.0; 3]; 3], ..empty };
     assert_eq!(short.sample([0.5, 0.5]), [0.0; 3]);
@@ -262,7 +268,14 @@ fn mean_over_triangle_is_the_area_mean() {
             pixels.push(f(u, v).map(|x| x as f32));
         }
     }
-    let t = Texture { width: w, height: h, pixels, interpolation: Interp::Linear, extension: Extension::Extend };
+    let t = Texture {
+        width: w,
+        height: h,
+        pixels,
+        interpolation: Interp::Linear,
+        extension: Extension::Extend,
+        srgb: false,
+    };
     let tri = [[0.2f32, 0.2], [0.9, 0.3], [0.4, 0.85]];
     let (cu, cv) = ((0.2 + 0.9 + 0.4) / 3.0, (0.2 + 0.3 + 0.85) / 3.0);
     let exact = f(cu, cv);
@@ -278,7 +291,14 @@ fn mean_over_triangle_is_the_area_mean() {
         pixels.push([x, 10.0 - x, (x * 0.3).sin() + 1.0]);
     }
     let mean: Vec<f64> = (0..3).map(|k| pixels.iter().map(|p| p[k] as f64).sum::<f64>() / (w * h) as f64).collect();
-    let t = Texture { width: w, height: h, pixels, interpolation: Interp::Closest, extension: Extension::Repeat };
+    let t = Texture {
+        width: w,
+        height: h,
+        pixels,
+        interpolation: Interp::Closest,
+        extension: Extension::Repeat,
+        srgb: false,
+    };
     let a = t.mean_over_triangle([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], 512);
     let b = t.mean_over_triangle([[0.0, 0.0], [1.0, 1.0], [0.0, 1.0]], 512);
     for k in 0..3 {
@@ -288,4 +308,38 @@ fn mean_over_triangle_is_the_area_mean() {
     // A degenerate UV triangle is the value at its point; n = 0 counts as 1.
     let p = t.mean_over_triangle([[0.3, 0.6]; 3], 0);
     assert_eq!(p, t.sample([0.3, 0.6]));
+}
+
+#[test]
+fn srgb_texels_are_interpolated_encoded_then_decoded() {
+    use lightcuts_core::texture::srgb_to_linear;
+    // Two texels, dark and bright in sRGB: halfway between their centres Cycles gives the decoded
+    // mean of the encoded values, 0.214 here, where the mean of the decoded ones is 0.318.
+    let (a, b) = (0.2f32, 0.8f32);
+    let encoded = Texture {
+        width: 2,
+        height: 1,
+        pixels: vec![[a; 3], [b; 3]],
+        interpolation: Interp::Linear,
+        extension: Extension::Extend,
+        srgb: true,
+    };
+    let mid = encoded.sample([0.5, 0.5]);
+    assert_eq!(mid, [srgb_to_linear(0.5); 3]);
+    assert!((mid[0] - 0.21404).abs() < 1e-4, "{mid:?}");
+    // At the texel centres the decoded texels themselves, with either interpolation.
+    assert_eq!(encoded.sample([0.25, 0.5]), [srgb_to_linear(a); 3]);
+    let closest = Texture { interpolation: Interp::Closest, ..encoded.clone() };
+    assert_eq!(closest.sample([0.3, 0.5]), [srgb_to_linear(a); 3]);
+    assert_eq!(closest.sample([0.7, 0.5]), [srgb_to_linear(b); 3]);
+    // Everywhere: the decoded value of the plain interpolation of the encoded texels.
+    let plain = Texture { srgb: false, ..encoded.clone() };
+    for i in 0..=20 {
+        let u = i as f32 / 20.0;
+        assert_eq!(encoded.sample([u, 0.5]), plain.sample([u, 0.5]).map(srgb_to_linear));
+    }
+    // The curve: linear below the knee, continuous at it, 1 at 1.
+    assert_eq!(srgb_to_linear(0.0), 0.0);
+    assert!((srgb_to_linear(1.0) - 1.0).abs() < 1e-6);
+    assert!((srgb_to_linear(0.04045) - srgb_to_linear(0.040451)).abs() < 1e-6);
 }

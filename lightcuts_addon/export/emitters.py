@@ -56,7 +56,9 @@ class EmitterExport:
 
     def core(self, core, touching=None):
         """The `lightcuts_core.Emitters` of these (env regions are appended by the core)."""
-        tex = [(np.ascontiguousarray(t.pixels, np.float32), t.interpolation, t.extension) for t in self.textures]
+        # sRGB-encoded texels go as they are, decoded after interpolation as Cycles does (textures.py).
+        tex = [(np.ascontiguousarray(t.pixels if t.encoded is None else t.encoded, np.float32), t.interpolation,
+                t.extension, t.encoded is not None) for t in self.textures]
         env = None if self.env is None else np.ascontiguousarray(self.env, np.float32)
         kw = {} if touching is None else {"touching": np.ascontiguousarray(touching, bool)}
         return core.Emitters(self.shape, self.position, self.normal, self.radiance, self.p, self.scalar,

@@ -123,7 +123,8 @@ def environment_map(world, width, height, samples=4):
     k = max(1, min(w0 // (over * width), h0 // (over * height)))
     if k > 1:
         px = tex.pixels[:h0 // k * k, :w0 // k * k]
-        tex = replace(tex, pixels=px.reshape(h0 // k, k, w0 // k, k, 3).mean((1, 3)).astype(np.float32))
+        tex = replace(tex, pixels=px.reshape(h0 // k, k, w0 // k, k, 3).mean((1, 3)).astype(np.float32),
+                      encoded=None)  # averaged: linear values
     rgb = np.zeros((height * width, 3), np.float32)
     offsets = ((0.5, 0.5),) if samples == 1 else ((0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75))
     for oy, ox in offsets:

@@ -41,9 +41,14 @@ pub struct Emitters {
 }
 
 fn texture_of(i: usize, t: &Bound<'_, PyAny>) -> PyResult<Texture> {
-    let (pixels, interp, ext): (PyReadonlyArray3<f32>, String, String) = t.extract().map_err(|_| {
-        PyValueError::new_err(format!("texture {i}: expected (pixels (h,w,3) float32, interpolation, extension)"))
-    })?;
+    let (pixels, interp, ext, srgb): (PyReadonlyArray3<f32>, String, String, bool) = t
+        .extract()
+        .or_else(|_| t.extract().map(|(p, i, e): (PyReadonlyArray3<f32>, String, String)| (p, i, e, false)))
+        .map_err(|_| {
+            PyValueError::new_err(format!(
+                "texture {i}: expected (pixels (h,w,3) float32, interpolation, extension[, srgb])"
+            ))
+        })?;
     let s = pixels.shape();
     if s[2] != 3 || s[0] == 0 || s[1] == 0 {
         return Err(PyValueError::new_err(format!("texture {i}: pixels must have shape (h, w, 3), got {s:?}")));
@@ -70,6 +75,7 @@ fn texture_of(i: usize, t: &Bound<'_, PyAny>) -> PyResult<Texture> {
         pixels: flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
         interpolation,
         extension,
+        srgb,
     })
 }
 
