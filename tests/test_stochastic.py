@@ -329,3 +329,33 @@ def test_the_visible_world_against_cycles(empty_scene):
           f"beyond noise {err:.4f}; mean ratio {ours.mean() / ref.mean():.4f}")
     np.testing.assert_allclose(ours.mean(), ref.mean(), rtol=0.01)
     assert err < 0.01
+
+
+@pytest.mark.parametrize("shape", ["faceted_sphere", "tilted_cube"])
+def test_an_emissive_surface_does_not_light_itself(empty_scene, addon, shape):
+    """A shading point on an emissive triangle, rounded a hair onto its emitting side, saw its
+    own triangle fill half its sky at distance zero (no shadow ray can stop that): emissive
+    surfaces that also reflect came out 11-13% too bright seen at an angle (found by `make
+    validate` on the glowing UFO: DEFAULT 15% over Cycles on its lamps). Convex, lit only by
+    itself: every pixel is its emission, as Cycles renders it."""
+    sc = S.new_scene((16, 16))
+    mat = bpy.data.materials.new("Glow")
+    p = S.blender_env.compat.ensure_shader_tree(mat).nodes["Principled BSDF"]
+    p.inputs["Base Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    p.inputs["Roughness"].default_value = 1.0
+    S.blender_env.compat.node_input(p, 'Emission Color').default_value = (1.0, 1.0, 1.0, 1.0)
+    p.inputs["Emission Strength"].default_value = 1.0
+    if shape == "faceted_sphere":
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=1.0, segments=16, ring_count=8)
+    else:
+        bpy.ops.mesh.primitive_cube_add(size=1.5, rotation=(0.5, 0.6, 0.0))
+    bpy.context.object.data.materials.append(mat)
+    S.add_camera((0, 0, 5), (0, 0, 0), lens=100)
+    centre = (slice(5, 11), slice(5, 11))
+    cycles = S.rgb(S.render_cycles(sc, samples=16))[centre]
+    assert np.abs(cycles - 1.0).max() < 1e-3  # Cycles: the emission alone
+    ref = S.rgb(S.render_lightcuts(sc, 'REFERENCE', reference_samples=16))[centre]
+    sto = S.rgb(_stochastic(sc, samples=4))[centre]
+    print(f"{shape}: REFERENCE {ref.mean():.4f}, STOCHASTIC {sto.mean():.4f}")
+    # Before 2026-12-25: REFERENCE 1.13 (sphere), 1.12 (cube).
+    assert np.abs(ref - 1.0).max() < 1e-3 and np.abs(sto - 1.0).max() < 1e-3

@@ -221,6 +221,23 @@ impl Emitter {
         LeafBounds { kind, bbox, cone, intensity }
     }
 
+    /// Whether shading point `x` may receive light from this emitter: false when `x` lies within
+    /// `eps` of a one-sided planar emitter's plane (or behind it). Such a point lies on the
+    /// emitter itself (a shading point on an emissive triangle, found by a ray in f32): rounded a
+    /// hair onto the emitting side, it would see its own triangle fill half its sky at distance
+    /// zero, where no shadow ray can stop it (emissive surfaces of a faceted sphere came out 13%
+    /// too bright so). A point on the plane receives nothing from it anyway (cos = 0).
+    #[inline]
+    pub fn faces(&self, x: Vec3, eps: f32) -> bool {
+        let o = match self.shape {
+            Shape::Triangle { a, .. } => a,
+            Shape::Rect { corner, .. } => corner,
+            Shape::Ellipse { .. } => self.position,
+            _ => return true,
+        };
+        self.normal.dot(x - o) > eps
+    }
+
     /// A point of the emitter as seen from shading point `x` with uniforms `u`, or `None` when
     /// the emitter sends nothing towards x (x behind a one-sided shape, outside a spot cone,
     /// inside a sphere, a degenerate shape). `min_distance` clamps the inverse square of delta

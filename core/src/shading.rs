@@ -258,12 +258,18 @@ pub struct LightSample {
     pub ray: ShadowRay,
 }
 
+/// How far a shading point may lie from its surface by rounding: the absolute epsilon plus a
+/// few float32 ulps of its coordinates (`offset_origin`, `Emitter::faces`).
+#[inline]
+pub fn surface_epsilon(sp: &ShadingPoint, params: &ShadingParams) -> f32 {
+    params.ray_epsilon + sp.position.abs().max_component() * 8.0 * f32::EPSILON
+}
+
 /// Offset along the geometric normal on the side of `w`: an absolute epsilon plus a
 /// few float32 ulps of the coordinates, so that scenes far from the origin stay acne-free.
 #[inline]
 pub fn offset_origin(sp: &ShadingPoint, w: Vec3, params: &ShadingParams) -> (Vec3, f32) {
-    let mag = sp.position.abs().max_component();
-    let eps = params.ray_epsilon + mag * 8.0 * f32::EPSILON;
+    let eps = surface_epsilon(sp, params);
     let side = if sp.geom_normal.dot(w) >= 0.0 { 1.0 } else { -1.0 };
     (sp.position + sp.geom_normal * (eps * side), eps)
 }

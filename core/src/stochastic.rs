@@ -59,7 +59,9 @@ use crate::emitter_hits::{EmitterIndex, RayHit};
 use crate::light_tree::{LightTree, Node, NONE};
 use crate::lights::LightKind;
 use crate::sampler::{to_f32_unit, SampleKey};
-use crate::shading::{material_term, shadow_ray, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay};
+use crate::shading::{
+    material_term, shadow_ray, surface_epsilon, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay,
+};
 use crate::vec3::Rgb;
 use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, Parts, RayBatch};
 
@@ -473,6 +475,9 @@ fn add_bsdf_sample<F>(
         let e = &set.emitters[h.emitter as usize];
         let group = set.groups.get(h.emitter as usize).copied().unwrap_or(0);
         let prm = params.of(group);
+        if !e.faces(sp.position, surface_epsilon(sp, prm)) {
+            continue; // as the light samples: the emitter the point lies on
+        }
         let w = mis_weight(mb, light_pdf(h)) / mb;
         let m = material_term(sp, Some(b), wi, [0.0, w], prm);
         let v: [f64; 3] = std::array::from_fn(|c| m[c] as f64 * h.radiance[c] as f64);
@@ -519,6 +524,9 @@ fn shade_stochastic(
         let rep = tree.nodes[leaf as usize].rep as usize;
         work.evaluated += 1;
         let e = &c.set.emitters[rep];
+        if !e.faces(sp.position, surface_epsilon(sp, prm)) {
+            continue;
+        }
         // The walk used u[0]; the point on the emitter gets the other two (and u[0] for
         // regions, whose third number picks a pixel).
         let uv = [to_f32_unit(u[1]), to_f32_unit(u[2]), to_f32_unit(u[0])];
@@ -604,6 +612,9 @@ fn shade_reference(
         let prm = c.params.of(group);
         let n = count(e);
         work.evaluated += 1;
+        if !e.faces(sp.position, surface_epsilon(sp, prm)) {
+            continue;
+        }
         for j in 0..n {
             let u = key.get3_at(k as u64, j, n);
             let uv = [to_f32_unit(u[0]), to_f32_unit(u[1]), to_f32_unit(u[2])];
