@@ -88,9 +88,9 @@ def test_without_opencolorio_the_render_says_so(addon, restore_working_space, mo
 def test_byte_textures_interpolate_as_cycles_per_pixel(addon, restore_working_space, space):
     """Cycles keeps an 8-bit sRGB image of a Rec.709 file sRGB-encoded, interpolates the
     encoded values and decodes the result (NODE_IMAGE_COMPRESS_AS_SRGB): between a dark and a
-    bright texel the pixel is up to a third darker than interpolating decoded texels. Found on
-    Crytek Sponza (`make validate`: 7.8% relative RMSE per pixel against Cycles' pixel centres,
-    every textured surface grainy at x4). A random high-contrast 16 x 16 texture seen at 2.3
+    bright texel the pixel is up to a third darker than interpolating decoded texels (found
+    looking for the cause of Sponza's 7.8% in `make validate`, which turned out to be two
+    silhouette pixels: README). A random high-contrast 16 x 16 texture seen at 2.3
     pixels per texel (every fraction between texel centres), sun straight above: noise-free in
     both engines but for Cycles' sample positions (a few reach 0.1 pixel from the centre even
     at a 0.01-pixel filter: the worst pixels, 5% at 16 samples). In an ACEScg file Cycles
