@@ -231,9 +231,9 @@ class Renderer:
                 continue
             k = named[src + "#count"]
             self.warnings.append(f"{src} touches object '{obj}' ({k} of its point(s) lie on it): its shadow rays meet "
-                                 f"the object at the light, so the object blocks it (Cycles blocks most of it: a point light "
-                                 f"fully, an area light in a surface all but 3-12%, by rounding); move the light off "
-                                 f"the surface for it to shine")
+                                 f"the object at the light, so the object blocks it (Cycles blocks most of it: a "
+                                 f"point light fully, an area light in a surface all but 3-12%, by rounding); move "
+                                 f"the light off the surface for it to shine")
         if owner is not None:
             out = np.zeros(n, bool)
             out[np.asarray(owner)[cand[hit]]] = True
