@@ -21,6 +21,20 @@ def set_working_space(name):
         bpy.ops.wm.set_working_color_space(working_space=name, convert_colors=False)
 
 
+def image_material(name, img, shader='ShaderNodeBsdfDiffuse'):
+    """A material whose `shader` (Diffuse BSDF or Emission) takes its colour from image `img`."""
+    mat = bpy.data.materials.new(name)
+    nt = S.blender_env.compat.ensure_shader_tree(mat)
+    nt.nodes.clear()
+    tex = nt.nodes.new('ShaderNodeTexImage')
+    tex.image, tex.interpolation = img, 'Linear'
+    node = nt.nodes.new(shader)
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(tex.outputs["Color"], node.inputs["Color"])
+    nt.links.new(node.outputs[0], out.inputs["Surface"])
+    return mat, node
+
+
 def textured_plane(rgb, colourspace, space="Linear Rec.709"):
     sc = S.new_scene(res=(12, 12))  # a new file: set its working space afterwards
     set_working_space(space)
@@ -28,16 +42,7 @@ def textured_plane(rgb, colourspace, space="Linear Rec.709"):
     img.colorspace_settings.name = colourspace
     img.pixels.foreach_set(np.tile(np.array([*rgb, 1.0], np.float32), 16))
     img.pack()
-    mat = bpy.data.materials.new("Textured")
-    nt = S.blender_env.compat.ensure_shader_tree(mat)
-    nt.nodes.clear()
-    tex = nt.nodes.new('ShaderNodeTexImage')
-    tex.image = img
-    d = nt.nodes.new('ShaderNodeBsdfDiffuse')
-    out = nt.nodes.new('ShaderNodeOutputMaterial')
-    nt.links.new(tex.outputs["Color"], d.inputs["Color"])
-    nt.links.new(d.outputs[0], out.inputs["Surface"])
-    S.add_plane(4.0, mat)
+    S.add_plane(4.0, image_material("Textured", img)[0])
     S.add_light('SUN', (0, 0, 5), 3.0)
     cam = S.add_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0))
     cam.data.type = 'ORTHO'
@@ -104,17 +109,8 @@ def test_byte_textures_interpolate_as_cycles_per_pixel(addon, restore_working_sp
     px[..., :3] = rng.choice([0.05, 0.3, 0.7, 0.95], size=(16, 16, 3))
     img.pixels.foreach_set(px.ravel())
     img.pack()
-    mat = bpy.data.materials.new("Textured")
-    nt = S.blender_env.compat.ensure_shader_tree(mat)
-    nt.nodes.clear()
-    tex = nt.nodes.new('ShaderNodeTexImage')
-    tex.image, tex.interpolation = img, 'Linear'
-    d = nt.nodes.new('ShaderNodeBsdfDiffuse')
-    out = nt.nodes.new('ShaderNodeOutputMaterial')
-    nt.links.new(tex.outputs["Color"], d.inputs["Color"])
-    nt.links.new(d.outputs[0], out.inputs["Surface"])
     bpy.ops.mesh.primitive_plane_add(size=2.0)
-    bpy.context.object.data.materials.append(mat)
+    bpy.context.object.data.materials.append(image_material("Textured", img)[0])
     S.add_light('SUN', (0, 0, 5), 3.0, angle=0.0)
     cam = S.add_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0))
     cam.data.type, cam.data.ortho_scale = 'ORTHO', 1.6
@@ -139,16 +135,8 @@ def test_light_from_a_byte_textured_emitter_matches_cycles(addon, restore_workin
     px[..., :3] = rng.choice([0.05, 0.95], size=(8, 8, 3))
     img.pixels.foreach_set(px.ravel())
     img.pack()
-    mat = bpy.data.materials.new("Glow")
-    nt = S.blender_env.compat.ensure_shader_tree(mat)
-    nt.nodes.clear()
-    tex = nt.nodes.new('ShaderNodeTexImage')
-    tex.image = img
-    em = nt.nodes.new('ShaderNodeEmission')
+    mat, em = image_material("Glow", img, 'ShaderNodeEmission')
     em.inputs["Strength"].default_value = 20.0
-    out = nt.nodes.new('ShaderNodeOutputMaterial')
-    nt.links.new(tex.outputs["Color"], em.inputs["Color"])
-    nt.links.new(em.outputs[0], out.inputs["Surface"])
     bpy.ops.mesh.primitive_plane_add(size=1.0, location=(0, 0, 1.0), rotation=(np.pi, 0, 0))
     bpy.context.object.data.materials.append(mat)
     S.add_plane(6.0, S.diffuse_material("White", (0.8, 0.8, 0.8)))
