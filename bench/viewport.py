@@ -7,8 +7,8 @@ refinement, as a drag does), split into Blender's depsgraph evaluation and our p
 No GPU here: "image" means published by the render thread; drawing it costs a few ms more in a
 real window (`make test-viewport` measures that path, under Xvfb and software OpenGL).
 
-usage: .venv/bin/python bench/viewport.py [--size 640x480] [--moves 5] [scenes...]
-Writes bench/results/viewport.csv.
+usage: .venv/bin/python bench/viewport.py [--size 640x480] [--moves 5] [--first-only] [scenes...]
+Writes bench/results/viewport.csv (viewport_first.csv with --first-only: no final images).
 """
 import argparse
 import csv
@@ -33,7 +33,7 @@ def wait(ev, cond, timeout=1800):
             raise TimeoutError("no image")
 
 
-def bench_scene(lc, name, w, h, moves):
+def bench_scene(lc, name, w, h, moves, first_only=False):
     sc = open_scene(name)
     sc.render.resolution_x, sc.render.resolution_y = w, h
     seen = []
@@ -73,8 +73,9 @@ def bench_scene(lc, name, w, h, moves):
             session.post(snapshot=sync.snapshot(), what="world baked")
             row["world"] = f"stand-in, baked after {time.perf_counter() - t0:.1f} s"
             t = session.timings[session.generation]
-        wait(ev, lambda: t.final_image is not None)
-        row["final_s"] = t.final_image - t0
+        if not first_only:
+            wait(ev, lambda: t.final_image is not None)
+            row["final_s"] = t.final_image - t0
         row["lights"] = session.renderer.light_count
         row["levels"] = " ".join(f"{ps}x:{s:.2f}" for _lvl, ps, s, _c in t.levels)
         light, delta = LIGHTS.get(name, (None, None))
@@ -103,8 +104,9 @@ def bench_scene(lc, name, w, h, moves):
             row["light_move_ours_s"] = statistics.median(ours)
             row["light_move_depsgraph_s"] = statistics.median(depsgraph)
             row["light_move_max_s"] = max(latencies)
-            wait(ev, lambda: t.final_image is not None)
-            row["light_move_final_s"] = t.final_image - t_move
+            if not first_only:
+                wait(ev, lambda: t.final_image is not None)
+                row["light_move_final_s"] = t.final_image - t_move
             row["rebuilds"] = " ".join(f"{k}={v}" for k, v in session.rebuilds.items())
     finally:
         session.close()
@@ -118,17 +120,19 @@ def main():
                                                   "sun_sky"])
     ap.add_argument("--size", default="640x480")
     ap.add_argument("--moves", type=int, default=5)
+    ap.add_argument("--first-only", action="store_true",
+                    help="time the first images only (no wait for the final level); writes viewport_first.csv")
     a = ap.parse_args()
     w, h = (int(x) for x in a.size.split("x"))
     lc = addon()
     rows = []
     for name in a.scenes:
-        r = bench_scene(lc, name, w, h, a.moves)
+        r = bench_scene(lc, name, w, h, a.moves, a.first_only)
         rows.append(r)
         print(", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items()), flush=True)
     keys = list(dict.fromkeys(k for r in rows for k in r))
     RESULTS.mkdir(exist_ok=True)
-    with open(RESULTS / "viewport.csv", "w", newline="") as f:
+    with open(RESULTS / ("viewport_first.csv" if a.first_only else "viewport.csv"), "w", newline="") as f:
         wr = csv.DictWriter(f, keys)
         wr.writeheader()
         wr.writerows(rows)
