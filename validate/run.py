@@ -1,6 +1,7 @@
 """The real-scene validation suite (`make validate`): scenes from public repositories, imported
 with Blender's own importers, rendered with Cycles (direct light, converged, its own noise
-measured), REFERENCE and LIGHTCUTS (defaults); figures, images and a report.
+measured), REFERENCE and LIGHTCUTS (one sample per pixel) and DEFAULT (the add-on's defaults); figures,
+images and a report. Diagnosis of single figures: validate/probes.py.
 
     python validate/run.py [SCENE ...] [--out out/validate] [--readme README.md] [--no-cache]
 
