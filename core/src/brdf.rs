@@ -34,7 +34,7 @@
 use std::f64::consts::{FRAC_1_PI, PI};
 use std::sync::OnceLock;
 
-use crate::geometry::{min_angle_box, Aabb};
+use crate::geometry::{Aabb, AxisFrame, BoxAngle, VectorBox};
 use crate::vec3::{DVec3, Rgb, Vec3};
 
 /// Smallest roughness (Blender's slider value; GGX alpha = roughness^2 = 1e-6).
@@ -44,9 +44,10 @@ pub const MIN_WARD_ALPHA: f32 = 1e-3;
 /// Largest Phong exponent.
 pub const MAX_PHONG_EXPONENT: f32 = 1e6;
 
-/// Angular slack (radians) covering the f32 rounding of light directions: `x - p` and its
-/// normalisation in f32 move a direction by a few 1e-8 rad.
-const ANGLE_SLACK: f64 = 3e-7;
+/// Angular slack covering the f32 rounding of light directions: `x - p` and its
+/// normalisation in f32 move a direction by a few 1e-8 rad; as `(cos, sin)` of 3e-7 rad
+/// to double precision (checked by a test).
+const ANGLE_SLACK_CS: (f64, f64) = (0.999_999_999_999_955, 2.999_999_999_999_955e-7);
 /// Relative widening of the re-boxed intervals (f32 rounding of `x - p`, 6e-8 relative).
 const BOX_REL: f64 = 2e-7;
 /// Relative widening of every returned bound.
@@ -611,6 +612,16 @@ fn mirror(n: DVec3, wo: DVec3, cos_o: f64) -> DVec3 {
     (n * (2.0 * cos_o) - wo).normalized()
 }
 
+/// Upper bound of `cos(axis, wi)` over the box: the cosine of the smallest angle minus the
+/// slack (exact to ~1e-8 rad near 0, where sharp lobes need it); 0 at or beyond a right angle.
+#[inline]
+fn max_cos(axis: &AxisFrame, bx: &VectorBox) -> f64 {
+    match axis.box_angle(bx, BOX_REL) {
+        BoxAngle::Behind => 0.0,
+        a => a.cos_widened(ANGLE_SLACK_CS),
+    }
+}
+
 /// A material prepared for one view direction and normal: `eval` and `bound_rgb` are
 /// then cheap.
 #[derive(Clone, Copy, Debug)]
@@ -618,6 +629,11 @@ pub struct Bsdf {
     n: DVec3,
     wo: DVec3,
     cos_o: f64,
+    /// Frames of `n`, `-wo` and the mirror direction for the bounds over boxes (`bound_rgb`
+    /// asks each of them once per cluster); the last two only where a lobe needs them.
+    n_axis: AxisFrame,
+    wo_back_axis: AxisFrame,
+    mirror_axis: AxisFrame,
     /// Lambert coefficient (already including layering weights), times 1/pi.
     kd: [f64; 3],
     lobe: Lobe,
@@ -633,7 +649,19 @@ impl Bsdf {
         let wo = DVec3::from(wo).normalized();
         let cos_o = n.dot(wo);
         let f3 = |c: Rgb| [c[0] as f64, c[1] as f64, c[2] as f64];
-        let mut b = Bsdf { n, wo, cos_o, kd: [0.0; 3], lobe: Lobe::None, diffuse_only: false, albedo: [0.0; 3] };
+        let none = AxisFrame::new(DVec3::ZERO);
+        let mut b = Bsdf {
+            n,
+            wo,
+            cos_o,
+            n_axis: AxisFrame::new(n),
+            wo_back_axis: none,
+            mirror_axis: none,
+            kd: [0.0; 3],
+            lobe: Lobe::None,
+            diffuse_only: false,
+            albedo: [0.0; 3],
+        };
         match *material {
             Material::Diffuse { albedo } => {
                 b.kd = f3(albedo).map(|v| v * FRAC_1_PI);
@@ -711,6 +739,10 @@ impl Bsdf {
                 let a2 = (alpha as f64) * (alpha as f64);
                 b.lobe = Lobe::Ward { ks: f3(ks).map(|v| v / (4.0 * PI * a2)), a2 };
             }
+        }
+        if !matches!(b.lobe, Lobe::None) {
+            b.wo_back_axis = AxisFrame::new(-wo);
+            b.mirror_axis = AxisFrame::new(mirror(n, wo, cos_o));
         }
         b
     }
@@ -931,8 +963,9 @@ impl Bsdf {
     /// the box `[lo, hi]` of vectors from the shading point (for directional clusters the
     /// box of directions itself). Widened for the f32 rounding of directions and values.
     pub fn bound_rgb(&self, lo: DVec3, hi: DVec3) -> [f64; 3] {
+        let bx = VectorBox::new(lo, hi);
         // Upper bound of cos(n, wi): 0 means the whole box is below the horizon.
-        let cn = self.max_cos(self.n, lo, hi);
+        let cn = max_cos(&self.n_axis, &bx);
         if cn <= 0.0 {
             return [0.0; 3];
         }
@@ -941,7 +974,7 @@ impl Bsdf {
             match self.lobe {
                 Lobe::None => {}
                 Lobe::Ggx(g) => {
-                    let (ch, cd_min) = self.half_vector_bounds(cn, lo, hi);
+                    let (ch, cd_min) = self.half_vector_bounds(cn, &bx);
                     let d = ggx_d(g.a2, ch.min(1.0)).max(if ch >= 1.0 { 1.0 / (PI * g.a2) } else { 0.0 });
                     let common = d / (1.0 + g.lambda_o + ggx_lambda(g.a2, cn)) / (4.0 * self.cos_o);
                     if let Some(d) = g.diel {
@@ -959,8 +992,9 @@ impl Bsdf {
                         }
                     }
                 }
-                Lobe::Phong { ks, e, r } => {
-                    let cr = self.max_cos(r, lo, hi);
+                Lobe::Phong { ks, e, .. } => {
+                    // Phong's r is the mirror direction.
+                    let cr = max_cos(&self.mirror_axis, &bx);
                     if cr > 0.0 {
                         let p = cr.powf(e) * cn;
                         for c in 0..3 {
@@ -969,7 +1003,7 @@ impl Bsdf {
                     }
                 }
                 Lobe::Ward { ks, a2 } => {
-                    let (ch, _) = self.half_vector_bounds(cn, lo, hi);
+                    let (ch, _) = self.half_vector_bounds(cn, &bx);
                     if ch > 0.0 {
                         let v = ward_lobe(a2, ch.min(1.0), cn, self.cos_o);
                         for c in 0..3 {
@@ -985,8 +1019,8 @@ impl Bsdf {
     /// Upper bound of `cos(n, h)` and lower bound of `cos(wo, h)`, `h = (wo + wi)/|wo + wi|`,
     /// over the box: with `c = n.wi <= cn` and `t = wo.wi >= t_min`,
     /// `n.h = (n.wo + c) / sqrt(2 + 2t)` and `wo.h = sqrt((1 + t) / 2)`.
-    fn half_vector_bounds(&self, cn: f64, lo: DVec3, hi: DVec3) -> (f64, f64) {
-        let t_min = -self.max_cos(-self.wo, lo, hi);
+    fn half_vector_bounds(&self, cn: f64, bx: &VectorBox) -> (f64, f64) {
+        let t_min = -max_cos(&self.wo_back_axis, bx);
         let num = self.cos_o + cn;
         let den2 = 2.0 + 2.0 * t_min;
         let ch = if num <= 0.0 {
@@ -998,31 +1032,12 @@ impl Bsdf {
         };
         // Second bound, tight near the highlight: wi is wo turned by a half-turn about h, and
         // half-turns about axes delta apart differ by a rotation of 2 delta, so
-        // angle(h, n) >= angle(wi, r) / 2 with r the mirror direction (h = n).
-        let r = mirror(self.n, self.wo, self.cos_o);
-        // (`min_angle_box` says pi for "beyond a right angle": then psi >= pi/2.)
-        let psi = (min_angle_box(r, lo, hi, BOX_REL).min(0.5 * PI) - ANGLE_SLACK).max(0.0);
-        let ch = ch.min((0.5 * psi).cos());
+        // angle(h, n) >= angle(wi, r) / 2 with r the mirror direction (h = n). With
+        // psi = max(0, min(angle(wi, r), pi/2) - slack): cos(psi / 2) = sqrt((1 + cos psi) / 2).
+        let cos_psi = self.mirror_axis.box_angle(bx, BOX_REL).cos_widened(ANGLE_SLACK_CS);
+        let ch = ch.min((0.5 * (1.0 + cos_psi)).sqrt());
         let cd_min = (0.5 * (1.0 + t_min)).max(0.0).sqrt();
         (ch, cd_min)
-    }
-
-    /// Upper bound of `cos(axis, wi)` over the box, from the smallest angle minus the slack
-    /// (exact to ~1e-8 rad near 0, where sharp lobes need it); may be negative.
-    fn max_cos(&self, axis: DVec3, lo: DVec3, hi: DVec3) -> f64 {
-        let a = min_angle_box(axis, lo, hi, BOX_REL) - ANGLE_SLACK;
-        if a <= 0.0 {
-            1.0
-        } else if a >= std::f64::consts::FRAC_PI_2 {
-            // At or beyond a right angle (the lower bound of the angle is capped at pi/2).
-            if a >= std::f64::consts::FRAC_PI_2 + 0.5 * ANGLE_SLACK {
-                0.0
-            } else {
-                a.cos()
-            }
-        } else {
-            a.cos()
-        }
     }
 
     /// Max over channels of `bound_rgb` for a cluster box; `p = None` for directional
@@ -1086,6 +1101,11 @@ mod tests {
             }
         }
         acc
+    }
+
+    #[test]
+    fn angle_slack_cos_sin_are_those_of_the_slack() {
+        assert_eq!(ANGLE_SLACK_CS, (3e-7f64.cos(), 3e-7f64.sin()));
     }
 
     #[test]

@@ -218,7 +218,7 @@ impl Cone {
 
 /// A box of vectors `[vmin, vmax]` as centre and half-extent, for the interval of `u.v`
 /// over the box along any direction `u` (the "re-boxing" of the seed in another frame).
-struct VectorBox {
+pub(crate) struct VectorBox {
     c: DVec3,
     ca: DVec3,
     ha: DVec3,
@@ -226,7 +226,7 @@ struct VectorBox {
 
 impl VectorBox {
     #[inline]
-    fn new(vmin: DVec3, vmax: DVec3) -> VectorBox {
+    pub(crate) fn new(vmin: DVec3, vmax: DVec3) -> VectorBox {
         let c = (vmin + vmax) * 0.5;
         let h = (vmax - vmin) * 0.5;
         VectorBox { c, ca: c.abs(), ha: h.abs() }
@@ -267,29 +267,82 @@ pub fn cos_bound_box(axis: Vec3, vmin: Vec3, vmax: Vec3) -> f64 {
     cos_bound_box_unit(DVec3::from(axis).normalized_recip(), DVec3::from(vmin), DVec3::from(vmax))
 }
 
-/// Lower bound of the angle between `axis` and any non-zero `v` in the box, in radians
-/// (0 when the box holds the zero vector; pi, meaning only "cos <= 0 everywhere", when the
-/// box is entirely at or beyond a right angle). Unlike `cos_bound_box` there is no slack in
-/// the cosine (which near 1 is an angular slack of ~sqrt(2 slack)); the re-boxed intervals
-/// are widened by `rel` relative to the box coordinates, i.e. about `rel` radians. For the
-/// sharp glossy lobes of `brdf.rs`.
-pub(crate) fn min_angle_box(axis: DVec3, vmin: DVec3, vmax: DVec3, rel: f64) -> f64 {
-    let n = axis.normalized_recip();
-    if n.dot(n) == 0.0 {
-        return 0.0;
+/// A unit axis with its orthonormal frame, built once for many box queries against the same
+/// axis (a material's normal, view and mirror directions against every cluster of a cut).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct AxisFrame {
+    t: DVec3,
+    b: DVec3,
+    n: DVec3,
+}
+
+impl AxisFrame {
+    /// `axis` need not be unit; a zero axis makes every box "any angle".
+    #[inline]
+    pub(crate) fn new(axis: DVec3) -> AxisFrame {
+        let n = axis.normalized_recip();
+        let (t, b) = if n.dot(n) == 0.0 { (DVec3::ZERO, DVec3::ZERO) } else { frame(n) };
+        AxisFrame { t, b, n }
     }
-    let (t, b) = frame(n);
-    let bx = VectorBox::new(vmin, vmax);
-    let (x, y, z) = (bx.interval(t, rel), bx.interval(b, rel), bx.interval(n, rel));
-    if holds_zero(x) && holds_zero(y) && holds_zero(z) {
-        return 0.0;
+    /// Where the box lies seen from the axis (seed: re-box in the axis' frame). Unlike
+    /// `cos_bound_box` there is no slack in a cosine (which near 1 is an angular slack of
+    /// ~sqrt(2 slack)); the re-boxed intervals are widened by `rel` relative to the box
+    /// coordinates, i.e. about `rel` radians. For the sharp glossy lobes of `brdf.rs`.
+    #[inline]
+    pub(crate) fn box_angle(&self, bx: &VectorBox, rel: f64) -> BoxAngle {
+        if self.n.dot(self.n) == 0.0 {
+            return BoxAngle::Any;
+        }
+        let z = bx.interval(self.n, rel);
+        let (x, y) = (bx.interval(self.t, rel), bx.interval(self.b, rel));
+        if holds_zero(x) && holds_zero(y) && holds_zero(z) {
+            return BoxAngle::Any;
+        }
+        if z.1 <= 0.0 {
+            return BoxAngle::Behind;
+        }
+        let (xm, ym) = (min_abs(x), min_abs(y));
+        BoxAngle::Within { rho: (xm * xm + ym * ym).sqrt(), z: z.1 }
     }
-    let z_max = z.1;
-    if z_max <= 0.0 {
-        return PI;
+}
+
+/// A box of vectors as seen from an axis (`AxisFrame::box_angle`): the smallest angle between
+/// the axis and a vector of the box is at least `angle()`. The cosine forms below replace
+/// `atan2` and `cos` (most of the cost of a material bound) by one square root.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum BoxAngle {
+    /// The box holds the zero vector (or the axis is zero): the lower bound is 0.
+    Any,
+    /// Every vector is at or beyond a right angle (the lower bound reported is pi).
+    Behind,
+    /// The angle is at least `atan2(rho, z)`, `rho >= 0`, `z > 0`.
+    Within { rho: f64, z: f64 },
+}
+
+impl BoxAngle {
+    /// The lower bound of the angle itself (0; pi for `Behind`, meaning only "cos <= 0").
+    #[cfg(test)]
+    pub(crate) fn angle(self) -> f64 {
+        match self {
+            BoxAngle::Any => 0.0,
+            BoxAngle::Behind => PI,
+            BoxAngle::Within { rho, z } => rho.atan2(z),
+        }
     }
-    let (xm, ym) = (min_abs(x), min_abs(y));
-    (xm * xm + ym * ym).sqrt().atan2(z_max)
+    /// `cos(max(0, min(angle, pi/2) - slack))`, given `(cos slack, sin slack)`: the largest
+    /// cosine of the box's directions to the axis after widening by `slack` (in [0, 1]).
+    /// `Behind` is capped at a right angle, so it gives `sin slack`.
+    #[inline]
+    pub(crate) fn cos_widened(self, (cs, ss): (f64, f64)) -> f64 {
+        match self {
+            BoxAngle::Any => 1.0,
+            BoxAngle::Behind => ss,
+            // theta = atan2(rho, z) in [0, pi/2); theta <= s (tan theta <= tan s) gives 1, else
+            // cos(theta - s) = cos theta cos s + sin theta sin s.
+            BoxAngle::Within { rho, z } if rho * cs <= z * ss => 1.0,
+            BoxAngle::Within { rho, z } => ((z * cs + rho * ss) / (rho * rho + z * z).sqrt()).min(1.0),
+        }
+    }
 }
 
 /// `cos_bound_box` for a unit (or zero: the bound is then 0) f64 axis.
@@ -437,6 +490,35 @@ pub(crate) fn spot_bound(cone: &Cone, vmin: DVec3, vmax: DVec3) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn box_angle_cosine_form_is_the_cosine_of_the_widened_angle() {
+        // Against the atan2/cos form it replaces, over boxes near, across and behind the axis.
+        let slack = 3e-7f64;
+        let cs = (slack.cos(), slack.sin());
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut kinds = [0usize; 3];
+        for _ in 0..200_000 {
+            let axis = DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5);
+            let scale = 10f64.powf(-6.0 * rnd());
+            let c = axis * (4.0 * rnd() - 1.0) + DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * scale;
+            let h = DVec3::new(rnd(), rnd(), rnd()) * (scale * 10f64.powf(-3.0 * rnd()));
+            let ba = AxisFrame::new(axis).box_angle(&VectorBox::new(c - h, c + h), 2e-7);
+            kinds[match ba {
+                BoxAngle::Any => 0,
+                BoxAngle::Behind => 1,
+                BoxAngle::Within { .. } => 2,
+            }] += 1;
+            let want = (ba.angle().min(0.5 * PI) - slack).max(0.0).cos();
+            let got = ba.cos_widened(cs);
+            assert!((got - want).abs() <= 1e-14 + 1e-12 * want, "{ba:?}: {got} vs {want}");
+        }
+        assert!(kinds.iter().all(|&k| k > 500), "every kind of box is tried: {kinds:?}");
+    }
 
     #[test]
     fn frame_is_orthonormal_for_plus_and_minus_z() {
