@@ -112,17 +112,56 @@ fn mis_weight(own: f64, other: f64) -> f64 {
 fn bound_and_importance(
     t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, prm: &ShadingParams,
 ) -> (f64, f64) {
-    let bound = match b {
-        None => {
-            let w = sp.albedo[0] as f64 * n.intensity[0] as f64
-                + sp.albedo[1] as f64 * n.intensity[1] as f64
-                + sp.albedo[2] as f64 * n.intensity[2] as f64;
+    let steer = match b {
+        None => Steer::Lambert(sp.albedo),
+        Some(b) => Steer::Lobe(b),
+    };
+    steered_bound_and_importance(t, n, sp, pf, steer, prm)
+}
+
+/// What the importance of a node weighs its lights by: a Lambertian reflectance, or a
+/// prepared material's full bound (its glossy lobe included).
+#[derive(Clone, Copy)]
+enum Steer<'a> {
+    Lambert(Rgb),
+    Lobe(&'a Bsdf),
+}
+
+/// Glossy lobes wider than this (radians, `Bsdf::lobe_half_angle`: GGX roughness above
+/// about 0.5) steer the walk to a leaf like a white Lambertian surface: the lobe's bound is
+/// about three quarters of the cost of a node's importance, and a lobe that wide changes the
+/// choice between two clusters little (pbrt-v4's light BVH ignores the material altogether).
+/// The cut itself is chosen with the full bound.
+const WALK_LOBE_HALF_ANGLE: f64 = 0.5;
+
+/// What steers the walks of a point (`choose_leaf`, `leaf_probability`: both must use it).
+#[inline]
+fn walk_steer<'a>(sp: &ShadingPoint, b: Option<&'a Bsdf>) -> Steer<'a> {
+    match b {
+        None => Steer::Lambert(sp.albedo),
+        Some(b) if b.lobe_half_angle() < WALK_LOBE_HALF_ANGLE => Steer::Lobe(b),
+        Some(_) => Steer::Lambert([1.0; 3]),
+    }
+}
+
+/// `bound_and_importance` with the material weighting given. The importance is zero exactly
+/// where the bound is (no light of the node reaches the point: behind its surface or its
+/// emitters); a Lambertian weighting is zero in a subset of the cases of a lobe's bound.
+#[inline]
+fn steered_bound_and_importance(
+    t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Steer, prm: &ShadingParams,
+) -> (f64, f64) {
+    let bound = match steer {
+        Steer::Lambert(albedo) => {
+            let w = albedo[0] as f64 * n.intensity[0] as f64
+                + albedo[1] as f64 * n.intensity[1] as f64
+                + albedo[2] as f64 * n.intensity[2] as f64;
             if w <= 0.0 {
                 return (0.0, 0.0);
             }
             cluster_bound_at(t.kind, &n.bbox, &n.cone, pf, prm) * w
         }
-        Some(b) => {
+        Steer::Lobe(b) => {
             let m = cluster_bound_bsdf(t.kind, &n.bbox, &n.cone, sp, b, prm);
             m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64
         }
@@ -236,7 +275,7 @@ fn select_cut(
 /// (leaf node, probability of the walk), or `None` when no child can contribute.
 #[allow(clippy::too_many_arguments)]
 fn choose_leaf(
-    tree: &LightTree, t: &TreeInfo, mut node: u32, mut u: f64, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>,
+    tree: &LightTree, t: &TreeInfo, mut node: u32, mut u: f64, sp: &ShadingPoint, pf: &PointFrame, steer: Steer,
     prm: &ShadingParams,
 ) -> Option<(u32, f64)> {
     let mut p = 1.0f64;
@@ -245,8 +284,8 @@ fn choose_leaf(
         if n.is_leaf() {
             return Some((node, p));
         }
-        let ia = bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, b, prm).1;
-        let ib = bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, b, prm).1;
+        let ia = steered_bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, steer, prm).1;
+        let ib = steered_bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, steer, prm).1;
         let s = ia + ib;
         if !(s > 0.0) {
             return None;
@@ -419,7 +458,7 @@ impl StochasticIntegrator {
 #[allow(clippy::too_many_arguments)]
 fn leaf_probability(
     tree: &LightTree, infos: &[TreeInfo], index: &EmitterIndex, cut: &[(u32, u16)], leaf: u32, sp: &ShadingPoint,
-    pf: &PointFrame, b: Option<&Bsdf>, params: &GroupParams,
+    pf: &PointFrame, steer: Steer, params: &GroupParams,
 ) -> f64 {
     let mut path: Vec<u32> = Vec::with_capacity(32);
     let mut k = leaf;
@@ -439,8 +478,8 @@ fn leaf_probability(
     let mut node = top;
     for &child in path.iter().rev() {
         let n = &tree.nodes[node as usize];
-        let ia = bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, b, prm).1;
-        let ib = bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, b, prm).1;
+        let ia = steered_bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, steer, prm).1;
+        let ib = steered_bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, steer, prm).1;
         let s = ia + ib;
         if !(s > 0.0) {
             return 0.0;
@@ -516,11 +555,12 @@ fn shade_stochastic(
     let cut = select_cut(tree, infos, &c.params, sp, &pf, b, error_ratio as f64, max_cut as usize);
     let mut work = PointWork { cut_size: cut.len() as u32, ..PointWork::default() };
     let lobe = index.and(b).filter(|b| b.has_lobe());
+    let steer = walk_steer(sp, b);
     for &(node, tk, _) in &cut {
         let t = &infos[tk as usize];
         let prm = c.params.of(t.group);
         let u = key.get3(node as u64);
-        let Some((leaf, p)) = choose_leaf(tree, t, node, u[0], sp, &pf, b, prm) else { continue };
+        let Some((leaf, p)) = choose_leaf(tree, t, node, u[0], sp, &pf, steer, prm) else { continue };
         let rep = tree.nodes[leaf as usize].rep as usize;
         work.evaluated += 1;
         let e = &c.set.emitters[rep];
@@ -539,7 +579,7 @@ fn shade_stochastic(
         sorted.sort_unstable_by_key(|c| c.0);
         let light_pdf = |h: &RayHit| {
             let leaf = index.leaf_of.get(h.emitter as usize).copied().unwrap_or(NONE);
-            leaf_probability(tree, infos, index, &sorted, leaf, sp, &pf, b, &c.params) * h.pdf as f64
+            leaf_probability(tree, infos, index, &sorted, leaf, sp, &pf, steer, &c.params) * h.pdf as f64
         };
         let u = key.get3(BSDF_STREAM);
         add_bsdf_sample(&mut work, &c.set, Some(tree), index, &c.params, sp, bb, u, 1, light_pdf);
@@ -743,6 +783,16 @@ mod tests {
             }),
             Material::Phong { kd: [0.2; 3], ks: [0.6; 3], exponent: 60.0 },
             Material::Ward { kd: [0.1; 3], ks: [0.5; 3], alpha: 0.15 },
+            // A lobe wide enough that the walks are steered as for a Lambertian surface.
+            Material::Principled(Principled {
+                base_color: [0.7, 0.7, 0.2],
+                metallic: 0.0,
+                roughness: 0.8,
+                specular_ior_level: 0.5,
+                ior: 1.5,
+                specular_tint: [1.0; 3],
+                multiscatter: true,
+            }),
         ];
         let mut points = Vec::new();
         let mut bsdfs = Vec::new();
@@ -876,9 +926,12 @@ mod tests {
         let index = EmitterIndex::new(&set, Some(&tree));
         let rx = receivers();
         let params = GroupParams::new(ShadingParams::default());
+        let mut steered = [0; 2]; // walks steered without and with the glossy lobe
         for i in 0..rx.len() {
             let (sp, b) = (&rx.points[i], rx.glossy(i));
             let pf = PointFrame::new(sp);
+            let steer = walk_steer(sp, b);
+            steered[matches!(steer, Steer::Lobe(_)) as usize] += 1;
             // A coarse cut, so that the walks go several levels deep.
             let cut = select_cut(&tree, &infos, &params, sp, &pf, b, 0.5, 4);
             let mut sorted: Vec<(u32, u16)> = cut.iter().map(|&(n, t, _)| (n, t)).collect();
@@ -889,20 +942,21 @@ mod tests {
                 let t = &infos[tk as usize];
                 for j in 0..walks {
                     let u = (j as f64 + 0.5) / walks as f64;
-                    if let Some((leaf, p)) = choose_leaf(&tree, t, node, u, sp, &pf, b, params.of(t.group)) {
+                    if let Some((leaf, p)) = choose_leaf(&tree, t, node, u, sp, &pf, steer, params.of(t.group)) {
                         let e = tree.nodes[leaf as usize].rep as usize;
                         counts[e] += 1;
-                        let q = leaf_probability(&tree, &infos, &index, &sorted, leaf, sp, &pf, b, &params);
+                        let q = leaf_probability(&tree, &infos, &index, &sorted, leaf, sp, &pf, steer, &params);
                         assert_eq!(p, q, "point {i}: the walk's probability and the PMF differ");
                     }
                 }
             }
             for (e, &c) in counts.iter().enumerate() {
-                let q = leaf_probability(&tree, &infos, &index, &sorted, index.leaf_of[e], sp, &pf, b, &params);
+                let q = leaf_probability(&tree, &infos, &index, &sorted, index.leaf_of[e], sp, &pf, steer, &params);
                 let f = c as f64 / walks as f64;
                 assert!((f - q).abs() <= 2.0 / walks as f64 + 1e-9, "point {i}, emitter {e}: frequency {f} vs PMF {q}");
             }
         }
+        assert!(steered[0] > 0 && steered[1] > 0, "both kinds of walk are tried: {steered:?}");
     }
 
     #[test]
