@@ -272,17 +272,19 @@ fn select_cut(
 }
 
 /// Walks from `node` to a leaf, each child with probability proportional to its importance:
-/// (leaf node, probability of the walk), or `None` when no child can contribute.
+/// (leaf node, probability of the walk, `u` rescaled to the chosen leaf's interval: uniform
+/// in [0, 1) again and independent of the choice, to be used again), or `None` when no child
+/// can contribute.
 #[allow(clippy::too_many_arguments)]
 fn choose_leaf(
     tree: &LightTree, t: &TreeInfo, mut node: u32, mut u: f64, sp: &ShadingPoint, pf: &PointFrame, steer: Steer,
     prm: &ShadingParams,
-) -> Option<(u32, f64)> {
+) -> Option<(u32, f64, f64)> {
     let mut p = 1.0f64;
     loop {
         let n = &tree.nodes[node as usize];
         if n.is_leaf() {
-            return Some((node, p));
+            return Some((node, p, u));
         }
         let ia = steered_bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, steer, prm).1;
         let ib = steered_bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, steer, prm).1;
@@ -502,7 +504,8 @@ fn add_bsdf_sample<F>(
 ) where
     F: Fn(&RayHit) -> f64,
 {
-    let Some(wi) = b.sample_lobe([u[0], u[1]]) else { return };
+    // The stratified pair of the stream (`SampleKey::get3`).
+    let Some(wi) = b.sample_lobe([u[1], u[2]]) else { return };
     let pb = b.lobe_pdf(wi);
     if !(pb > 0.0) {
         return;
@@ -560,16 +563,17 @@ fn shade_stochastic(
         let t = &infos[tk as usize];
         let prm = c.params.of(t.group);
         let u = key.get3(node as u64);
-        let Some((leaf, p)) = choose_leaf(tree, t, node, u[0], sp, &pf, steer, prm) else { continue };
+        let Some((leaf, p, u_rest)) = choose_leaf(tree, t, node, u[0], sp, &pf, steer, prm) else { continue };
         let rep = tree.nodes[leaf as usize].rep as usize;
         work.evaluated += 1;
         let e = &c.set.emitters[rep];
         if !e.faces(sp.position, surface_epsilon(sp, prm)) {
             continue;
         }
-        // The walk used u[0]; the point on the emitter gets the other two (and u[0] for
-        // regions, whose third number picks a pixel).
-        let uv = [to_f32_unit(u[1]), to_f32_unit(u[2]), to_f32_unit(u[0])];
+        // The point on the emitter gets the stratified pair and, as a third number (a world
+        // region's position inside its pixel), what the walk left of u[0]: u[0] itself lies in
+        // the chosen leaf's interval, so it would tie that position to the choice.
+        let uv = [to_f32_unit(u[1]), to_f32_unit(u[2]), to_f32_unit(u_rest)];
         let Some(s) = e.sample(&c.set, sp.position, uv, prm.min_distance) else { continue };
         let weights = light_weights(lobe, &s, p * s.pdf as f64, 1);
         add_sample(&mut work, &c.set, rep, &s, 1.0 / p, Component::of(t.kind, t.group), sp, b, prm, weights);
@@ -657,7 +661,7 @@ fn shade_reference(
         }
         for j in 0..n {
             let u = key.get3_at(k as u64, j, n);
-            let uv = [to_f32_unit(u[0]), to_f32_unit(u[1]), to_f32_unit(u[2])];
+            let uv = [to_f32_unit(u[1]), to_f32_unit(u[2]), to_f32_unit(u[0])];
             if let Some(s) = e.sample(&c.set, sp.position, uv, prm.min_distance) {
                 let weights = light_weights(lobe, &s, n as f64 * s.pdf as f64, samples);
                 add_sample(&mut work, &c.set, k, &s, 1.0 / n as f64, Component::of(kind, group), sp, b, prm, weights);
@@ -942,7 +946,7 @@ mod tests {
                 let t = &infos[tk as usize];
                 for j in 0..walks {
                     let u = (j as f64 + 0.5) / walks as f64;
-                    if let Some((leaf, p)) = choose_leaf(&tree, t, node, u, sp, &pf, steer, params.of(t.group)) {
+                    if let Some((leaf, p, _)) = choose_leaf(&tree, t, node, u, sp, &pf, steer, params.of(t.group)) {
                         let e = tree.nodes[leaf as usize].rep as usize;
                         counts[e] += 1;
                         let q = leaf_probability(&tree, &infos, &index, &sorted, leaf, sp, &pf, steer, &params);
