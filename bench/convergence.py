@@ -111,6 +111,9 @@ CONFIGS = [
     # under error_ratio x sqrt(samples), at most 0.5: Settings.sample_error_ratio).
     EngineConfig("stochastic_ratio", "LIGHTCUTS", {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0},
                  grid(samples=(16, 64), error_ratio=(0.005, 0.02, 0.1)), quick_runs=[{"samples": 16}]),
+    # What the largest cut costs and buys (default 1000): near-field emitters refine the cut to that size.
+    EngineConfig("stochastic_cut", "LIGHTCUTS", {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0},
+                 grid(samples=(16, 64), max_cut_size=(8, 32, 128)), quick_runs=[{"samples": 16, "max_cut_size": 32}]),
     # The same with adaptive sampling: at most 256 samples, each pixel until its LC Error is below the target.
     EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC", "samples": 256},
                  grid(adaptive_threshold=(0.1, 0.05, 0.02), adaptive_min_samples=(16,)),
