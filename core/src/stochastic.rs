@@ -765,38 +765,25 @@ mod tests {
 
     fn receivers() -> Receivers {
         let up = v(0.0, 0.0, 1.0);
+        let principled = |base_color: [f32; 3], metallic: f32, roughness: f32| {
+            Material::Principled(Principled {
+                base_color,
+                metallic,
+                roughness,
+                specular_ior_level: 0.5,
+                ior: 1.5,
+                specular_tint: [1.0; 3],
+                multiscatter: true,
+            })
+        };
         let mats = [
             Material::Glossy { color: [0.9, 0.8, 0.7], roughness: 0.15, multiscatter: false },
-            Material::Principled(Principled {
-                base_color: [0.8, 0.6, 0.3],
-                metallic: 1.0,
-                roughness: 0.3,
-                specular_ior_level: 0.5,
-                ior: 1.5,
-                specular_tint: [1.0; 3],
-                multiscatter: true,
-            }),
-            Material::Principled(Principled {
-                base_color: [0.2, 0.4, 0.6],
-                metallic: 0.0,
-                roughness: 0.2,
-                specular_ior_level: 0.5,
-                ior: 1.5,
-                specular_tint: [1.0; 3],
-                multiscatter: true,
-            }),
+            principled([0.8, 0.6, 0.3], 1.0, 0.3),
+            principled([0.2, 0.4, 0.6], 0.0, 0.2),
             Material::Phong { kd: [0.2; 3], ks: [0.6; 3], exponent: 60.0 },
             Material::Ward { kd: [0.1; 3], ks: [0.5; 3], alpha: 0.15 },
             // A lobe wide enough that the walks are steered as for a Lambertian surface.
-            Material::Principled(Principled {
-                base_color: [0.7, 0.7, 0.2],
-                metallic: 0.0,
-                roughness: 0.8,
-                specular_ior_level: 0.5,
-                ior: 1.5,
-                specular_tint: [1.0; 3],
-                multiscatter: true,
-            }),
+            principled([0.7, 0.7, 0.2], 0.0, 0.8),
         ];
         let mut points = Vec::new();
         let mut bsdfs = Vec::new();
