@@ -15,7 +15,7 @@
 //!
 //! For a pair of numbers, this converges much faster than the rank-1 lattice (R3) used
 //! before: over 16-64 samples, about 2x lower error across a shadow edge and 8-11x on a
-//! smooth integrand (measured on the unit square, 4,000 randomisations).
+//! smooth integrand (on the unit square, 4,000 randomisations: `bench/sampler_quality.py`).
 //!
 //! Layer 1 (see `lib.rs`): uses nothing else.
 
