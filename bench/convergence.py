@@ -120,6 +120,10 @@ CONFIGS = [
                  quick_runs=[{"adaptive_threshold": 0.1}]),
     EngineConfig("cycles", "CYCLES", {"filter": "box"}, grid(samples=(1, 4, 16, 64, 256)),
                  quick_runs=grid(samples=(1, 4, 16))),
+    # Cycles without light samples of its emissive meshes (only BSDF directions that meet them): what
+    # its BSDF sampling alone does on the emissive scenes.
+    EngineConfig("cycles_bsdf_only", "CYCLES", {"filter": "box", "emission_sampling": "NONE"},
+                 grid(samples=(4, 16, 64)), scenes=("emissive_cornell",)),
     # Against the exact truth of the point-light scenes: Cycles' own error, and a check of that truth.
     EngineConfig("cycles_point", "CYCLES", {"filter": "point"}, grid(samples=(1, 4, 16, 64, 256)),
                  scenes=("many_lights", "hall_4096")),
@@ -194,13 +198,19 @@ def worker_main():
             state["blend"], state["world"] = job["blend"], sc.world
             state["saved"] = {p.identifier: getattr(sc.lightcuts, p.identifier)
                               for p in sc.lightcuts.bl_rna.properties if p.identifier != "rna_type"}
+            state["emission"] = {m.name: m.cycles.emission_sampling for m in bpy.data.materials}
         sc = bpy.context.scene
         for k, v in state["saved"].items():  # every run starts from the scene as saved
             setattr(sc.lightcuts, k, v)
+        for m in bpy.data.materials:
+            m.cycles.emission_sampling = state["emission"].get(m.name, m.cycles.emission_sampling)
         s = job["settings"]
         if job["engine"] == "CYCLES":
             cycles.configure_cycles(sc, int(s.get("samples", 1)), int(job.get("seed", 0)), world=state["world"],
                                     pixel_filter=s.get("filter", "box").upper())
+            if "emission_sampling" in s:  # Cycles' own light sampling of emissive materials, or none
+                for m in bpy.data.materials:
+                    m.cycles.emission_sampling = s["emission_sampling"]
         else:
             sc.render.engine = 'LIGHTCUTS'
             sc.world = state["world"]
