@@ -496,9 +496,9 @@ mod tests {
         // Against the atan2/cos form it replaces, over boxes near, across and behind the axis.
         let slack = 3e-7f64;
         let cs = (slack.cos(), slack.sin());
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut state = 7u64;
         let mut rnd = move || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state = crate::sampler::splitmix64(state);
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut kinds = [0usize; 3];
