@@ -84,9 +84,16 @@ def simulation_report(lights, world, renderer, wanted, settings):
     """What this render simulates and what it skips, with counts (stats and log)."""
     if settings.uses_emitters and getattr(renderer, "emitter_export", None) is not None:
         out = _emitter_report(renderer.emitter_export, world, renderer)
-        out["glossy reflections"] = ("light samples and one BSDF sample per glossy shading point, by multiple "
-                                     "importance sampling (diffuse points: light samples only)"
-                                     if settings.bsdf_sampling else "light samples only (BSDF Sampling off)")
+        extended = int(renderer.emitters.extended_count) if renderer.emitters is not None else 0
+        if not settings.bsdf_sampling:
+            out["glossy reflections"] = "light samples only (BSDF Sampling off)"
+        elif extended:
+            out["glossy reflections"] = ("light samples, one BSDF sample per glossy shading point and one cosine "
+                                         "sample per shading point with a diffuse part, by multiple importance "
+                                         f"sampling ({extended} emitters with an extent)")
+        else:
+            out["glossy reflections"] = "light samples only (every emitter is a point or a sun of angle 0)"
+
         return _report_rest(out, renderer, wanted, settings)
     out = {}
     for key, label in _LIGHT_LABELS.items():

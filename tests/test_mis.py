@@ -148,10 +148,49 @@ def test_veach_plates_match_cycles_and_mis_beats_light_sampling(empty_scene):
     assert n_on < n_ref  # Cycles' noise at the same 32 samples
 
 
-def test_bsdf_sampling_costs_nothing_on_diffuse_scenes(empty_scene):
-    """Simulate only what the scene calls for: no glossy lobe, no BSDF sample, the same pixels."""
+def test_bsdf_sampling_costs_nothing_where_no_direction_can_meet_a_light(empty_scene):
+    """Simulate only what the scene calls for: a diffuse scene lit by points and a sun of angle 0
+    takes no BSDF or cosine sample (no direction can meet such a light): the same pixels."""
     sc = S.plane_scene((16, 12))
-    S.add_light('AREA', (0, 0, 2.0), 150.0, shape='DISK', size=1.0)
+    S.add_light('POINT', (0.5, 0.3, 2.0), 100.0, shadow_soft_size=0.0)
+    S.add_light('SUN', (0, 0, 5), 2.0, rotation=(0.4, 0.2, 0.0), angle=0.0)
     a = _stochastic(sc, 4)
     b = _stochastic(sc, 4, bsdf_sampling=False)
     np.testing.assert_array_equal(a, b)
+
+
+def test_cosine_samples_take_the_near_field_of_an_emitter(empty_scene):
+    """A diffuse floor 5 mm under the edge of a large emissive panel of many triangles (the near
+    field where light samples alone are noisy, README "Convergence"): with cosine samples weighed
+    by MIS the image is as unbiased (the mean of two seeds against Cycles) and less noisy than
+    with light samples alone, at equal (small) cuts."""
+    sc = S.new_scene((24, 18))
+    S.add_plane(8.0, S.diffuse_material("Floor", (0.6, 0.6, 0.6)))
+    glow = bpy.data.materials.new("Glow")
+    nt = glow.node_tree
+    nt.nodes.clear()
+    e = nt.nodes.new('ShaderNodeEmission')
+    e.inputs['Strength'].default_value = 3.0
+    nt.links.new(e.outputs[0], nt.nodes.new('ShaderNodeOutputMaterial').inputs['Surface'])
+    # A 2 x 1 m panel of 40 x 20 quads standing 5 mm above the floor, facing the camera: the
+    # light tree has 1,600 triangles to choose from, a cosine direction meets whichever is there.
+    nu, nv = 40, 20
+    verts = [(-1.0 + 2.0 * i / nu, 0.0, 0.005 + 0.995 * j / nv) for j in range(nv + 1) for i in range(nu + 1)]
+    faces = [(j * (nu + 1) + i, j * (nu + 1) + i + 1, (j + 1) * (nu + 1) + i + 1, (j + 1) * (nu + 1) + i)
+             for j in range(nv) for i in range(nu)]
+    S.add_mesh("Panel", verts, faces, glow)
+    # Straight down at the floor in front of it (the panel, at y = 0, just outside the view).
+    cam = S.add_camera((0.0, -0.47, 1.0), (0.0, -0.47, 0.0))
+    cam.data.type, cam.data.ortho_scale = 'ORTHO', 1.2
+    # Cuts of 4 nodes: the default 1,000 refines the panel's near triangles into ~30 shadow rays
+    # per sample, and then both strategies are within 0.4% noise (measured: 0.0035 and 0.0035;
+    # at 4 nodes 0.028 and 0.038).
+    sc.lightcuts.max_cut_size = 4
+    err_on, ratio_on, n_on, _ = error_against_cycles(sc, 16, 256)
+    _report("near field, cosine samples", err_on, ratio_on, n_on, 0.0)
+    err_off, ratio_off, n_off, _ = error_against_cycles(sc, 16, 256, bsdf_sampling=False)
+    _report("near field, light samples only", err_off, ratio_off, n_off, 0.0)
+    assert abs(ratio_on - 1.0) < 0.02 and abs(ratio_off - 1.0) < 0.03
+    assert n_on < 0.8 * n_off
+
+

@@ -747,6 +747,12 @@ impl Bsdf {
         b
     }
 
+    /// The material has a Lambertian part (`diffuse64` not zero everywhere).
+    #[inline]
+    pub fn has_diffuse(&self) -> bool {
+        self.kd.iter().any(|&k| k > 0.0)
+    }
+
     /// A Lambertian material: the integrators use their original diffuse code.
     #[inline]
     pub fn is_diffuse(&self) -> bool {

@@ -56,13 +56,14 @@ use crate::bounds::{cluster_bound_at, cluster_bound_bsdf, inverse_square_bound, 
 use crate::brdf::Bsdf;
 use crate::emitter::{EmitterSample, EmitterSet};
 use crate::emitter_hits::{EmitterIndex, RayHit};
+use crate::geometry::frame;
 use crate::light_tree::{LightTree, Node, NONE};
 use crate::lights::LightKind;
 use crate::sampler::{to_f32_unit, SampleKey};
 use crate::shading::{
     material_term, shadow_ray, surface_epsilon, GroupParams, Receivers, ShadingParams, ShadingPoint, ShadowRay,
 };
-use crate::vec3::Rgb;
+use crate::vec3::{DVec3, Rgb, Vec3};
 use crate::wavefront::{check_answer, fraction, Component, Estimate, Integrator, Parts, RayBatch};
 
 /// Points shaded per parallel task.
@@ -86,8 +87,56 @@ fn tree_infos(set: &EmitterSet, tree: &LightTree) -> Vec<TreeInfo> {
         .collect()
 }
 
-/// The random-number stream of a point's BSDF samples (node streams are below 2^32).
+/// The random-number streams of a point's BSDF samples: its glossy lobe's and its Lambertian
+/// part's (node streams are below 2^32).
 const BSDF_STREAM: u64 = 1 << 40;
+const COSINE_STREAM: u64 = BSDF_STREAM + 1;
+
+/// How a BSDF sample draws its direction: from the glossy lobe, or cosine-distributed about
+/// the shading normal for the Lambertian part (the strategy that suits an emitter a few
+/// millimetres away filling half the hemisphere, where light samples alone are noisy).
+#[derive(Clone, Copy)]
+enum Direction<'a> {
+    Lobe(&'a Bsdf),
+    Cosine,
+}
+
+/// The point's material has a Lambertian part.
+#[inline]
+fn has_lambert(sp: &ShadingPoint, b: Option<&Bsdf>) -> bool {
+    match b {
+        None => sp.albedo.iter().any(|&a| a > 0.0),
+        Some(b) => b.has_diffuse(),
+    }
+}
+
+/// The solid-angle density `cos / pi` of `cosine_direction` (0 below the shading horizon).
+#[inline]
+fn cosine_pdf(sp: &ShadingPoint, wi: Vec3) -> f64 {
+    let n = DVec3::from(sp.normal).normalized_recip();
+    let c = n.dot(DVec3::from(wi).normalized_recip());
+    if c > 0.0 {
+        c * std::f64::consts::FRAC_1_PI
+    } else {
+        0.0
+    }
+}
+
+/// A cosine-distributed direction about the shading normal (Malley's method: a uniform point
+/// of the unit disc lifted to the hemisphere).
+#[inline]
+fn cosine_direction(sp: &ShadingPoint, u: [f64; 2]) -> Option<Vec3> {
+    let n = DVec3::from(sp.normal).normalized_recip();
+    if n.dot(n) == 0.0 {
+        return None;
+    }
+    let (t, b) = frame(n);
+    let r = u[0].clamp(0.0, 1.0).sqrt();
+    let phi = std::f64::consts::TAU * u[1];
+    let z = (1.0 - u[0].clamp(0.0, 1.0)).max(0.0).sqrt();
+    let w = (t * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalized_recip().to_f32();
+    (w.is_finite() && w.length_squared() > 0.0 && cosine_pdf(sp, w) > 0.0).then_some(w)
+}
 
 /// The power heuristic with exponent 2 (Veach 1995; what Cycles and pbrt-v4 use) for a
 /// sample drawn with density `own` when the other strategy would have drawn it with density
@@ -427,19 +476,24 @@ pub struct StochasticIntegrator {
     max_cut: u32,
     /// BSDF samples with multiple importance sampling (`None`: light samples only).
     index: Option<EmitterIndex>,
+    /// Cosine samples for the Lambertian parts: only where an emitter has an extent (a delta
+    /// light is never met by a direction: the samples would be wasted rays).
+    cosine: bool,
 }
 
 impl StochasticIntegrator {
     /// `keys`: one per point (seed, pixel, sample); `error_ratio` and `max_cut` choose the cut;
-    /// `bsdf_sampling`: one BSDF sample per glossy point, combined with the cut's samples by
-    /// multiple importance sampling (module doc).
+    /// `bsdf_sampling`: one BSDF sample per glossy point and one cosine sample per point with a
+    /// Lambertian part, each combined with the cut's samples by multiple importance sampling
+    /// (module doc).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         set: Arc<EmitterSet>, tree: Arc<LightTree>, rx: Receivers, params: ShadingParams, keys: Vec<SampleKey>,
         error_ratio: f32, max_cut: u32, bsdf_sampling: bool,
     ) -> Self {
         let infos = tree_infos(&set, &tree);
-        let index = (bsdf_sampling && rx.bsdfs.is_some()).then(|| EmitterIndex::new(&set, Some(&tree)));
+        let cosine = bsdf_sampling && set.emitters.iter().any(|e| !e.is_delta());
+        let index = (bsdf_sampling && (rx.bsdfs.is_some() || cosine)).then(|| EmitterIndex::new(&set, Some(&tree)));
         let n = rx.len();
         StochasticIntegrator {
             scene: Scene::new(set, rx, params, keys),
@@ -449,6 +503,7 @@ impl StochasticIntegrator {
             error_ratio,
             max_cut: max_cut.max(1),
             index,
+            cosine,
         }
     }
 }
@@ -500,13 +555,16 @@ fn leaf_probability(
 #[allow(clippy::too_many_arguments)]
 fn add_bsdf_sample<F>(
     work: &mut PointWork, set: &EmitterSet, tree: Option<&LightTree>, index: &EmitterIndex, params: &GroupParams,
-    sp: &ShadingPoint, b: &Bsdf, u: [f64; 3], count: u32, light_pdf: F,
+    sp: &ShadingPoint, glossy: Option<&Bsdf>, how: Direction, u: [f64; 3], count: u32, light_pdf: F,
 ) where
     F: Fn(&RayHit) -> f64,
 {
     // The stratified pair of the stream (`SampleKey::get3`).
-    let Some(wi) = b.sample_lobe([u[1], u[2]]) else { return };
-    let pb = b.lobe_pdf(wi);
+    let drawn = match how {
+        Direction::Lobe(b) => b.sample_lobe([u[1], u[2]]).map(|wi| (wi, b.lobe_pdf(wi))),
+        Direction::Cosine => cosine_direction(sp, [u[1], u[2]]).map(|wi| (wi, cosine_pdf(sp, wi))),
+    };
+    let Some((wi, pb)) = drawn else { return };
     if !(pb > 0.0) {
         return;
     }
@@ -521,7 +579,12 @@ fn add_bsdf_sample<F>(
             continue; // as the light samples: the emitter the point lies on
         }
         let w = mis_weight(mb, light_pdf(h)) / mb;
-        let m = material_term(sp, Some(b), wi, [0.0, w], prm);
+        // The part of the material this strategy estimates (the other part has its own).
+        let weights = match how {
+            Direction::Lobe(_) => [0.0, w],
+            Direction::Cosine => [w, 0.0],
+        };
+        let m = material_term(sp, glossy, wi, weights, prm);
         let v: [f64; 3] = std::array::from_fn(|c| m[c] as f64 * h.radiance[c] as f64);
         if !(v[0] > 0.0 || v[1] > 0.0 || v[2] > 0.0) || !v.iter().all(|x| x.is_finite()) {
             continue;
@@ -537,19 +600,28 @@ fn add_bsdf_sample<F>(
 }
 
 /// The material weights of a light sample drawn with density `light` (its count folded in):
-/// the Lambertian part is the light tree's alone; the lobe shares with `count` BSDF samples.
+/// the lobe shares with `count` BSDF samples of the lobe, the Lambertian part with `count`
+/// cosine samples where `lambert` (else it is the light tree's alone). Delta emitters (no
+/// density) are the light samples' alone.
 #[inline]
-fn light_weights(lobe: Option<&Bsdf>, s: &EmitterSample, light: f64, count: u32) -> [f64; 2] {
-    match lobe {
-        Some(b) if s.pdf.is_finite() => [1.0, mis_weight(light, b.lobe_pdf(s.wi) * count as f64)],
-        _ => [1.0, 1.0],
+fn light_weights(
+    lobe: Option<&Bsdf>, lambert: bool, sp: &ShadingPoint, s: &EmitterSample, light: f64, count: u32,
+) -> [f64; 2] {
+    if !s.pdf.is_finite() {
+        return [1.0, 1.0];
     }
+    let wl = if lambert { mis_weight(light, cosine_pdf(sp, s.wi) * count as f64) } else { 1.0 };
+    let wg = match lobe {
+        Some(b) => mis_weight(light, b.lobe_pdf(s.wi) * count as f64),
+        None => 1.0,
+    };
+    [wl, wg]
 }
 
 #[allow(clippy::too_many_arguments)]
 fn shade_stochastic(
     c: &Scene, tree: &LightTree, infos: &[TreeInfo], error_ratio: f32, max_cut: u32, index: Option<&EmitterIndex>,
-    i: usize,
+    cosine: bool, i: usize,
 ) -> PointWork {
     let sp = &c.rx.points[i];
     let b = c.rx.glossy(i);
@@ -558,6 +630,7 @@ fn shade_stochastic(
     let cut = select_cut(tree, infos, &c.params, sp, &pf, b, error_ratio as f64, max_cut as usize);
     let mut work = PointWork { cut_size: cut.len() as u32, ..PointWork::default() };
     let lobe = index.and(b).filter(|b| b.has_lobe());
+    let lambert = cosine && index.is_some() && has_lambert(sp, b);
     let steer = walk_steer(sp, b);
     for &(node, tk, _) in &cut {
         let t = &infos[tk as usize];
@@ -575,27 +648,53 @@ fn shade_stochastic(
         // the chosen leaf's interval, so it would tie that position to the choice.
         let uv = [to_f32_unit(u[1]), to_f32_unit(u[2]), to_f32_unit(u_rest)];
         let Some(s) = e.sample(&c.set, sp.position, uv, prm.min_distance) else { continue };
-        let weights = light_weights(lobe, &s, p * s.pdf as f64, 1);
+        let weights = light_weights(lobe, lambert, sp, &s, p * s.pdf as f64, 1);
         add_sample(&mut work, &c.set, rep, &s, 1.0 / p, Component::of(t.kind, t.group), sp, b, prm, weights);
     }
-    if let (Some(bb), Some(index)) = (lobe, index) {
+    if let Some(index) = index.filter(|_| lobe.is_some() || lambert) {
         let mut sorted: Vec<(u32, u16)> = cut.iter().map(|&(n, t, _)| (n, t)).collect();
         sorted.sort_unstable_by_key(|c| c.0);
         let light_pdf = |h: &RayHit| {
             let leaf = index.leaf_of.get(h.emitter as usize).copied().unwrap_or(NONE);
             leaf_probability(tree, infos, index, &sorted, leaf, sp, &pf, steer, &c.params) * h.pdf as f64
         };
-        let u = key.get3(BSDF_STREAM);
-        add_bsdf_sample(&mut work, &c.set, Some(tree), index, &c.params, sp, bb, u, 1, light_pdf);
+        if let Some(bb) = lobe {
+            let u = key.get3(BSDF_STREAM);
+            add_bsdf_sample(
+                &mut work,
+                &c.set,
+                Some(tree),
+                index,
+                &c.params,
+                sp,
+                b,
+                Direction::Lobe(bb),
+                u,
+                1,
+                light_pdf,
+            );
+        }
+        if lambert {
+            let u = key.get3(COSINE_STREAM);
+            add_bsdf_sample(&mut work, &c.set, Some(tree), index, &c.params, sp, b, Direction::Cosine, u, 1, light_pdf);
+        }
     }
     work
 }
 
 impl Integrator for StochasticIntegrator {
     fn next_rays(&mut self, max_rays: usize) -> Option<RayBatch> {
-        let (c, tree, infos, ratio, max_cut, index) =
-            (&self.scene, &*self.tree, &self.infos[..], self.error_ratio, self.max_cut, self.index.as_ref());
-        self.batches.next_rays(c.rx.len(), max_rays, |i| shade_stochastic(c, tree, infos, ratio, max_cut, index, i))
+        let (c, tree, infos, ratio, max_cut, index, cosine) = (
+            &self.scene,
+            &*self.tree,
+            &self.infos[..],
+            self.error_ratio,
+            self.max_cut,
+            self.index.as_ref(),
+            self.cosine,
+        );
+        self.batches
+            .next_rays(c.rx.len(), max_rays, |i| shade_stochastic(c, tree, infos, ratio, max_cut, index, cosine, i))
     }
 
     fn set_visibility(&mut self, transmittance: &[f32]) -> Result<(), String> {
@@ -663,7 +762,7 @@ fn shade_reference(
             let u = key.get3_at(k as u64, j, n);
             let uv = [to_f32_unit(u[1]), to_f32_unit(u[2]), to_f32_unit(u[0])];
             if let Some(s) = e.sample(&c.set, sp.position, uv, prm.min_distance) {
-                let weights = light_weights(lobe, &s, n as f64 * s.pdf as f64, samples);
+                let weights = light_weights(lobe, false, sp, &s, n as f64 * s.pdf as f64, samples);
                 add_sample(&mut work, &c.set, k, &s, 1.0 / n as f64, Component::of(kind, group), sp, b, prm, weights);
             }
         }
@@ -672,7 +771,19 @@ fn shade_reference(
         let light_pdf = |h: &RayHit| count(&c.set.emitters[h.emitter as usize]) as f64 * h.pdf as f64;
         for j in 0..samples {
             let u = key.get3_at(BSDF_STREAM, j, samples);
-            add_bsdf_sample(&mut work, &c.set, None, index, &c.params, sp, bb, u, samples, light_pdf);
+            add_bsdf_sample(
+                &mut work,
+                &c.set,
+                None,
+                index,
+                &c.params,
+                sp,
+                b,
+                Direction::Lobe(bb),
+                u,
+                samples,
+                light_pdf,
+            );
         }
     }
     work.cut_size = c.set.emitters.len() as u32;
@@ -784,6 +895,8 @@ mod tests {
             Material::Ward { kd: [0.1; 3], ks: [0.5; 3], alpha: 0.15 },
             // A lobe wide enough that the walks are steered as for a Lambertian surface.
             principled([0.7, 0.7, 0.2], 0.0, 0.8),
+            // Lambertian only: the diffuse path, light samples and a cosine sample by MIS.
+            Material::Diffuse { albedo: [0.6, 0.5, 0.4] },
         ];
         let mut points = Vec::new();
         let mut bsdfs = Vec::new();
@@ -907,6 +1020,105 @@ mod tests {
         });
         // Point 0 is the sharpest GGX lobe (roughness 0.15) facing the rectangle and the world.
         assert!(on[0].1 < 0.7 * off[0].1, "standard error with MIS {} vs without {}", on[0].1, off[0].1);
+    }
+
+    /// An open tube of two-sided emissive triangles (the convergence benchmark's ceiling tube:
+    /// radius 2 cm, 48 x 10 quads, 3 mm under a ceiling at z = 2), as emitters and as occluders.
+    fn emissive_tube() -> (EmitterSet, Vec<[Vec3; 3]>) {
+        let (segs, secs, r, len) = (48usize, 10usize, 0.02f32, 1.1f32);
+        let c0 = v(-0.55, 0.2, 2.0 - 0.003 - r);
+        let at = |k: usize, s: usize| {
+            let a = std::f32::consts::TAU * s as f32 / segs as f32;
+            c0 + v(len * k as f32 / secs as f32, r * a.cos(), r * a.sin())
+        };
+        let mut set = EmitterSet::default();
+        let mut tris = Vec::new();
+        for k in 0..secs {
+            for s in 0..segs {
+                let q = [at(k, s), at(k, (s + 1) % segs), at(k + 1, (s + 1) % segs), at(k + 1, s)];
+                for t in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
+                    tris.push(t);
+                    for (a, b, c) in [(t[0], t[1], t[2]), (t[0], t[2], t[1])] {
+                        let n = (b - a).cross(c - a).normalized();
+                        let shape = Shape::Triangle { a, b, c, uv: [[0.0; 2]; 3], texture: crate::emitter::NO_TEXTURE };
+                        set.emitters.push(emitter(shape, a, n, [15.0; 3]));
+                    }
+                }
+            }
+        }
+        (set, tris)
+    }
+
+    /// Visibility of a batch against triangles (Moller-Trumbore, brute force).
+    fn visible(b: &RayBatch, tris: &[[Vec3; 3]]) -> Vec<bool> {
+        let hits = |o: Vec3, d: Vec3, tfar: f32, t: &[Vec3; 3]| {
+            let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+            let p = d.cross(e2);
+            let det = e1.dot(p);
+            if det.abs() < 1e-12 {
+                return false;
+            }
+            let s = o - t[0];
+            let (u, q) = (s.dot(p) / det, s.cross(e1));
+            let w = d.dot(q) / det;
+            let t = e2.dot(q) / det;
+            u >= 0.0 && w >= 0.0 && u + w <= 1.0 && t > 0.0 && t < tfar
+        };
+        (0..b.len())
+            .map(|i| {
+                let o = v(b.origins[3 * i], b.origins[3 * i + 1], b.origins[3 * i + 2]);
+                let d = v(b.directions[3 * i], b.directions[3 * i + 1], b.directions[3 * i + 2]);
+                !tris.iter().any(|t| hits(o, d, b.tfar[i], t))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn cosine_samples_tame_the_near_field_of_an_emissive_mesh() {
+        // Ceiling points 1.4 cm and 28 cm from the tube, with a cut of one node (every emitter
+        // drawn by the walk from the root): the tube fills 40% of the near point's cosine-weighted
+        // hemisphere, but a walk spreads its probability over 1,920 triangles, most of them
+        // facing away or hidden by the tube itself (README "Convergence", emissive_cornell).
+        let (set, tris) = emissive_tube();
+        let set = Arc::new(set);
+        let tree = Arc::new(tree_of(&set));
+        let down = v(0.0, 0.0, -1.0);
+        let pts = [0.225f32, 0.5].map(|y| ShadingPoint::new(v(0.03, y, 2.0), down, down, [0.73; 3]));
+        let rx = Receivers::diffuse(pts.to_vec());
+        let p = ShadingParams::default();
+        let stats = |mis: bool, runs: u32| {
+            let (mut s1, mut s2) = ([0.0f64; 2], [0.0f64; 2]);
+            for s in 0..runs {
+                let keys = (0..2).map(|i| SampleKey { seed: 5, pixel: i, sample: s }).collect();
+                let mut integ = StochasticIntegrator::new(set.clone(), tree.clone(), rx.clone(), p, keys, 0.02, 1, mis);
+                run_with(&mut integ, 1 << 16, |b| visible(b, &tris));
+                for (i, r) in integ.estimate().radiance.iter().enumerate() {
+                    s1[i] += r[0] as f64;
+                    s2[i] += (r[0] as f64).powi(2);
+                }
+            }
+            let n = runs as f64;
+            [0, 1].map(|i| (s1[i] / n, ((s2[i] / n - (s1[i] / n).powi(2)).max(0.0)).sqrt()))
+        };
+        let mut truth = EmitterReference::new(set.clone(), rx.clone(), p, vec![SampleKey::default(); 2], 64, false);
+        run_with(&mut truth, 1 << 16, |b| visible(b, &tris));
+        let truth = truth.estimate().radiance.iter().map(|r| r[0] as f64).collect::<Vec<_>>();
+        let runs = 3000;
+        let (off, on) = (stats(false, runs), stats(true, runs));
+        for i in 0..2 {
+            for (name, (m, sd)) in [("light samples", off[i]), ("with cosine samples", on[i])] {
+                let tol = 4.0 * sd / (runs as f64).sqrt() + 0.01 * truth[i];
+                assert!(
+                    (m - truth[i]).abs() <= tol,
+                    "point {i}, {name}: mean {m} vs reference {} (tol {tol})",
+                    truth[i]
+                );
+            }
+        }
+        // Measured: standard deviation per sample 4.5 -> 1.1 near, 1.9 -> 1.9 far (there the
+        // tube is small and the cosine directions rarely meet it).
+        assert!(on[0].1 < 0.35 * off[0].1, "near point: {:?} with cosine samples vs {:?}", on[0], off[0]);
+        assert!(on[1].1 < 1.1 * off[1].1, "far point: {:?} with cosine samples vs {:?}", on[1], off[1]);
     }
 
     #[test]

@@ -267,6 +267,13 @@ impl Emitters {
     fn env_region_count(&self) -> usize {
         self.set.env_regions.len()
     }
+
+    /// Emitters with an extent (not a point, a VPL or a sun of angle 0): what a direction drawn
+    /// from a material can meet, so what BSDF and cosine samples are taken for.
+    #[getter]
+    fn extended_count(&self) -> usize {
+        self.set.emitters.iter().filter(|e| !e.is_delta()).count()
+    }
 }
 
 /// The light tree over emitters: one tree per (group, kind) present, built on `threads`
