@@ -138,6 +138,32 @@ fn cosine_direction(sp: &ShadingPoint, u: [f64; 2]) -> Option<Vec3> {
     (w.is_finite() && w.length_squared() > 0.0 && cosine_pdf(sp, w) > 0.0).then_some(w)
 }
 
+/// A cut node whose box's radius is at least this fraction of its centre's distance (in direction
+/// space for the world and suns) is near enough, or wide enough, that a cosine direction has a
+/// fair chance to meet its emitters (a box of this size subtends about 0.2 sr).
+const NEAR_FIELD_RATIO: f64 = 0.25;
+
+/// The point takes a cosine sample (`Direction::Cosine`): some node of its cut is in its near
+/// field (`NEAR_FIELD_RATIO`). Elsewhere, as on a floor under a small area light, the cosine
+/// direction would almost never meet an emitter and its MIS weight would be near zero when it
+/// did: a ray's cost for nothing. The choice depends on the cut only, i.e. on the point, so
+/// each point's strategies and weights stay consistent (Veach 1995: MIS per point).
+fn near_field(tree: &LightTree, infos: &[TreeInfo], cut: &[(u32, u16, f64)], sp: &ShadingPoint) -> bool {
+    let k2 = NEAR_FIELD_RATIO * NEAR_FIELD_RATIO;
+    cut.iter().any(|&(node, tk, _)| {
+        let n = &tree.nodes[node as usize];
+        let r2 = 0.25 * n.bbox.diagonal_squared() as f64;
+        let d2 = match infos[tk as usize].kind {
+            LightKind::Directional => 1.0,
+            _ => {
+                let c = n.bbox.min + (n.bbox.max - n.bbox.min) * 0.5;
+                (sp.position - c).length_squared() as f64
+            }
+        };
+        r2 >= k2 * d2
+    })
+}
+
 /// The power heuristic with exponent 2 (Veach 1995; what Cycles and pbrt-v4 use) for a
 /// sample drawn with density `own` when the other strategy would have drawn it with density
 /// `other` (each strategy's sample count folded into its density). Written as a ratio, so
@@ -630,7 +656,7 @@ fn shade_stochastic(
     let cut = select_cut(tree, infos, &c.params, sp, &pf, b, error_ratio as f64, max_cut as usize);
     let mut work = PointWork { cut_size: cut.len() as u32, ..PointWork::default() };
     let lobe = index.and(b).filter(|b| b.has_lobe());
-    let lambert = cosine && index.is_some() && has_lambert(sp, b);
+    let lambert = cosine && index.is_some() && has_lambert(sp, b) && near_field(tree, infos, &cut, sp);
     let steer = walk_steer(sp, b);
     for &(node, tk, _) in &cut {
         let t = &infos[tk as usize];
@@ -1119,6 +1145,35 @@ mod tests {
         // tube is small and the cosine directions rarely meet it).
         assert!(on[0].1 < 0.35 * off[0].1, "near point: {:?} with cosine samples vs {:?}", on[0], off[0]);
         assert!(on[1].1 < 1.1 * off[1].1, "far point: {:?} with cosine samples vs {:?}", on[1], off[1]);
+    }
+
+    #[test]
+    fn no_cosine_sample_far_from_every_emitter() {
+        // A 0.3 m square light 2 m over a diffuse floor: no node of any cut is in the near field
+        // (`near_field`), so the floor's pixels are exactly those without BSDF sampling, while a
+        // point 5 cm from the light takes the cosine sample (its estimate differs).
+        let mut set = EmitterSet::default();
+        let down = v(0.0, 0.0, -1.0);
+        let shape = Shape::Rect { corner: v(-0.15, -0.15, 2.0), ex: v(0.3, 0.0, 0.0), ey: v(0.0, 0.3, 0.0) };
+        set.emitters.push(emitter(shape, v(0.0, 0.0, 2.0), down, [10.0; 3]));
+        let set = Arc::new(set);
+        let tree = Arc::new(tree_of(&set));
+        let up = v(0.0, 0.0, 1.0);
+        let pts = vec![
+            ShadingPoint::new(v(0.3, 0.2, 0.0), up, up, [0.6; 3]),
+            ShadingPoint::new(v(0.25, 0.0, 1.95), up, up, [0.6; 3]),
+        ];
+        let rx = Receivers::diffuse(pts);
+        let p = ShadingParams::default();
+        let run = |mis: bool| {
+            let keys = (0..2).map(|i| SampleKey { seed: 3, pixel: i, sample: 0 }).collect();
+            let mut integ = StochasticIntegrator::new(set.clone(), tree.clone(), rx.clone(), p, keys, 0.02, 8, mis);
+            run_with(&mut integ, 1 << 16, |b| vec![true; b.len()]);
+            integ.estimate().radiance.clone()
+        };
+        let (on, off) = (run(true), run(false));
+        assert_eq!(on[0], off[0], "the floor took a cosine sample");
+        assert_ne!(on[1], off[1], "the point by the light took none");
     }
 
     #[test]
