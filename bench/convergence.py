@@ -114,6 +114,11 @@ CONFIGS = [
     # What the largest cut costs and buys (default 1000): near-field emitters refine the cut to that size.
     EngineConfig("stochastic_cut", "LIGHTCUTS", {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0},
                  grid(samples=(16, 64), max_cut_size=(8, 32, 128)), quick_runs=[{"samples": 16, "max_cut_size": 32}]),
+    # Small cuts and many samples (Cycles' operating point: one light sample and one BSDF or cosine sample
+    # per eye sample, here four cut nodes): where the cosine samples take the near field of emitters.
+    EngineConfig("stochastic_small_cut", "LIGHTCUTS",
+                 {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0, "max_cut_size": 4},
+                 grid(samples=(16, 64, 256)), quick_runs=[{"samples": 16}]),
     # The same with adaptive sampling: at most 256 samples, each pixel until its LC Error is below the target.
     EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC", "samples": 256},
                  grid(adaptive_threshold=(0.1, 0.05, 0.02), adaptive_min_samples=(16,)),
