@@ -89,8 +89,9 @@ def simulation_report(lights, world, renderer, wanted, settings):
             out["glossy reflections"] = "light samples only (BSDF Sampling off)"
         elif extended:
             out["glossy reflections"] = ("light samples, one BSDF sample per glossy shading point and one cosine "
-                                         "sample per shading point with a diffuse part, by multiple importance "
-                                         f"sampling ({extended} emitters with an extent)")
+                                         "sample per shading point with a diffuse part near an emitter or under "
+                                         f"the world, by multiple importance sampling ({extended} emitters with an "
+                                         "extent)")
         else:
             out["glossy reflections"] = "light samples only (every emitter is a point or a sun of angle 0)"
 

@@ -68,10 +68,10 @@ class LightcutsSceneSettings(bpy.types.PropertyGroup):
     bsdf_sampling: BoolProperty(
         name="BSDF Sampling",
         description="Surfaces also trace directions drawn from their material (the glossy lobe, and a cosine "
-                    "direction for the diffuse part), weighted against the light samples by multiple importance "
-                    "sampling: sharp reflections of area lights, spheres, emissive meshes and the world, and "
-                    "emitters close to a surface (Stochastic; Reference: the glossy lobe only). Never taken when "
-                    "every light is a point or a sun of angle 0",
+                    "direction for the diffuse part where an emitter is near), weighted against the light samples "
+                    "by multiple importance sampling: sharp reflections of area lights, spheres, emissive meshes and "
+                    "the world, and emitters close to a surface (Stochastic; Reference: the glossy lobe only). Never "
+                    "taken when every light is a point or a sun of angle 0",
         default=DEFAULTS.bsdf_sampling,
     )
     samples: IntProperty(
