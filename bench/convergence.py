@@ -119,6 +119,12 @@ CONFIGS = [
     EngineConfig("stochastic_small_cut", "LIGHTCUTS",
                  {"integrator": "STOCHASTIC", "adaptive_threshold": 0.0, "max_cut_size": 4},
                  grid(samples=(16, 64, 256)), quick_runs=[{"samples": 16}]),
+    # The defaults with a smaller largest cut, and the small cut with the default adaptive sampling (up to 512
+    # samples): what a smaller default would do where the cosine samples take the near field (README, 2026-12-25).
+    EngineConfig("default_cut", "LIGHTCUTS", {}, grid(max_cut_size=(32, 128)),
+                 scenes=("emissive_cornell", "hdri_objects", "ceiling_strips"), quick_runs=[{"max_cut_size": 32}]),
+    EngineConfig("adaptive_small_cut", "LIGHTCUTS", {"integrator": "STOCHASTIC", "max_cut_size": 4, "samples": 512},
+                 [{}], scenes=("emissive_cornell",), quick_runs=[{}]),
     # The same with adaptive sampling: at most 256 samples, each pixel until its LC Error is below the target.
     EngineConfig("adaptive", "LIGHTCUTS", {"integrator": "STOCHASTIC", "samples": 256},
                  grid(adaptive_threshold=(0.1, 0.05, 0.02), adaptive_min_samples=(16,)),
