@@ -23,8 +23,13 @@
 //!    part of the material term is shared between the two strategies by the power heuristic
 //!    (Veach 1995); the light strategy's density of a direction is the walk's probability of
 //!    choosing its emitter (`leaf_probability`, the same arithmetic as the walk) times the
-//!    emitter's own pdf. The Lambertian part stays with the light samples alone, so diffuse
-//!    points are unchanged and take no BSDF sample.
+//!    emitter's own pdf.
+//! 5. **Cosine samples.** A point with a Lambertian part near an emitter (`near_field`: a node
+//!    of its cut is large against its distance) also draws one cosine-distributed direction,
+//!    and the Lambertian part is shared the same way: a wall millimetres from an emissive tube
+//!    sees the tube fill much of its hemisphere, where the walk spreads its probability over
+//!    triangles facing away or hidden by the tube itself. Elsewhere diffuse points take light
+//!    samples alone.
 //!
 //! The importance of a node at a point is its error bound with the inverse square taken at
 //! the distance to the box centre, clamped to half the box diagonal, instead of the distance
