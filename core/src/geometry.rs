@@ -66,6 +66,11 @@ impl Aabb {
     pub fn grow(self, p: Vec3) -> Aabb {
         Aabb { min: self.min.min(p), max: self.max.max(p) }
     }
+    /// The box's centre (`min + (max - min) / 2`, exact for boxes far from the origin).
+    #[inline]
+    pub fn center(&self) -> Vec3 {
+        self.min + (self.max - self.min) * 0.5
+    }
     /// Squared diagonal (the `a_C^2` of the cluster metric); 0 for an empty box.
     #[inline]
     pub fn diagonal_squared(&self) -> f32 {

@@ -233,7 +233,7 @@ impl LightTree {
             .par_iter()
             .enumerate()
             .map(|(k, n)| {
-                let p = n.bbox.min + (n.bbox.max - n.bbox.min) * 0.5;
+                let p = n.bbox.center();
                 let code = expand21(q(p.x, scene.min.x))
                     | expand21(q(p.y, scene.min.y)) << 1
                     | expand21(q(p.z, scene.min.z)) << 2;

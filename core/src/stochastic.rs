@@ -161,7 +161,7 @@ fn near_field(tree: &LightTree, infos: &[TreeInfo], cut: &[(u32, u16, f64)], sp:
         let d2 = match infos[tk as usize].kind {
             LightKind::Directional => 1.0,
             _ => {
-                let c = n.bbox.min + (n.bbox.max - n.bbox.min) * 0.5;
+                let c = n.bbox.center();
                 (sp.position - c).length_squared() as f64
             }
         };
@@ -254,7 +254,7 @@ fn steered_bound_and_importance(
         LightKind::Directional => bound,
         _ => {
             // Replace 1/d_min^2 (in the bound) by 1/d_centre^2, d_centre at least half the diagonal.
-            let c = n.bbox.min + (n.bbox.max - n.bbox.min) * 0.5;
+            let c = n.bbox.center();
             let d2 = (sp.position - c).length_squared() as f64;
             let r2 = 0.25 * n.bbox.diagonal_squared() as f64;
             let md = prm.min_distance as f64;
@@ -508,15 +508,16 @@ pub struct StochasticIntegrator {
     /// BSDF samples with multiple importance sampling (`None`: light samples only).
     index: Option<EmitterIndex>,
     /// Cosine samples for the Lambertian parts: only where an emitter has an extent (a delta
-    /// light is never met by a direction: the samples would be wasted rays).
+    /// light is never met by a direction: the samples would be wasted rays), and then only at
+    /// points in the near field of their cut (`near_field`).
     cosine: bool,
 }
 
 impl StochasticIntegrator {
     /// `keys`: one per point (seed, pixel, sample); `error_ratio` and `max_cut` choose the cut;
     /// `bsdf_sampling`: one BSDF sample per glossy point and one cosine sample per point with a
-    /// Lambertian part, each combined with the cut's samples by multiple importance sampling
-    /// (module doc).
+    /// Lambertian part near an emitter (`near_field`), each combined with the cut's samples by
+    /// multiple importance sampling (module doc).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         set: Arc<EmitterSet>, tree: Arc<LightTree>, rx: Receivers, params: ShadingParams, keys: Vec<SampleKey>,
