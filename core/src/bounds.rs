@@ -108,6 +108,16 @@ impl PointFrame {
         PointFrame { position: sp.position, n, t, b, zero }
     }
 
+    /// The unit shading normal in f64, `None` for a zero normal.
+    #[inline]
+    pub(crate) fn normal(&self) -> Option<DVec3> {
+        if self.zero {
+            None
+        } else {
+            Some(self.n)
+        }
+    }
+
     /// `material_bound_diffuse(normal, bbox, p)` with the point's normal.
     #[inline]
     fn material_bound_diffuse(&self, bbox: &Aabb, p: Option<Vec3>) -> f64 {

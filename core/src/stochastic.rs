@@ -31,11 +31,13 @@
 //!    triangles facing away or hidden by the tube itself. Elsewhere diffuse points take light
 //!    samples alone.
 //!
-//! The importance of a node at a point is its error bound with the inverse square taken at
-//! the distance to the box centre, clamped to half the box diagonal, instead of the distance
-//! to the box (the bound would give a huge weight to every box the point is near or inside).
-//! It is zero exactly where the bound is, i.e. only where no light of the node can reach the
-//! point, so no light that contributes is ever skipped.
+//! The importance of a node at a point (the cut's estimated total) is its error bound with the
+//! inverse square taken at the distance to the box centre, clamped to half the box diagonal,
+//! instead of the distance to the box (the bound would give a huge weight to every box the
+//! point is near or inside). The walks of diffuse points weigh children by a cheaper
+//! importance over the node's bounding sphere (`walk_importance`: on an emissive mesh the
+//! box bounds were three quarters of the core's time). Both are zero only where no light of
+//! the node can reach the point, so no light that contributes is ever skipped.
 //!
 //! Random numbers come from `sampler.rs`, keyed by (seed, pixel, sample) and the node: the
 //! same scene and seed give the same pixels in any batch, thread or tile.
@@ -265,6 +267,108 @@ fn steered_bound_and_importance(
     (bound, if imp.is_finite() { imp } else { f64::MAX })
 }
 
+/// Relative widening of a node's bounding sphere in `walk_importance`: the f32 box and the
+/// f64 arithmetic round; a sphere a hair too large only makes the importance more cautious.
+const SPHERE_SLACK: f64 = 1e-5;
+
+/// `cos(max(0, a - b))` for angles `a` in [0, pi] and `b` in [0, pi] given by their cosines
+/// and sines, clamped at 0 where `a - b` is beyond pi/2: the largest cosine between a
+/// direction at angle `a` from an axis and any direction within `b` of that direction.
+#[inline]
+fn cos_reduced(cos_a: f64, sin_a: f64, cos_b: f64, sin_b: f64) -> f64 {
+    if cos_a >= cos_b {
+        return 1.0; // a <= b
+    }
+    (cos_a * cos_b + sin_a * sin_b).max(0.0)
+}
+
+/// The importance that steers the walk from a cut node down to an emitter (`choose_leaf`,
+/// `leaf_probability`) at a diffuse point, for nodes of positions (omni and oriented lights):
+/// the node's intensity weighed by the albedo, times the largest receiver cosine and emitter
+/// cosine over the node's bounding *sphere*, over the squared distance to its centre clamped
+/// to the radius, as the light trees of Cycles (Estevez and Kulla 2018) and pbrt-v4 weigh
+/// their clusters. The cosines come from the angle the sphere subtends (sin = r / d) and the
+/// emission cone's half-angle by angle-difference formulas: a few dot products and square
+/// roots, where the box bounds of `bound_and_importance` (the cut's error bound, kept for
+/// the cut itself) cost about three quarters of a walk's time on an emissive mesh.
+///
+/// Zero only where no light of the node reaches the point: every light lies in the sphere, so
+/// every direction from the point to one is within the subtended angle of the centre's, and
+/// every emitter normal within the cone. A spot's cone only zeroes the points outside it
+/// (its falloff is not weighed). `None` where the sphere form does not apply (directional
+/// nodes, glossy steering): the caller takes the bound's importance.
+#[inline]
+fn walk_importance(
+    t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Steer, prm: &ShadingParams,
+) -> Option<f64> {
+    let albedo = match steer {
+        Steer::Lambert(a) => a,
+        Steer::Lobe(_) => return None,
+    };
+    if t.kind == LightKind::Directional {
+        return None;
+    }
+    let w = albedo[0] as f64 * n.intensity[0] as f64
+        + albedo[1] as f64 * n.intensity[1] as f64
+        + albedo[2] as f64 * n.intensity[2] as f64;
+    let normal = match pf.normal() {
+        Some(v) if w > 0.0 => v,
+        _ => return Some(0.0),
+    };
+    let c = DVec3::from(n.bbox.center());
+    let r = 0.5 * (n.bbox.diagonal_squared() as f64).sqrt() * (1.0 + SPHERE_SLACK) + 1e-7;
+    let to_c = c - DVec3::from(sp.position);
+    let d2 = to_c.dot(to_c);
+    let md = prm.min_distance as f64;
+    let falloff = w / d2.max(r * r).max(md * md);
+    if d2 <= r * r {
+        return Some(falloff); // inside the sphere: lights in every direction
+    }
+    let d = d2.sqrt();
+    let (sin_u, cos_u) = (r / d, (1.0 - r * r / d2).max(0.0).sqrt());
+    // Receiver: the normal against the directions to the sphere.
+    let cos_i = normal.dot(to_c) / d;
+    let ci = cos_reduced(cos_i, (1.0 - cos_i * cos_i).max(0.0).sqrt(), cos_u, sin_u);
+    if !(ci > 0.0) {
+        return Some(0.0);
+    }
+    // Emitter: the cone's normals against the directions from the sphere to the point.
+    let ce = if n.cone.is_full() {
+        1.0
+    } else {
+        let axis = DVec3::from(n.cone.axis);
+        let len = axis.dot(axis).sqrt();
+        if !(len > 0.0) {
+            1.0
+        } else {
+            let cos_e = -axis.dot(to_c) / (len * d);
+            let ch = (n.cone.cos_half as f64).clamp(-1.0, 1.0);
+            let sh = (1.0 - ch * ch).max(0.0).sqrt();
+            // The cone's half-angle plus the subtended angle, past pi: every direction.
+            let (cos_b, sin_b) = (ch * cos_u - sh * sin_u, sh * cos_u + ch * sin_u);
+            if sin_b < 0.0 {
+                1.0
+            } else {
+                let reduced = cos_reduced(cos_e, (1.0 - cos_e * cos_e).max(0.0).sqrt(), cos_b, sin_b);
+                match t.kind {
+                    LightKind::Oriented => reduced,
+                    // A spot: light only inside its cone (widened by the sphere), unweighted there.
+                    _ => (cos_e >= cos_b - 1e-9) as u8 as f64,
+                }
+            }
+        }
+    };
+    let imp = falloff * ci * ce;
+    Some(if imp.is_finite() { imp } else { f64::MAX })
+}
+
+/// What the walk weighs a child by: `walk_importance`, or the bound's importance.
+#[inline]
+fn walk_weight(t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Steer, prm: &ShadingParams) -> f64 {
+    walk_importance(t, n, sp, pf, steer, prm)
+        .unwrap_or_else(|| steered_bound_and_importance(t, n, sp, pf, steer, prm).1)
+}
+
 #[derive(Clone, Copy, Debug)]
 struct HeapEntry {
     bound: f64,
@@ -366,8 +470,8 @@ fn choose_leaf(
         if n.is_leaf() {
             return Some((node, p, u));
         }
-        let ia = steered_bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, steer, prm).1;
-        let ib = steered_bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, steer, prm).1;
+        let ia = walk_weight(t, &tree.nodes[n.left as usize], sp, pf, steer, prm);
+        let ib = walk_weight(t, &tree.nodes[n.right as usize], sp, pf, steer, prm);
         let s = ia + ib;
         if !(s > 0.0) {
             return None;
@@ -567,8 +671,8 @@ fn leaf_probability(
     let mut node = top;
     for &child in path.iter().rev() {
         let n = &tree.nodes[node as usize];
-        let ia = steered_bound_and_importance(t, &tree.nodes[n.left as usize], sp, pf, steer, prm).1;
-        let ib = steered_bound_and_importance(t, &tree.nodes[n.right as usize], sp, pf, steer, prm).1;
+        let ia = walk_weight(t, &tree.nodes[n.left as usize], sp, pf, steer, prm);
+        let ib = walk_weight(t, &tree.nodes[n.right as usize], sp, pf, steer, prm);
         let s = ia + ib;
         if !(s > 0.0) {
             return 0.0;
@@ -1180,6 +1284,108 @@ mod tests {
         let (on, off) = (run(true), run(false));
         assert_eq!(on[0], off[0], "the floor took a cosine sample");
         assert_ne!(on[1], off[1], "the point by the light took none");
+    }
+
+    /// `walk_importance` is zero only where no light of the node reaches the point: over random
+    /// triangles, rectangles, spheres and spot lights (up to a few millimetres from the
+    /// points, some grazing), for every node and point whose walk weight is zero, no sample of
+    /// any emitter below the node lights the point (`Emitter::sample`, 256 stratified points
+    /// each, receiver cosine included). And it is positive for a node of lights that do.
+    #[test]
+    fn walk_importance_is_zero_only_where_no_light_arrives() {
+        let mut state = 0x5eed_u64;
+        let mut rnd = || {
+            state = crate::sampler::splitmix64(state);
+            (state >> 11) as f32 / (1u64 << 53) as f32
+        };
+        let mut set = EmitterSet::default();
+        for i in 0..48 {
+            let c = v(4.0 * rnd() - 2.0, 4.0 * rnd() - 2.0, 2.0 * rnd());
+            let n = v(2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0).normalized();
+            let (t, b) = crate::geometry::frame(DVec3::from(n));
+            let (t, b) = (t.to_f32(), b.to_f32());
+            let size = 0.02 + 0.6 * rnd();
+            let shape = match i % 4 {
+                0 => Shape::Triangle {
+                    a: c,
+                    b: c + t * size,
+                    c: c + b * size * (0.2 + rnd()),
+                    uv: [[0.0; 2]; 3],
+                    texture: crate::emitter::NO_TEXTURE,
+                },
+                1 => Shape::Rect { corner: c, ex: t * size, ey: b * (size * 0.3) },
+                _ => Shape::Sphere { radius: 0.02 * rnd(), soft: false },
+            };
+            let mut e = emitter(shape, c, n, [1.0 + rnd(), 1.0, 1.0]);
+            if i % 4 == 3 {
+                let half = 0.1 + 1.2 * rnd();
+                e.spot = Spot { cos_half: half.cos(), smooth_inv: 1.0 };
+            }
+            set.emitters.push(e);
+        }
+        let tree = tree_of(&set);
+        let infos = tree_infos(&set, &tree);
+        let prm = ShadingParams::default();
+        let mut leaves_below = vec![Vec::new(); tree.nodes.len()];
+        fn collect(tree: &LightTree, node: u32, out: &mut Vec<u32>) {
+            let n = &tree.nodes[node as usize];
+            if n.is_leaf() {
+                out.push(n.rep);
+            } else {
+                collect(tree, n.left, out);
+                collect(tree, n.right, out);
+            }
+        }
+        for (k, l) in leaves_below.iter_mut().enumerate() {
+            collect(&tree, k as u32, l);
+        }
+        let root_of = |node: usize| {
+            // Nodes of a root are numbered below the next root's: find the tree by walking the roots.
+            infos.iter().position(|t| {
+                let mut stack = vec![t.root];
+                while let Some(k) = stack.pop() {
+                    if k as usize == node {
+                        return true;
+                    }
+                    let n = &tree.nodes[k as usize];
+                    if !n.is_leaf() {
+                        stack.push(n.left);
+                        stack.push(n.right);
+                    }
+                }
+                false
+            })
+        };
+        let tree_index: Vec<usize> = (0..tree.nodes.len()).map(|k| root_of(k).unwrap()).collect();
+        let (mut zeros, mut checked) = (0u32, 0u32);
+        for _ in 0..400 {
+            let p = v(4.4 * rnd() - 2.2, 4.4 * rnd() - 2.2, 2.4 * rnd() - 0.2);
+            let nn = v(2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0).normalized();
+            let sp = ShadingPoint::new(p, nn, nn, [1.0; 3]);
+            let pf = PointFrame::new(&sp);
+            for (k, node) in tree.nodes.iter().enumerate() {
+                let t = &infos[tree_index[k]];
+                let w = walk_importance(t, node, &sp, &pf, Steer::Lambert([1.0; 3]), &prm).unwrap();
+                assert!(w >= 0.0 && w.is_finite());
+                let lit = leaves_below[k].iter().any(|&e| {
+                    (0..256u32).any(|j| {
+                        let u = [((j % 16) as f32 + 0.5) / 16.0, ((j / 16) as f32 + 0.5) / 16.0, 0.5];
+                        set.emitters[e as usize]
+                            .sample(&set, p, u, prm.min_distance)
+                            .is_some_and(|s| s.value.iter().any(|&c| c > 0.0) && s.wi.dot(nn) > 0.0)
+                    })
+                });
+                checked += 1;
+                if w == 0.0 {
+                    zeros += 1;
+                    assert!(!lit, "node {k} lights the point {p:?} but its walk importance is 0");
+                } else if lit {
+                    assert!(w > 0.0);
+                }
+            }
+        }
+        // The test means something: many nodes are zero (behind the point or its cone) and many are not.
+        assert!(zeros > checked / 10 && zeros < checked * 9 / 10, "{zeros} of {checked}");
     }
 
     #[test]
