@@ -151,21 +151,34 @@ impl EmitterIndex {
         for &e in &self.surfaces {
             consider(e, out, &mut nearest_triangle);
         }
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        // Front to back (the nearer child's box first), so that the nearest triangle found
+        // early prunes the boxes behind it: (node, distance at which the ray enters its box).
+        let mut boxes: Vec<(u32, f32)> = Vec::with_capacity(64);
         if let Some(tree) = tree {
             for &root in &self.spatial_roots {
-                stack.push(root);
-                while let Some(k) = stack.pop() {
-                    let node = &tree.nodes[k as usize];
+                if let Some(t) = slab(&tree.nodes[root as usize].bbox, x, inv, f32::INFINITY) {
+                    boxes.push((root, t));
+                }
+                while let Some((k, entry)) = boxes.pop() {
                     let far = nearest_triangle.map_or(f32::INFINITY, |h| h.dist);
-                    if !slab(&node.bbox, x, inv, far) {
+                    if entry > far {
                         continue;
                     }
+                    let node = &tree.nodes[k as usize];
                     if node.is_leaf() {
                         consider(node.rep, out, &mut nearest_triangle);
-                    } else {
-                        stack.push(node.left);
-                        stack.push(node.right);
+                        continue;
+                    }
+                    let a = slab(&tree.nodes[node.left as usize].bbox, x, inv, far).map(|t| (node.left, t));
+                    let b = slab(&tree.nodes[node.right as usize].bbox, x, inv, far).map(|t| (node.right, t));
+                    match (a, b) {
+                        (Some(a), Some(b)) => {
+                            let (near, farther) = if a.1 <= b.1 { (a, b) } else { (b, a) };
+                            boxes.push(farther);
+                            boxes.push(near);
+                        }
+                        (Some(c), None) | (None, Some(c)) => boxes.push(c),
+                        (None, None) => {}
                     }
                 }
             }
@@ -192,6 +205,7 @@ impl EmitterIndex {
             sun(s, out);
         }
         if let Some(tree) = tree {
+            let mut stack: Vec<u32> = Vec::with_capacity(64);
             // A baked sun disc is thousands of small suns: only the boxes holding w are opened.
             for &root in &self.directional_roots {
                 stack.push(root);
@@ -241,11 +255,12 @@ fn subtree_any(tree: &LightTree, node: u32, f: &dyn Fn(usize) -> bool) -> bool {
     false
 }
 
-/// Whether the ray from `x` with inverse direction `inv` meets the box before `far`. The box
+/// Where the ray from `x` with inverse direction `inv` enters the box (0 from inside), if it
+/// meets it before `far`. The box
 /// is widened by a relative 1e-5 (plus a little absolute slack): the emitter tests are exact
 /// in f64 and a point on a box face must not be lost to the f32 slab arithmetic.
 #[inline]
-fn slab(b: &Aabb, x: Vec3, inv: Vec3, far: f32) -> bool {
+fn slab(b: &Aabb, x: Vec3, inv: Vec3, far: f32) -> Option<f32> {
     let pad = |lo: f32, hi: f32| {
         let s = 1e-5 * (hi - lo).abs().max(lo.abs().max(hi.abs())) + 1e-6;
         (lo - s, hi + s)
@@ -259,7 +274,7 @@ fn slab(b: &Aabb, x: Vec3, inv: Vec3, far: f32) -> bool {
         if iv.is_infinite() {
             // Parallel to this slab: inside it or never.
             if o < lo || o > hi {
-                return false;
+                return None;
             }
             continue;
         }
@@ -268,8 +283,8 @@ fn slab(b: &Aabb, x: Vec3, inv: Vec3, far: f32) -> bool {
         t0 = t0.max(near);
         t1 = t1.min(farther);
         if !(t0 <= t1) {
-            return false;
+            return None;
         }
     }
-    true
+    Some(t0)
 }

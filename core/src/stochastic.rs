@@ -1430,6 +1430,55 @@ mod tests {
     }
 
     #[test]
+    fn the_tree_walk_of_a_ray_finds_what_brute_force_finds_among_many_triangles() {
+        // 960 two-sided triangles (1,920 emitters) of a tube with lights and the world around it: the front-to-back
+        // traversal that prunes boxes behind the nearest triangle finds the same emitters as
+        // testing every one, from points inside, beside and far from the tube.
+        let (mut set, tris) = emissive_tube();
+        let n_tube = set.emitters.len();
+        assert_eq!(n_tube, 2 * tris.len());
+        let mixed = scene();
+        set.emitters.extend(mixed.emitters.iter().cloned());
+        set.env = mixed.env.clone();
+        set.env_regions = mixed.env_regions.clone();
+        let tree = tree_of(&set);
+        let index = EmitterIndex::new(&set, Some(&tree));
+        let brute = EmitterIndex::new(&set, None);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut met_triangles = 0;
+        for j in 0..3000u32 {
+            let x = match j % 3 {
+                0 => v(-0.55 + 1.1 * next(), 0.2 + 0.01 * (next() - 0.5), 2.0 - 0.023 + 0.01 * (next() - 0.5)),
+                1 => v(-0.6 + 1.2 * next(), 0.2 + 0.2 * (next() - 0.5), 1.9 + 0.2 * next()),
+                _ => v(2.0 * next() - 1.0, 2.0 * next() - 1.0, 2.0 * next()),
+            };
+            let z = 2.0 * next() - 1.0;
+            let phi = std::f32::consts::TAU * next();
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let w = v(r * phi.cos(), r * phi.sin(), z);
+            a.clear();
+            b.clear();
+            index.hits(&set, Some(&tree), x, w, &mut a);
+            brute.hits(&set, None, x, w, &mut b);
+            let key = |h: &RayHit| (h.emitter, h.dist.to_bits());
+            let mut ka: Vec<(u32, u32)> = a.iter().map(key).collect();
+            let mut kb: Vec<(u32, u32)> = b.iter().map(key).collect();
+            ka.sort_unstable();
+            kb.sort_unstable();
+            assert_eq!(ka, kb, "ray {j} from {x:?} along {w:?}");
+            met_triangles += a.iter().filter(|h| (h.emitter as usize) < n_tube).count();
+        }
+        assert!(met_triangles > 500, "the rays meet the tube ({met_triangles} times)");
+    }
+
+    #[test]
     fn a_ray_finds_what_the_light_samples_reach() {
         // Every light sample's direction, traced back, meets its own emitter with the same
         // pdf and (value * pdf) radiance: `hit` inverts `sample`.
