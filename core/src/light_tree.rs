@@ -65,7 +65,8 @@ fn uniform(seed: u64, id: u32) -> f64 {
 
 #[derive(Debug, Default)]
 pub struct LightTree {
-    /// All nodes of all kinds; leaves of a kind come first, in Morton order.
+    /// All nodes of all kinds, each tree's in a range of its own ending with its root,
+    /// children before their parent and siblings side by side (`lay_out`).
     pub nodes: Vec<Node>,
     /// Root node per (group, kind) present: direct omni, oriented, directional, then
     /// the indirect group in the same kind order.
@@ -199,11 +200,55 @@ impl LightTree {
                 if ids.is_empty() {
                     continue;
                 }
+                let base = tree.nodes.len();
                 let root = tree.build_kind(ids, kind, seed, exact);
+                let root = tree.lay_out(base, root);
                 tree.roots.push(root);
             }
         }
         tree
+    }
+
+    /// Renumbers the nodes of the tree built in `base..=root` so that siblings lie side by
+    /// side and a node's first child close to it: the walk from a cut node down to a leaf
+    /// reads both children at every level, and the bottom-up build leaves them far apart in
+    /// memory (a cache miss per level). Pre-order with each pair of children placed
+    /// together (pbrt-v4's linear BVH places a node's first child next to it), then
+    /// reversed, so that, as the build left them, children come before their parent and the
+    /// root last (`cut.rs` finds a node's tree by its root, the range's end). The
+    /// representatives were drawn during the build and stay. Returns the root's index.
+    fn lay_out(&mut self, base: usize, root: u32) -> u32 {
+        let len = root as usize + 1 - base;
+        debug_assert_eq!(root as usize + 1, self.nodes.len(), "the tree's root is the last node");
+        let mut pre: Vec<u32> = Vec::with_capacity(len);
+        let mut stack: Vec<u32> = vec![root];
+        pre.push(root);
+        while let Some(k) = stack.pop() {
+            let n = &self.nodes[k as usize];
+            if n.is_leaf() {
+                continue;
+            }
+            pre.push(n.left);
+            pre.push(n.right);
+            stack.push(n.right);
+            stack.push(n.left);
+        }
+        assert_eq!(pre.len(), len, "every node of the range is reached from its root once");
+        let mut new_index = vec![NONE; len];
+        for (i, &old) in pre.iter().enumerate() {
+            new_index[old as usize - base] = (base + len - 1 - i) as u32;
+        }
+        let at = |old: u32| if old == NONE { NONE } else { new_index[old as usize - base] };
+        let mut laid = vec![self.nodes[base]; len];
+        for (k, n) in self.nodes[base..].iter().enumerate() {
+            let mut m = *n;
+            m.left = at(n.left);
+            m.right = at(n.right);
+            laid[new_index[k] as usize - base] = m;
+        }
+        self.nodes.truncate(base);
+        self.nodes.extend_from_slice(&laid);
+        base as u32 + len as u32 - 1
     }
 
     /// Group of light `light` (index into the `LightSet`).

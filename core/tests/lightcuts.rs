@@ -209,6 +209,9 @@ fn tree_invariants_hold() {
             assert_eq!(node.intensity, ls.lights[node.rep as usize].intensity);
             return vec![node.rep];
         }
+        // Layout (`LightTree::lay_out`): children before their parent, siblings side by side.
+        assert!(node.left < n && node.right < n, "node {n}: children {} {} after it", node.left, node.right);
+        assert_eq!(node.left.abs_diff(node.right), 1, "node {n}: siblings {} {} apart", node.left, node.right);
         let (a, b) = (walk(t, ls, node.left, seen), walk(t, ls, node.right, seen));
         let (ra, rb) = (t.nodes[node.left as usize].rep, t.nodes[node.right as usize].rep);
         assert!(node.rep == ra || node.rep == rb, "representative comes from a child");
@@ -231,8 +234,12 @@ fn tree_invariants_hold() {
         }
         all
     }
+    let mut start = 0u32;
     for &r in &t.roots {
-        walk(&t, &ls, r, &mut seen);
+        let leaves = walk(&t, &ls, r, &mut seen).len() as u32;
+        // Each tree's nodes fill the range that ends with its root (`cut.rs` relies on it).
+        assert_eq!(r + 1 - start, 2 * leaves - 1, "tree of root {r} starts at {start}");
+        start = r + 1;
     }
     assert!(seen.iter().all(|&s| s == 1), "every light is in exactly one leaf");
     let bpl = t.bytes_per_light(&ls);
