@@ -2,7 +2,7 @@
 options and/or rendered with other Lightcuts settings, against Cycles on the same variant.
 
     python validate/variant.py SCENE [--import-args "--offset 0.01"] [--set NAME=VALUE ...]
-                               [--engine reference|lightcuts] [--samples N] [--label TEXT]
+                               [--engine reference|lightcuts|default] [--samples N] [--label TEXT]
 
 Cycles renders are cached like the suite's (a variant with the scene's own import arguments
 reuses the suite's); figures as in the report; images in out/validate/variants/<label>/.
@@ -24,7 +24,8 @@ def main(argv=None):
     ap.add_argument("scene")
     ap.add_argument("--import-args", default="", help="options for the scene's import_scene.py")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="Lightcuts setting")
-    ap.add_argument("--engine", default="reference", choices=["reference", "lightcuts"])
+    # default: the add-on's defaults (Stochastic, adaptive) with the --set overrides, against box-filtered Cycles.
+    ap.add_argument("--engine", default="reference", choices=["reference", "lightcuts", "default"])
     ap.add_argument("--samples", type=int, help="Cycles samples (default: the scene's)")
     ap.add_argument("--label", help="output folder name (default: from the options)")
     a = ap.parse_args(argv)
@@ -45,7 +46,8 @@ def main(argv=None):
     name = a.scene if not import_args else f"{a.scene}-{key[:16]}"
     c = {}
     for samples, seed in ((n, 0), (m, 1)):
-        exr, cinfo, err = run.cycles_cached(name, blend, key, samples, seed, world, info["resolution"])
+        exr, cinfo, err = run.cycles_cached(name, blend, key, samples, seed, world, info["resolution"],
+                                            pixel_filter=run.TRUTH[a.engine])
         if err:
             print(err, file=sys.stderr)
             return 1
@@ -55,7 +57,7 @@ def main(argv=None):
     fig.update(cycles_samples=n, cycles_noise_rel=float(np.sqrt(var_n) / np.mean(c[0])),
                seconds=info["wall_seconds"], point_lights=info.get("point_lights"),
                simulated=info.get("simulated"), warnings=info.get("warnings"))
-    run.write_images(out, c[0], {a.engine: img})
+    run.write_images(out, {run.TRUTH[a.engine]: c[0]}, {a.engine: img})
     (out / "figures.json").write_text(json.dumps(fig, indent=2, default=str))
     print(f"{label}: mean ratio {fig['mean_ratio']:.4f}, rel. RMSE {100 * fig['rel_rmse']:.2f}% "
           f"(corrected {100 * fig['rel_rmse_corrected']:.2f}%, Cycles {n} spp noise "
