@@ -1431,9 +1431,9 @@ mod tests {
 
     #[test]
     fn the_tree_walk_of_a_ray_finds_what_brute_force_finds_among_many_triangles() {
-        // 960 two-sided triangles (1,920 emitters) of a tube with lights and the world around it: the front-to-back
-        // traversal that prunes boxes behind the nearest triangle finds the same emitters as
-        // testing every one, from points inside, beside and far from the tube.
+        // 960 two-sided triangles (1,920 emitters) of a tube, with lights and the world around
+        // it: the front-to-back traversal that prunes boxes behind the nearest triangle finds
+        // the same emitters as testing every one, from points inside, beside and far from the tube.
         let (mut set, tris) = emissive_tube();
         let n_tube = set.emitters.len();
         assert_eq!(n_tube, 2 * tris.len());
@@ -1447,9 +1447,7 @@ mod tests {
         let (mut a, mut b) = (Vec::new(), Vec::new());
         let mut rng = 0x2545_f491_4f6c_dd1du64;
         let mut next = || {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
+            rng = crate::sampler::splitmix64(rng);
             (rng >> 40) as f32 / (1u64 << 24) as f32
         };
         let mut met_triangles = 0;
