@@ -169,7 +169,7 @@ def generate_vpls(tracer, mesh, lights, count, bounces, seed, far, diagonal, ext
         result.rays += len(o)
         hit = prim >= 0
         prim, u, v, d, flux = prim[hit], u[hit], v[hit], d[hit], flux[hit]
-        surf = surface.hit_surface(mesh, prim, u, v, d)
+        surf = surface.hit_surface(mesh, prim, u, v, d, tracer.threads)
         pos, ng, ns = surf.position, surf.geom_normal, surf.normal
         albedo = surface.reflectance(mesh, surf)[0]
         inten = flux * albedo / math.pi

@@ -266,7 +266,7 @@ class Renderer:
 
     def _surface_points(self, prim, u, v, d):
         mesh = self.scene.mesh
-        surf = surface.hit_surface(mesh, prim, u, v, d)
+        surf = surface.hit_surface(mesh, prim, u, v, d, self.settings.threads)
         albedo, base = surface.reflectance(mesh, surf)
         material = surface.material_arrays(mesh, surf, d, base)
         f32 = lambda a: np.ascontiguousarray(a, np.float32)  # noqa: E731

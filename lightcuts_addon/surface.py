@@ -1,6 +1,6 @@
 """What a ray sees where it hits the scene: position, normals, the material's reflectance and
 emission with their textures. One function for eye rays, corner rays and photons, so that
-they all agree (numpy, no bpy)."""
+they all agree (no bpy: the per-ray geometry is the core's, the materials numpy's)."""
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,44 +37,32 @@ def _bent(mesh):
     return any(_chain(info) is not None for info in mesh.materials)
 
 
-def hit_surface(mesh, prim, u, v, d):
+def hit_surface(mesh, prim, u, v, d, threads=0):
     """The surface at hits `prim` (triangle ids), barycentrics (u, v), of rays with unit
-    directions d (k, 3).
+    directions d (k, 3) (the float32 rays Embree traced).
 
     Surfaces are two-sided as in Cycles: both normals face the ray's origin. A shading normal
     that ends up below the geometric side (strong smoothing of a coarse mesh, a flipped
     custom normal) would light the surface from inside: the geometric normal replaces it.
-    Normal and bump maps bend it further (shading_normals.py)."""
-    tri = mesh.triangles[prim]
-    v0, v1, v2 = (mesh.vertices[tri[:, k]].astype(np.float64) for k in range(3))
-    uu, vv = u[:, None].astype(np.float64), v[:, None].astype(np.float64)
-    ww = 1.0 - uu - vv
-    pos = ww * v0 + uu * v1 + vv * v2
-    ng = np.cross(v1 - v0, v2 - v0)
-    ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-300)
-    cn = mesh.corner_normals[prim].astype(np.float64)
-    ns = ww * cn[:, 0] + uu * cn[:, 1] + vv * cn[:, 2]
-    nlen = np.linalg.norm(ns, axis=1, keepdims=True)
-    ns = np.where(nlen > 1e-12, ns / np.maximum(nlen, 1e-300), ng)
-    d = np.asarray(d, np.float64)
-    front = np.sum(cn.sum(1) * d, axis=1) < 0
-    flip = np.sum(ng * d, axis=1) > 0
-    ng[flip] *= -1.0
-    ns[flip] *= -1.0
-    bad = np.sum(ns * ng, axis=1) <= 1e-6
-    ns[bad] = ng[bad]
+    The per-ray geometry runs in the core (`lightcuts_core.surface_hits`, on `threads`
+    threads, 0 = all); normal and bump maps bend the shading normal further here
+    (shading_normals.py)."""
+    from .errors import core_module  # the core, or a RenderError saying why it cannot load
+    c32 = lambda a, t=np.float32: np.ascontiguousarray(a, t)  # noqa: E731
+    textured = bool(_textured(mesh)) and len(prim) > 0
+    pos, ng, ns, front, flip, uv = core_module().surface_hits(
+        c32(mesh.vertices), c32(mesh.triangles, np.int32), c32(mesh.corner_normals), c32(prim, np.int64),
+        c32(u), c32(v), c32(d), uvs=c32(mesh.uvs) if textured else None, threads=int(threads))
     mat = mesh.material[prim]
-    uv = None
-    if _textured(mesh) and len(prim):
-        tuv = mesh.uvs[prim].astype(np.float64)
-        uv = ww * tuv[:, 0] + uu * tuv[:, 1] + vv * tuv[:, 2]
     smooth = None
     if _bent(mesh) and len(prim):
-        from . import shading_normals  # only for bent normals: this module stays loadable on its own (tests)
+        from . import shading_normals
+        d = np.asarray(d, np.float64)
+        uu, vv = np.asarray(u, np.float64)[:, None], np.asarray(v, np.float64)[:, None]
         smooth = ns
         # Bent on the side Blender's normal points to (flip-symmetric), then flipped with it.
         sign = np.where(flip, -1.0, 1.0)[:, None]
-        ns = shading_normals.perturbed(mesh, prim, np.column_stack([ww, uu, vv]), uv, ns * sign) * sign
+        ns = shading_normals.perturbed(mesh, prim, np.column_stack([1.0 - uu - vv, uu, vv]), uv, ns * sign) * sign
         glossy = np.array([_chain(info) is not None and info.kind != _DIFFUSE for info in mesh.materials])[mat]
         if glossy.any():
             ns[glossy] = shading_normals.valid_specular(ng[glossy], -d[glossy], ns[glossy])

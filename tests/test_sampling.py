@@ -1,5 +1,5 @@
-"""The samplers (lightcuts_addon/sampling.py) and the surface interaction (surface.py), without
-bpy: both are plain numpy modules, loaded by path."""
+"""The samplers (lightcuts_addon/sampling.py, a plain numpy module loaded by path) and the
+surface interaction (surface.py with the core's `surface_hits`, from the installed add-on)."""
 import importlib.util
 import pathlib
 import types
@@ -18,7 +18,6 @@ def _load(name):
 
 
 S = _load("sampling")
-SURF = _load("surface")
 
 
 def test_stratified_offsets_one_per_stratum_and_deterministic():
@@ -94,7 +93,8 @@ def _mesh(corner_normals):
         material_kind=np.uint8([0]), material_params=np.zeros((1, 11), np.float32))
 
 
-def test_surface_normals_face_the_ray_and_stay_on_the_geometric_side():
+def test_surface_normals_face_the_ray_and_stay_on_the_geometric_side(addon):
+    SURF = addon.surface
     down = np.array([[0.0, 0.0, -1.0]])
     bary = (np.array([0.2], np.float32), np.array([0.2], np.float32))
     s = SURF.hit_surface(_mesh([[0, 0, 1]] * 3), np.array([0]), *bary, down)
@@ -114,3 +114,46 @@ def test_surface_normals_face_the_ray_and_stay_on_the_geometric_side():
     albedo, base = SURF.reflectance(_mesh(tilted), s)
     assert np.allclose(albedo, 0.5) and base is None
     assert SURF.material_arrays(_mesh(tilted), s, down) is None  # all diffuse
+
+
+def test_surface_hits_lie_where_embree_says_and_bad_triangles_are_refused(addon):
+    """Rays traced by Embree against random triangles: the core's hit point is o + t d (Embree's
+    own distance), the geometric normal faces the ray and is the triangle's, the shading normal
+    is on its side; a triangle index out of range is a ValueError that names it."""
+    import lightcuts_core
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+    rng = np.random.default_rng(5)
+    nt = 64
+    verts = rng.uniform(-1, 1, (nt * 3, 3)).astype(np.float32)
+    verts[:, 2] += np.repeat(rng.uniform(-3, 3, nt), 3).astype(np.float32)
+    tris = np.arange(nt * 3, dtype=np.int32).reshape(nt, 3)
+    cn = rng.normal(size=(nt, 3, 3)).astype(np.float32)
+    cn /= np.linalg.norm(cn, axis=2, keepdims=True)
+    scene = rtcore_scene.EmbreeScene()
+    TriangleMesh(scene, verts, tris)
+    n = 4000
+    o = np.column_stack([rng.uniform(-1, 1, (n, 2)), np.full(n, 10.0)]).astype(np.float32)
+    d = np.tile(np.float32([0, 0, -1]), (n, 1)) + rng.normal(0, 0.05, (n, 3)).astype(np.float32)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d[: n // 2] *= -1.0  # half from below
+    o[: n // 2, 2] = -10.0
+    r = scene.run(o, d, dists=np.full(n, 100.0, np.float32), query='INTERSECT', output=1)
+    hit = np.asarray(r['primID']) >= 0
+    assert hit.sum() > 500
+    prim = np.asarray(r['primID'])[hit].astype(np.int64)
+    pos, ng, ns, front, flip, uv = lightcuts_core.surface_hits(
+        verts, tris, cn, prim, np.asarray(r['u'])[hit], np.asarray(r['v'])[hit], d[hit])
+    assert uv is None
+    along = o[hit].astype(np.float64) + np.asarray(r['tfar'])[hit, None] * d[hit]
+    assert np.abs(pos - along).max() < 1e-4
+    tv = verts[tris[prim]].astype(np.float64)
+    wn = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+    wn /= np.linalg.norm(wn, axis=1, keepdims=True)
+    assert np.allclose(np.abs(np.sum(ng * wn, 1)), 1.0, atol=1e-9)
+    assert (np.sum(ng * d[hit], 1) < 0).all() and (np.sum(ns * ng, 1) > 0).all()
+    assert np.array_equal(flip, np.sum(wn * d[hit], 1) > 0)
+    assert np.allclose(np.linalg.norm(ns, axis=1), 1.0)
+    with pytest.raises(ValueError, match=f"triangle {nt} is not one of the mesh's {nt} triangles"):
+        lightcuts_core.surface_hits(verts, tris, cn, np.array([0, nt]), np.zeros(2, np.float32),
+                                    np.zeros(2, np.float32), d[:2])

@@ -5,7 +5,7 @@
 /// Layers, lowest first; modules of one layer may not use each other either.
 const LAYERS: &[&[&str]] = &[
     &["vec3", "sampler"],
-    &["geometry", "shapes", "texture", "environment"],
+    &["geometry", "shapes", "texture", "environment", "surface"],
     &["lights"],
     &["brdf", "emitter"],
     &["shading"],
@@ -18,8 +18,14 @@ const LAYERS: &[&[&str]] = &[
 ];
 
 /// The files of `python/`, lowest first (`super::x` and `crate::python::x` between them).
-const PYTHON_LAYERS: &[&[&str]] =
-    &[&["arrays", "pool"], &["lights", "emitters", "input"], &["tree"], &["integrator"], &["reconstruction"], &["mod"]];
+const PYTHON_LAYERS: &[&[&str]] = &[
+    &["arrays", "pool"],
+    &["lights", "emitters", "input", "surface"],
+    &["tree"],
+    &["integrator"],
+    &["reconstruction"],
+    &["mod"],
+];
 
 fn layer(layers: &[&[&str]], name: &str) -> Option<usize> {
     layers.iter().position(|l| l.contains(&name))
