@@ -189,18 +189,6 @@ fn mis_weight(own: f64, other: f64) -> f64 {
     }
 }
 
-/// (error bound, importance) of a node at a point; both 0 when no light of it can reach the point.
-#[inline]
-fn bound_and_importance(
-    t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>, prm: &ShadingParams,
-) -> (f64, f64) {
-    let steer = match b {
-        None => Steer::Lambert(sp.albedo),
-        Some(b) => Steer::Lobe(b),
-    };
-    steered_bound_and_importance(t, n, sp, pf, steer, prm)
-}
-
 /// What the importance of a node weighs its lights by: a Lambertian reflectance, or a
 /// prepared material's full bound (its glossy lobe included).
 #[derive(Clone, Copy)]
@@ -210,23 +198,27 @@ enum Steer<'a> {
 }
 
 /// Glossy lobes wider than this (radians, `Bsdf::lobe_half_angle`: GGX roughness above
-/// about 0.5) steer the walk to a leaf like a white Lambertian surface: the lobe's bound is
-/// about three quarters of the cost of a node's importance, and a lobe that wide changes the
-/// choice between two clusters little (pbrt-v4's light BVH ignores the material altogether).
-/// The cut itself is chosen with the full bound.
-const WALK_LOBE_HALF_ANGLE: f64 = 0.5;
+/// about 0.5) steer the cut and the walk to a leaf like a white Lambertian surface: the lobe's
+/// bound is about three quarters of the cost of a node's importance (of the whole core on a
+/// glossy scene of emissive meshes), and a lobe that wide changes the choice between two
+/// clusters little (pbrt-v4's light BVH ignores the material altogether). Neither choice
+/// biases the estimate: the cut only decides which nodes are sampled separately, and a
+/// Lambertian weighting is zero only where the lobe is (below the shading horizon).
+const STEER_LOBE_HALF_ANGLE: f64 = 0.4;
 
-/// What steers the walks of a point (`choose_leaf`, `leaf_probability`: both must use it).
+/// What steers the cut and the walks of a point (`select_cut`, `choose_leaf`,
+/// `leaf_probability`: the two walks must use the same).
 #[inline]
-fn walk_steer<'a>(sp: &ShadingPoint, b: Option<&'a Bsdf>) -> Steer<'a> {
+fn steer_of<'a>(sp: &ShadingPoint, b: Option<&'a Bsdf>) -> Steer<'a> {
     match b {
         None => Steer::Lambert(sp.albedo),
-        Some(b) if b.lobe_half_angle() < WALK_LOBE_HALF_ANGLE => Steer::Lobe(b),
+        Some(b) if b.lobe_half_angle() < STEER_LOBE_HALF_ANGLE => Steer::Lobe(b),
         Some(_) => Steer::Lambert([1.0; 3]),
     }
 }
 
-/// `bound_and_importance` with the material weighting given. The importance is zero exactly
+/// (error bound, importance) of a node at a point under a material weighting; both 0 when no
+/// light of it can reach the point. The importance is zero exactly
 /// where the bound is (no light of the node reaches the point: behind its surface or its
 /// emitters); a Lambertian weighting is zero in a subset of the cases of a lobe's bound.
 #[inline]
@@ -289,7 +281,7 @@ fn cos_reduced(cos_a: f64, sin_a: f64, cos_b: f64, sin_b: f64) -> f64 {
 /// to the radius, as the light trees of Cycles (Estevez and Kulla 2018) and pbrt-v4 weigh
 /// their clusters. The cosines come from the angle the sphere subtends (sin = r / d) and the
 /// emission cone's half-angle by angle-difference formulas: a few dot products and square
-/// roots, where the box bounds of `bound_and_importance` (the cut's error bound, kept for
+/// roots, where the box bounds of `steered_bound_and_importance` (the cut's error bound, kept for
 /// the cut itself) cost about three quarters of a walk's time on an emissive mesh.
 ///
 /// Zero only where no light of the node reaches the point: every light lies in the sphere, so
@@ -407,7 +399,7 @@ struct PointWork {
 /// Chooses the cut of a point (step 1 of the module doc): (node, tree, importance) per cut node.
 #[allow(clippy::too_many_arguments)]
 fn select_cut(
-    tree: &LightTree, infos: &[TreeInfo], params: &GroupParams, sp: &ShadingPoint, pf: &PointFrame, b: Option<&Bsdf>,
+    tree: &LightTree, infos: &[TreeInfo], params: &GroupParams, sp: &ShadingPoint, pf: &PointFrame, steer: Steer,
     error_ratio: f64, max_cut: usize,
 ) -> Vec<(u32, u16, f64)> {
     let mut cut = Vec::new();
@@ -415,7 +407,7 @@ fn select_cut(
     let mut total = 0.0f64;
     for (k, t) in infos.iter().enumerate() {
         let n = &tree.nodes[t.root as usize];
-        let (bound, imp) = bound_and_importance(t, n, sp, pf, b, params.of(t.group));
+        let (bound, imp) = steered_bound_and_importance(t, n, sp, pf, steer, params.of(t.group));
         if imp <= 0.0 {
             continue;
         }
@@ -437,7 +429,7 @@ fn select_cut(
         let n = &tree.nodes[e.node as usize];
         for child in [n.left, n.right] {
             let cn = &tree.nodes[child as usize];
-            let (bound, imp) = bound_and_importance(t, cn, sp, pf, b, params.of(t.group));
+            let (bound, imp) = steered_bound_and_importance(t, cn, sp, pf, steer, params.of(t.group));
             if imp <= 0.0 {
                 continue;
             }
@@ -763,11 +755,11 @@ fn shade_stochastic(
     let b = c.rx.glossy(i);
     let pf = PointFrame::new(sp);
     let key = c.keys[i];
-    let cut = select_cut(tree, infos, &c.params, sp, &pf, b, error_ratio as f64, max_cut as usize);
+    let steer = steer_of(sp, b);
+    let cut = select_cut(tree, infos, &c.params, sp, &pf, steer, error_ratio as f64, max_cut as usize);
     let mut work = PointWork { cut_size: cut.len() as u32, ..PointWork::default() };
     let lobe = index.and(b).filter(|b| b.has_lobe());
     let lambert = cosine && index.is_some() && has_lambert(sp, b) && near_field(tree, infos, &cut, sp);
-    let steer = walk_steer(sp, b);
     for &(node, tk, _) in &cut {
         let t = &infos[tk as usize];
         let prm = c.params.of(t.group);
@@ -1400,10 +1392,10 @@ mod tests {
         for i in 0..rx.len() {
             let (sp, b) = (&rx.points[i], rx.glossy(i));
             let pf = PointFrame::new(sp);
-            let steer = walk_steer(sp, b);
+            let steer = steer_of(sp, b);
             steered[matches!(steer, Steer::Lobe(_)) as usize] += 1;
             // A coarse cut, so that the walks go several levels deep.
-            let cut = select_cut(&tree, &infos, &params, sp, &pf, b, 0.5, 4);
+            let cut = select_cut(&tree, &infos, &params, sp, &pf, steer, 0.5, 4);
             let mut sorted: Vec<(u32, u16)> = cut.iter().map(|&(n, t, _)| (n, t)).collect();
             sorted.sort_unstable_by_key(|c| c.0);
             let mut counts = vec![0u32; set.emitters.len()];
