@@ -149,3 +149,69 @@ def test_progressive_lens_samples_are_uniform_and_per_sample():
         counts = np.bincount((a[:, d] * 10).astype(int), minlength=10)
         assert ((counts - 2000.0) ** 2 / 2000.0).sum() < 27.9
     assert abs(np.corrcoef(a[:, 0], a[:, 1])[0, 1]) < 0.03
+
+
+def _numpy_rays(cam, rot, eye, frame, size, px, py, offs):
+    """Pinhole/orthographic eye rays written out in numpy from Blender's conventions (the view
+    frame interpolated, rays from the near to the far clip plane): the ground truth of the core's."""
+    tr, br, bl, tl = frame
+    u, v = (px + offs[..., 0]) / size[0], (py + offs[..., 1]) / size[1]
+    local = bl + u[:, None] * (br - bl) + v[:, None] * (tl - bl)
+    fwd = -rot[:, 2]
+    near, far = cam.clip_start, cam.clip_end
+    if cam.type == 'ORTHO':
+        o = np.column_stack([local[:, :2], np.zeros(len(local))]) @ rot.T + eye + fwd * near
+        return o, np.tile(fwd, (len(o), 1)), np.full(len(o), far - near)
+    d = local @ rot.T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    z = d @ fwd
+    return eye + d * (near / z)[:, None], d, (far - near) / z
+
+
+@pytest.mark.parametrize("kind", ["PERSP", "ORTHO"])
+def test_eye_rays_follow_the_view_frame_and_the_progressive_positions_their_hash(empty_scene, addon, kind):
+    """The core's eye rays (`lightcuts_core.camera_rays`) against numpy from the view frame, for
+    a tilted, shifted, scaled camera of either kind; the progressive sub-pixel positions (adaptive
+    sampling) against their hash written out in numpy, bit for bit."""
+    cam_ob = S.add_camera((1.0, -4.0, 2.0), (0.3, 0.5, 0.2), lens=40.0)
+    cam_ob.scale = (2.0, 2.0, 2.0)  # Blender ignores the camera's scale for its rays
+    cam = cam_ob.data
+    cam.type, cam.shift_x, cam.shift_y, cam.ortho_scale = kind, 0.1, -0.05, 3.0
+    cam.clip_start, cam.clip_end = 0.25, 40.0
+    sc = empty_scene
+    sc.camera = cam_ob
+    sc.render.resolution_x, sc.render.resolution_y = 64, 48
+    bpy.context.view_layer.update()
+    size, region, spp, seed = (64, 48), (8, 4, 20, 10), 3, 11
+    m = np.array(cam_ob.matrix_world, np.float64)
+    rot = m[:3, :3] / np.linalg.norm(m[:3, :3], axis=0, keepdims=True)
+    frame = np.array([tuple(v) for v in cam.view_frame(scene=sc)], np.float64)
+    pixels = np.arange(region[2] * region[3])
+    px = np.repeat((region[0] + pixels % region[2]).astype(np.float64), spp)
+    py = np.repeat((region[1] + pixels // region[2]).astype(np.float64), spp)
+    camera = addon.export.camera
+    for progressive in (False, True):
+        got = camera.camera_rays(sc, cam_ob, *size, region, spp=spp, seed=seed, progressive=progressive,
+                                 sample_offset=5 if progressive else 0)
+        if progressive:
+            pid = py.astype(np.uint64) * np.uint64(size[0]) + px.astype(np.uint64)
+            assert np.array_equal(got.pixel_id, pid)
+            sample = np.tile(np.arange(5, 5 + spp, dtype=np.uint64), len(pixels))
+            h = (pid * np.uint64(0x9E3779B97F4A7C15)) ^ np.uint64(seed * 0xD1B54A32D192ED03 % (1 << 64))
+            with np.errstate(over='ignore'):
+                h ^= h >> np.uint64(29)
+                h *= np.uint64(0xBF58476D1CE4E5B9)
+                h ^= h >> np.uint64(32)
+            shift = np.stack([(h & np.uint64(0xFFFFFFFF)).astype(np.float64), (h >> np.uint64(32)).astype(np.float64)],
+                             -1) / 2.0 ** 32
+            offs = np.mod(shift + (sample.astype(np.float64)[:, None] + 1.0) * [0.7548776662466927, 0.5698402909980532],
+                          1.0)
+            assert np.array_equal(got.sample, sample.astype(np.uint32))
+        else:
+            offs = np.tile(addon.sampling.stratified_offsets(spp, seed), (len(pixels), 1))
+        o, d, tfar = _numpy_rays(cam, rot, m[:3, 3], frame, size, px, py, offs)
+        assert np.abs(got.origins - o).max() < 1e-5 and np.abs(got.directions - d).max() < 1e-6
+        assert np.allclose(got.tfar, tfar, rtol=1e-6)
+        assert np.allclose(got.view_z, d @ -rot[:, 2], rtol=1e-6)
+    with pytest.raises(ValueError, match="outside the 16 x 12 image"):
+        camera.camera_rays(sc, cam_ob, 16, 12, region)

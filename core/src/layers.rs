@@ -5,7 +5,7 @@
 /// Layers, lowest first; modules of one layer may not use each other either.
 const LAYERS: &[&[&str]] = &[
     &["vec3", "sampler"],
-    &["geometry", "shapes", "texture", "environment", "surface"],
+    &["geometry", "shapes", "texture", "environment", "surface", "camera"],
     &["lights"],
     &["brdf", "emitter"],
     &["shading"],
@@ -20,7 +20,7 @@ const LAYERS: &[&[&str]] = &[
 /// The files of `python/`, lowest first (`super::x` and `crate::python::x` between them).
 const PYTHON_LAYERS: &[&[&str]] = &[
     &["arrays", "pool"],
-    &["lights", "emitters", "input", "surface"],
+    &["lights", "emitters", "input", "surface", "camera"],
     &["tree"],
     &["integrator"],
     &["reconstruction"],

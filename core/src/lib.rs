@@ -7,7 +7,7 @@
 //! 1. `vec3`: `Vec3` (f32), `DVec3` (f64), RGB helpers; `sampler`: deterministic random numbers.
 //! 2. `geometry`: `Aabb`, `Cone`, cosine bounds over boxes of vectors; `shapes`: sampling points on
 //!    emitter shapes by solid angle; `texture`: image textures; `environment`: the world map in regions;
-//!    `surface`: where a ray hits the scene's triangles (point, normals, side, UV).
+//!    `surface`: where a ray hits the scene's triangles (point, normals, side, UV); `camera`: eye rays.
 //! 3. `lights`: point lights and the light set.
 //! 4. `brdf`: materials and their bounds over a box; `emitter`: the emitters, their bounds and samples.
 //! 5. `shading`: shading points, parameters, one light's term and shadow ray.
@@ -22,6 +22,7 @@
 pub mod sampler;
 pub mod vec3;
 
+pub mod camera;
 pub mod environment;
 pub mod geometry;
 pub mod shapes;

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import core_module
 from ..sampling import stratified_offsets
 from . import lens
 
@@ -39,32 +40,15 @@ def render_region(scene, size_x, size_y):
     return 0, 0, size_x, size_y
 
 
-#: Increments of the R2 sequence (Roberts 2018) for progressive sub-pixel positions.
-_R2 = np.array([0.7548776662466927, 0.5698402909980532])
-
-
-def progressive_offsets(pixel_id, sample, seed):
-    """Sub-pixel positions (n, 2) in [0,1)^2 of samples `sample` of pixels `pixel_id`: the R2
-    sequence over the sample index, rotated per pixel by a hash of (seed, pixel), so that any
-    number of samples, added pass after pass (adaptive sampling), stays well spread."""
-    h = (np.asarray(pixel_id, np.uint64) * np.uint64(0x9E3779B97F4A7C15)) ^ np.uint64(int(seed) * 0xD1B54A32D192ED03
-                                                                                     % (1 << 64))
-    with np.errstate(over='ignore'):
-        h ^= h >> np.uint64(29)
-        h *= np.uint64(0xBF58476D1CE4E5B9)
-        h ^= h >> np.uint64(32)
-    shift = np.stack([(h & np.uint64(0xFFFFFFFF)).astype(np.float64), (h >> np.uint64(32)).astype(np.float64)],
-                     -1) / 2.0 ** 32
-    return np.mod(shift + (np.asarray(sample, np.float64)[:, None] + 1.0) * _R2, 1.0)
-
-
 def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0, pixels=None, sample_offset=0,
                 progressive=False, matrix=None, shift_x=None):
     """Eye rays for every sample of every pixel in `region` (pixels in Blender's order), or of
     the region's pixels `pixels` only (indices, row-major from the bottom row). Samples of a
     pixel are contiguous and numbered from `sample_offset`. `progressive`: sub-pixel positions
-    from `progressive_offsets` (adaptive sampling), else the same jittered strata for every
-    pixel (`stratified_offsets`; one sample is the pixel centre).
+    of the R2 sequence over the sample index, rotated per pixel by a hash of (seed, pixel), so that
+    any number of samples added pass after pass stays well spread (adaptive sampling; the core's
+    `camera::progressive_offset`), else the same jittered strata for every pixel
+    (`stratified_offsets`; one sample is the pixel centre).
 
     `matrix` (4x4) and `shift_x`: the camera of one stereo view (`RenderEngine.camera_model_matrix`
     and `camera_shift_x`) instead of the camera's own. Depth of field (the camera's DOF settings)
@@ -83,37 +67,18 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0, pixels
     if pixels is None:
         pixels = np.arange(w * h)
     pixels = np.asarray(pixels, np.int64)
-    px = (x0 + pixels % w).astype(np.float64)
-    py = (y0 + pixels // w).astype(np.float64)
-    pixel_id = np.repeat(py.astype(np.uint64) * np.uint64(size_x) + px.astype(np.uint64), spp)
-    sample = np.tile(np.arange(sample_offset, sample_offset + spp, dtype=np.uint32), len(pixels))
-    if progressive:
-        offs = progressive_offsets(pixel_id, sample, seed).reshape(len(pixels), spp, 2)
-    else:
-        offs = np.broadcast_to(stratified_offsets(spp, seed)[None], (len(pixels), spp, 2))
-    u = ((px[:, None] + offs[:, :, 0]) / size_x).ravel()
-    v = ((py[:, None] + offs[:, :, 1]) / size_y).ravel()
-    local = bl[None, :] + u[:, None] * (br - bl)[None, :] + v[:, None] * (tl - bl)[None, :]
-    forward = -rot[:, 2]
-    near, far = cam.clip_start, cam.clip_end
-    if cam.type == 'ORTHO':
-        org_local = np.column_stack([local[:, 0], local[:, 1], np.zeros(len(local))])
-        origins = org_local @ rot.T + eye + forward * near
-        dirs = np.broadcast_to(forward, origins.shape).copy()
-        zcos = np.ones(len(origins))
-        tfar = np.full(len(origins), far - near)
-        t_offset = np.full(len(origins), near)
-    elif cam.type == 'PERSP':
-        d = local @ rot.T
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
-        zcos = d @ forward
-        # Cycles clips on planes: the near distance along the ray is near / cos.
-        origins = eye + d * (near / zcos)[:, None]
-        dirs = d
-        tfar = (far - near) / zcos
-        t_offset = near / zcos
-    else:
+    if cam.type not in ('ORTHO', 'PERSP'):
         raise ValueError(f"camera type {cam.type!r} is not supported (use Perspective or Orthographic)")
+    near, far = cam.clip_start, cam.clip_end
+    # Per ray in the core (lightcuts_core.camera_rays): sub-pixel positions (the jittered strata
+    # of `stratified_offsets`, or per pixel and sample the progressive R2 positions), then the
+    # ray through the view frame from the near to the far clip plane (Cycles clips on planes).
+    px, py = x0 + pixels % w, y0 + pixels // w
+    origins, dirs, tfar, t_offset, zcos, pixel_id, sample = core_module().camera_rays(
+        px, py, int(spp), int(sample_offset), int(size_x), int(size_y), int(seed),
+        np.ascontiguousarray([bl, br, tl]), np.ascontiguousarray(rot), np.ascontiguousarray(eye), float(near),
+        float(far), cam.type == 'ORTHO', strata=None if progressive else stratified_offsets(spp, seed))
+    forward = -rot[:, 2]
     pixel = np.repeat(np.arange(len(pixels)), spp)
     thin = lens.thin_lens(cam, m)
     if thin is not None:
@@ -122,7 +87,7 @@ def camera_rays(scene, camera_obj, size_x, size_y, region, spp=1, seed=0, pixels
             ab = lens.progressive_lens_samples(pixel_id, sample, seed)
         else:
             # Lens samples per (absolute pixel, sample): the same whatever the tiling.
-            ab = lens.lens_samples(px.astype(np.int64), py.astype(np.int64), spp, seed)
+            ab = lens.lens_samples(px, py, spp, seed)
         origins, dirs, zcos, t_offset = thin.rays(ab, origins, dirs, rot, eye, near, cam.type)
     return CameraExport(
         origins=np.ascontiguousarray(origins, dtype=np.float32),

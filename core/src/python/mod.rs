@@ -3,11 +3,12 @@
 //!
 //! The module `lightcuts_core`, registered here, and its files (lowest first, see
 //! `layers.rs`): `arrays.rs` (numpy checks), `pool.rs` (thread pools), `lights.rs`
-//! (`Lights`), `emitters.rs` (`Emitters`, `EmitterTree`), `input.rs` (`ShadingInput`, `ShadingParams`, `eval_brdf`), `surface.rs` (`surface_hits`), `tree.rs`
+//! (`Lights`), `emitters.rs` (`Emitters`, `EmitterTree`), `input.rs` (`ShadingInput`, `ShadingParams`, `eval_brdf`), `surface.rs` (`surface_hits`), `camera.rs` (`camera_rays`), `tree.rs`
 //! (`LightTree`), `integrator.rs` (`Integrator`), `reconstruction.rs` (`CornerCuts`,
 //! `ReconstructionCuts`). Top layer of the crate: uses any core module.
 
 mod arrays;
+mod camera;
 mod emitters;
 mod input;
 mod integrator;
@@ -38,6 +39,7 @@ fn lightcuts_core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<reconstruction::ReconstructionCuts>()?;
     m.add_function(wrap_pyfunction!(input::eval_brdf, m)?)?;
     m.add_function(wrap_pyfunction!(surface::surface_hits, m)?)?;
+    m.add_function(wrap_pyfunction!(camera::camera_rays, m)?)?;
     m.add_function(wrap_pyfunction!(thread_count, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
