@@ -120,9 +120,10 @@ def test_surface_hits_lie_where_embree_says_and_bad_triangles_are_refused(addon)
     """Rays traced by Embree against random triangles: the core's hit point is o + t d (Embree's
     own distance), the geometric normal faces the ray and is the triangle's, the shading normal
     is on its side; a triangle index out of range is a ValueError that names it."""
-    import lightcuts_core
     from embreex import rtcore_scene
     from embreex.mesh_construction import TriangleMesh
+
+    import lightcuts_core
     rng = np.random.default_rng(5)
     nt = 64
     verts = rng.uniform(-1, 1, (nt * 3, 3)).astype(np.float32)
