@@ -41,23 +41,25 @@ def hdri(sc, name="forest.exr"):
     nt.nodes["Background"].inputs['Strength'].default_value = 1.0
 
 
-def error_against_cycles(sc, samples, cycles_samples, bsdf_sampling=True, leave_out_above=None):
+def error_against_cycles(sc, samples, cycles_samples, bsdf_sampling=True, leave_out_above=None, seeds=2):
     """Our image against Cycles' with both noises measured (two seeds each) and subtracted:
     (relative RMSE of the difference that noise does not explain, mean ratio, our relative
     noise, Cycles' relative noise at our sample count), each of the mean of two seeds, over the
     mean of Cycles'. The noises compare at equal samples: a reflected sun is one pixel of
     fireflies in both, and Cycles' quasi-Monte Carlo sampling does not fall as 1/sqrt(n) there.
     `leave_out_above`: the pixels of Cycles' image brighter than this times its mean are left out
-    of the error beyond noise (a reflected sun: one pixel whose noise two seeds cannot measure)."""
-    o0, o1 = (_stochastic(sc, samples, bsdf_sampling, seed=s).mean(-1) for s in (0, 1))
+    of the error beyond noise (a reflected sun: one pixel whose noise two seeds cannot measure).
+    `seeds`: our renders (two or more); their spread measures our noise, the better the more."""
+    o = np.stack([_stochastic(sc, samples, bsdf_sampling, seed=s).mean(-1) for s in range(seeds)])
     r0, r1 = (S.rgb(S.render_cycles(sc, samples=cycles_samples, seed=s, box_filter=True)).mean(-1) for s in (0, 1))
     e0, e1 = (S.rgb(S.render_cycles(sc, samples=samples, seed=s + 2, box_filter=True)).mean(-1) for s in (0, 1))
-    assert np.isfinite(o0).all() and np.isfinite(o1).all()
-    ours, ref = 0.5 * (o0 + o1), 0.5 * (r0 + r1)
-    # The mean of two seeds has a quarter of the variance of their difference.
+    assert np.isfinite(o).all()
+    ours, ref = o.mean(0), 0.5 * (r0 + r1)
+    # The variance of the mean of k seeds: their sample variance over k (two seeds: a quarter of
+    # the squared difference).
     m = ref.mean()
     keep = np.ones(ref.shape, bool) if leave_out_above is None else ref <= leave_out_above * m
-    n_ours, n_ref = np.mean((o0 - o1)[keep] ** 2) / 4.0, np.mean((r0 - r1)[keep] ** 2) / 4.0
+    n_ours, n_ref = np.mean(o.var(0, ddof=1)[keep]) / seeds, np.mean((r0 - r1)[keep] ** 2) / 4.0
     bias2 = max(0.0, np.mean((ours - ref)[keep] ** 2) - n_ours - n_ref)
     return np.sqrt(bias2) / m, ours.mean() / m, np.sqrt(n_ours) / m, np.sqrt(np.mean((e0 - e1) ** 2) / 4.0) / m
 
@@ -77,7 +79,11 @@ def test_metal_sphere_reflects_the_hdri_as_cycles(empty_scene, roughness):
     sc = metal_sphere(roughness)
     hdri(sc)
     # From 0.1 up the error beyond noise is judged without the reflected sun (below).
-    err, ratio, n_ours, n_ref = error_against_cycles(sc, 32, 128, leave_out_above=20.0 if roughness >= 0.1 else None)
+    # Four seeds of ours: the reflected sun's few pixels carry most of the variance, and two seeds'
+    # estimate of it varies so much that the error beyond noise varied from 0.05 to 0.08 over pairs
+    # of seeds at roughness 0.1 (2026-12-25, with the cut steered like a Lambertian surface).
+    err, ratio, n_ours, n_ref = error_against_cycles(sc, 32, 128, leave_out_above=20.0 if roughness >= 0.1 else None,
+                                                     seeds=4)
     _report(f"HDRI, roughness {roughness}", err, ratio, n_ours, n_ref)
     assert abs(ratio - 1.0) < 0.03
     # Our noise within 2.5x Cycles' at the same samples (measured 0.2x-2.0x: README; the reflected

@@ -34,10 +34,12 @@
 //! The importance of a node at a point (the cut's estimated total) is its error bound with the
 //! inverse square taken at the distance to the box centre, clamped to half the box diagonal,
 //! instead of the distance to the box (the bound would give a huge weight to every box the
-//! point is near or inside). The walks of diffuse points weigh children by a cheaper
-//! importance over the node's bounding sphere (`walk_importance`: on an emissive mesh the
-//! box bounds were three quarters of the core's time). Both are zero only where no light of
-//! the node can reach the point, so no light that contributes is ever skipped.
+//! point is near or inside). The walks weigh children by a cheaper importance over the node's
+//! bounding sphere (`walk_importance`: on an emissive mesh the box bounds were three quarters
+//! of the core's time). Both weigh the material as a Lambertian surface (`steer_of`: a glossy
+//! lobe is left to the BSDF samples, as in Cycles' and pbrt-v4's light trees). Both are zero
+//! only where no light of the node can reach the point, so no light that contributes is ever
+//! skipped.
 //!
 //! Random numbers come from `sampler.rs`, keyed by (seed, pixel, sample) and the node: the
 //! same scene and seed give the same pixels in any batch, thread or tile.
@@ -59,7 +61,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::bounds::{cluster_bound_at, cluster_bound_bsdf, inverse_square_bound, PointFrame};
+use crate::bounds::{cluster_bound_at, inverse_square_bound, PointFrame};
 use crate::brdf::Bsdf;
 use crate::emitter::{EmitterSample, EmitterSet};
 use crate::emitter_hits::{EmitterIndex, RayHit};
@@ -189,58 +191,38 @@ fn mis_weight(own: f64, other: f64) -> f64 {
     }
 }
 
-/// What the importance of a node weighs its lights by: a Lambertian reflectance, or a
-/// prepared material's full bound (its glossy lobe included).
-#[derive(Clone, Copy)]
-enum Steer<'a> {
-    Lambert(Rgb),
-    Lobe(&'a Bsdf),
-}
-
-/// Glossy lobes wider than this (radians, `Bsdf::lobe_half_angle`: GGX roughness above
-/// about 0.45, so Principled's default 0.5 too) steer the cut and the walk to a leaf like a
-/// white Lambertian surface: the lobe's bound is about three quarters of the cost of a node's
-/// importance, and a lobe that wide changes the choice between two clusters little (pbrt-v4's
-/// light BVH ignores the material altogether; BSDF samples with MIS take the highlights).
-/// Measured on ufo_glow's roughness-0.5 ground: the same error at 16 spp, 55% less time. Neither choice
-/// biases the estimate: the cut only decides which nodes are sampled separately, and a
-/// Lambertian weighting is zero only where the lobe is (below the shading horizon).
-const STEER_LOBE_HALF_ANGLE: f64 = 0.4;
-
-/// What steers the cut and the walks of a point (`select_cut`, `choose_leaf`,
-/// `leaf_probability`: the two walks must use the same).
+/// The Lambertian reflectance that steers the cut and the walks of a point (`select_cut`,
+/// `choose_leaf`, `leaf_probability`: the two walks must use the same): its albedo at a
+/// diffuse point, white at a point with a glossy lobe of any width. As in the light trees of
+/// Cycles (Estevez and Kulla 2018) and pbrt-v4, the material's lobe does not weigh the
+/// clusters: BSDF samples with MIS take the highlights. Measured against the lobe's bound over
+/// each cluster box for lobes below 0.4 rad (before 2026-12-25 13:00; README): glossy_hdri's
+/// defaults 14.1% (raw) in 43 s -> 7.4% in 20 s, hdri_objects about 1.35x faster at equal
+/// error, veach_plates the same; that bound was three quarters of the core on glossy scenes.
+/// Not biased either way: the cut only chooses which nodes are sampled, and a Lambertian
+/// weighting is zero only where the lobe is (below the shading horizon).
 #[inline]
-fn steer_of<'a>(sp: &ShadingPoint, b: Option<&'a Bsdf>) -> Steer<'a> {
+fn steer_of(sp: &ShadingPoint, b: Option<&Bsdf>) -> Rgb {
     match b {
-        None => Steer::Lambert(sp.albedo),
-        Some(b) if b.lobe_half_angle() < STEER_LOBE_HALF_ANGLE => Steer::Lobe(b),
-        Some(_) => Steer::Lambert([1.0; 3]),
+        None => sp.albedo,
+        Some(_) => [1.0; 3],
     }
 }
 
-/// (error bound, importance) of a node at a point under a material weighting; both 0 when no
-/// light of it can reach the point. The importance is zero exactly
-/// where the bound is (no light of the node reaches the point: behind its surface or its
-/// emitters); a Lambertian weighting is zero in a subset of the cases of a lobe's bound.
+/// (error bound, importance) of a node at a point whose material is weighed as a Lambertian
+/// reflectance `albedo`; both 0 when no light of the node can reach the point (behind its
+/// surface or its emitters).
 #[inline]
 fn steered_bound_and_importance(
-    t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Steer, prm: &ShadingParams,
+    t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, albedo: Rgb, prm: &ShadingParams,
 ) -> (f64, f64) {
-    let bound = match steer {
-        Steer::Lambert(albedo) => {
-            let w = albedo[0] as f64 * n.intensity[0] as f64
-                + albedo[1] as f64 * n.intensity[1] as f64
-                + albedo[2] as f64 * n.intensity[2] as f64;
-            if w <= 0.0 {
-                return (0.0, 0.0);
-            }
-            cluster_bound_at(t.kind, &n.bbox, &n.cone, pf, prm) * w
-        }
-        Steer::Lobe(b) => {
-            let m = cluster_bound_bsdf(t.kind, &n.bbox, &n.cone, sp, b, prm);
-            m[0] * n.intensity[0] as f64 + m[1] * n.intensity[1] as f64 + m[2] * n.intensity[2] as f64
-        }
-    };
+    let w = albedo[0] as f64 * n.intensity[0] as f64
+        + albedo[1] as f64 * n.intensity[1] as f64
+        + albedo[2] as f64 * n.intensity[2] as f64;
+    if w <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let bound = cluster_bound_at(t.kind, &n.bbox, &n.cone, pf, prm) * w;
     if !(bound > 0.0) {
         return (0.0, 0.0);
     }
@@ -289,15 +271,11 @@ fn cos_reduced(cos_a: f64, sin_a: f64, cos_b: f64, sin_b: f64) -> f64 {
 /// every direction from the point to one is within the subtended angle of the centre's, and
 /// every emitter normal within the cone. A spot's cone only zeroes the points outside it
 /// (its falloff is not weighed). `None` where the sphere form does not apply (directional
-/// nodes, glossy steering): the caller takes the bound's importance.
+/// nodes): the caller takes the bound's importance.
 #[inline]
 fn walk_importance(
-    t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Steer, prm: &ShadingParams,
+    t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, albedo: Rgb, prm: &ShadingParams,
 ) -> Option<f64> {
-    let albedo = match steer {
-        Steer::Lambert(a) => a,
-        Steer::Lobe(_) => return None,
-    };
     if t.kind == LightKind::Directional {
         return None;
     }
@@ -357,7 +335,7 @@ fn walk_importance(
 
 /// What the walk weighs a child by: `walk_importance`, or the bound's importance.
 #[inline]
-fn walk_weight(t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Steer, prm: &ShadingParams) -> f64 {
+fn walk_weight(t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Rgb, prm: &ShadingParams) -> f64 {
     walk_importance(t, n, sp, pf, steer, prm)
         .unwrap_or_else(|| steered_bound_and_importance(t, n, sp, pf, steer, prm).1)
 }
@@ -400,7 +378,7 @@ struct PointWork {
 /// Chooses the cut of a point (step 1 of the module doc): (node, tree, importance) per cut node.
 #[allow(clippy::too_many_arguments)]
 fn select_cut(
-    tree: &LightTree, infos: &[TreeInfo], params: &GroupParams, sp: &ShadingPoint, pf: &PointFrame, steer: Steer,
+    tree: &LightTree, infos: &[TreeInfo], params: &GroupParams, sp: &ShadingPoint, pf: &PointFrame, steer: Rgb,
     error_ratio: f64, max_cut: usize,
 ) -> Vec<(u32, u16, f64)> {
     let mut cut = Vec::new();
@@ -454,7 +432,7 @@ fn select_cut(
 /// can contribute.
 #[allow(clippy::too_many_arguments)]
 fn choose_leaf(
-    tree: &LightTree, t: &TreeInfo, mut node: u32, mut u: f64, sp: &ShadingPoint, pf: &PointFrame, steer: Steer,
+    tree: &LightTree, t: &TreeInfo, mut node: u32, mut u: f64, sp: &ShadingPoint, pf: &PointFrame, steer: Rgb,
     prm: &ShadingParams,
 ) -> Option<(u32, f64, f64)> {
     let mut p = 1.0f64;
@@ -644,7 +622,7 @@ impl StochasticIntegrator {
 #[allow(clippy::too_many_arguments)]
 fn leaf_probability(
     tree: &LightTree, infos: &[TreeInfo], index: &EmitterIndex, cut: &[(u32, u16)], leaf: u32, sp: &ShadingPoint,
-    pf: &PointFrame, steer: Steer, params: &GroupParams,
+    pf: &PointFrame, steer: Rgb, params: &GroupParams,
 ) -> f64 {
     let mut path: Vec<u32> = Vec::with_capacity(32);
     let mut k = leaf;
@@ -1022,7 +1000,7 @@ mod tests {
             principled([0.2, 0.4, 0.6], 0.0, 0.2),
             Material::Phong { kd: [0.2; 3], ks: [0.6; 3], exponent: 60.0 },
             Material::Ward { kd: [0.1; 3], ks: [0.5; 3], alpha: 0.15 },
-            // A lobe wide enough that the walks are steered as for a Lambertian surface.
+            // A wide lobe.
             principled([0.7, 0.7, 0.2], 0.0, 0.8),
             // Lambertian only: the diffuse path, light samples and a cosine sample by MIS.
             Material::Diffuse { albedo: [0.6, 0.5, 0.4] },
@@ -1358,7 +1336,7 @@ mod tests {
             let pf = PointFrame::new(&sp);
             for (k, node) in tree.nodes.iter().enumerate() {
                 let t = &infos[tree_index[k]];
-                let w = walk_importance(t, node, &sp, &pf, Steer::Lambert([1.0; 3]), &prm).unwrap();
+                let w = walk_importance(t, node, &sp, &pf, [1.0; 3], &prm).unwrap();
                 assert!(w >= 0.0 && w.is_finite());
                 let lit = leaves_below[k].iter().any(|&e| {
                     (0..256u32).any(|j| {
@@ -1389,12 +1367,10 @@ mod tests {
         let index = EmitterIndex::new(&set, Some(&tree));
         let rx = receivers();
         let params = GroupParams::new(ShadingParams::default());
-        let mut steered = [0; 2]; // walks steered without and with the glossy lobe
         for i in 0..rx.len() {
             let (sp, b) = (&rx.points[i], rx.glossy(i));
             let pf = PointFrame::new(sp);
             let steer = steer_of(sp, b);
-            steered[matches!(steer, Steer::Lobe(_)) as usize] += 1;
             // A coarse cut, so that the walks go several levels deep.
             let cut = select_cut(&tree, &infos, &params, sp, &pf, steer, 0.5, 4);
             let mut sorted: Vec<(u32, u16)> = cut.iter().map(|&(n, t, _)| (n, t)).collect();
@@ -1419,7 +1395,6 @@ mod tests {
                 assert!((f - q).abs() <= 2.0 / walks as f64 + 1e-9, "point {i}, emitter {e}: frequency {f} vs PMF {q}");
             }
         }
-        assert!(steered[0] > 0 && steered[1] > 0, "both kinds of walk are tried: {steered:?}");
     }
 
     #[test]
