@@ -46,8 +46,8 @@ def group_world(rgb=(0.2, 0.4, 0.6)):
 
 
 def bake(world_mod, world, tmp_path):
-    env, _patch, _secs, cached = world_mod.bake_world(world, bpy.context.scene.frame_current, 64, 32, samples=1,
-                                                      cache_dir=str(tmp_path))
+    env, _patch, _secs, cached, _azimuth = world_mod.bake_world(world, bpy.context.scene.frame_current, 64, 32,
+                                                                samples=1, cache_dir=str(tmp_path))
     return env.reshape(-1, 3).mean(0), cached
 
 

@@ -9,7 +9,9 @@
 //! u = 0.5 - atan2(y, x) / (2 pi), v = 0.5 + elevation / pi, row 0 at the top (v = 1). Pixel
 //! (column c, row r) spans azimuths 2 pi (0.5 - (c + 1) / w) .. 2 pi (0.5 - c / w) and
 //! elevations pi (0.5 - (r + 1) / h) .. pi (0.5 - r / h); its solid angle is
-//! (2 pi / w) (sin top - sin bottom).
+//! (2 pi / w) (sin top - sin bottom). A map may be turned about +Z by `azimuth` (radians, added to
+//! every pixel's azimuths): a world whose image is rotated by a Mapping node is baked on a grid
+//! turned with it, so that its pixels are the image's texels (`lightcuts_addon/export/world.py`).
 //!
 //! Memory: the map (12 bytes a pixel) and one f64 running sum of the pixel powers along each
 //! row (8 bytes a pixel), which serves the importance sampling of any block of any size: a
@@ -51,6 +53,8 @@ pub struct EnvMap {
     cum: Vec<f64>,
     /// Solid angle of a pixel of each row.
     omega: Vec<f64>,
+    /// Azimuth (radians) added to every pixel's azimuth range (0: Blender's convention).
+    azimuth: f64,
 }
 
 /// Widening of the region cones (in cosine) and boxes, beyond the f64 bounds: an f32
@@ -84,7 +88,8 @@ fn direction(phi: f64, s: f64) -> DVec3 {
     DVec3::new(c * phi.cos(), c * phi.sin(), s)
 }
 
-/// The range of cos (or, with `shift` = pi/2, sin) over [lo, hi] (lo <= hi, within [-pi, pi]).
+/// The range of cos (or, with `shift` = pi/2, sin) over [lo, hi] (lo <= hi, within [-2 pi, 2 pi]:
+/// a turned map's azimuths).
 fn cos_range(lo: f64, hi: f64, shift: f64) -> (f64, f64) {
     let (a, b) = ((lo - shift).cos(), (hi - shift).cos());
     let (mut mn, mut mx) = (a.min(b), a.max(b));
@@ -135,7 +140,21 @@ impl EnvMap {
                 cum.push(acc);
             }
         }
-        Ok(EnvMap { width, height, pixels, cum, omega })
+        Ok(EnvMap { width, height, pixels, cum, omega, azimuth: 0.0 })
+    }
+
+    /// The same map turned about +Z by `azimuth` radians (column c then spans the azimuths of
+    /// the module's convention plus `azimuth`). Regions must be made after the turn.
+    pub fn with_azimuth(mut self, azimuth: f64) -> Result<EnvMap, String> {
+        if !azimuth.is_finite() {
+            return Err(format!("environment map azimuth must be finite, got {azimuth}"));
+        }
+        // Within one turn: the ranges of `cos_range` stay within [-3 pi, 3 pi].
+        self.azimuth = azimuth.rem_euclid(TAU);
+        if self.azimuth > PI {
+            self.azimuth -= TAU;
+        }
+        Ok(self)
     }
 
     pub fn width(&self) -> u32 {
@@ -149,7 +168,7 @@ impl EnvMap {
     #[inline]
     fn phi_range(&self, c0: u32, c1: u32) -> (f64, f64) {
         let w = self.width as f64;
-        (TAU * (0.5 - c1 as f64 / w), TAU * (0.5 - c0 as f64 / w))
+        (TAU * (0.5 - c1 as f64 / w) + self.azimuth, TAU * (0.5 - c0 as f64 / w) + self.azimuth)
     }
     #[inline]
     fn elevation_range(&self, r0: u32, r1: u32) -> (f64, f64) {
@@ -187,7 +206,8 @@ impl EnvMap {
         if d == DVec3::ZERO || !d.is_finite() {
             return None;
         }
-        let u = 0.5 - d.y.atan2(d.x) / TAU;
+        let u = 0.5 - (d.y.atan2(d.x) - self.azimuth) / TAU;
+        let u = u - u.floor(); // a turned map wraps around
         let v = 0.5 + d.z.clamp(-1.0, 1.0).asin() / PI;
         let c = ((u * self.width as f64).floor().max(0.0) as u32).min(self.width - 1);
         let r = (((1.0 - v) * self.height as f64).floor().max(0.0) as u32).min(self.height - 1);

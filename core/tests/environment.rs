@@ -285,3 +285,65 @@ fn estimate_of_a_smooth_map_is_unbiased() {
         assert!((mean - exact).abs() < 4.0 * se, "irradiance {mean} +- {se} against {exact}");
     }
 }
+
+#[test]
+fn a_turned_map_is_the_same_map_turned() {
+    // `with_azimuth`: pixel (c, r) spans the azimuths of the unturned pixel plus the turn. Its
+    // directions fall in it (pixel, radiance), its region's cone and box hold them, and samples
+    // keep pdf and radiance consistent, with the same per-pixel powers as the unturned map.
+    let (w, h) = (48u32, 24u32);
+    let mut rng = Rng(12);
+    for az in [0.3f64, -2.0, PI, 1e-3, 5.0, -TAU / w as f64 * 0.5] {
+        let (plain, px) = test_map(w, h, 3);
+        let m = test_map(w, h, 3).0.with_azimuth(az).unwrap();
+        for r in 0..h {
+            for c in 0..w {
+                let ((p0, p1), (s0, s1)) = pixel_bounds(w, h, c, r);
+                for _ in 0..3 {
+                    let d = dir(rng.range(p0, p1) + az, rng.range(s0, s1)).to_f32();
+                    if let Some((cc, rr)) = m.pixel(d) {
+                        // f32 rounding may move a direction on a pixel's edge to its neighbour.
+                        assert!((cc == c || (cc as i64 - c as i64).rem_euclid(w as i64) <= 1
+                            || (c as i64 - cc as i64).rem_euclid(w as i64) <= 1) && rr.abs_diff(r) <= 1,
+                            "az {az}: ({c},{r}) -> ({cc},{rr})");
+                    }
+                }
+                let centre = dir(0.5 * (p0 + p1) + az, 0.5 * (s0 + s1)).to_f32();
+                assert_eq!(m.pixel(centre), Some((c, r)), "az {az}: centre of ({c},{r})");
+                assert_eq!(m.radiance(centre), px[(r * w + c) as usize]);
+            }
+        }
+        let (turned, regions) = (m.regions(8), plain.regions(8));
+        assert_eq!(turned.len(), regions.len());
+        for (g, q) in turned.iter().zip(&regions) {
+            assert_eq!((g.x0, g.y0, g.x1, g.y1, g.irradiance), (q.x0, q.y0, q.x1, q.y1, q.irradiance));
+            for y in g.y0..g.y1 {
+                for x in g.x0..g.x1 {
+                    let ((p0, p1), (s0, s1)) = pixel_bounds(w, h, x, y);
+                    for (p, s) in [(p0, s0), (p1, s1), (p0, s1), (p1, s0), (rng.range(p0, p1), rng.range(s0, s1))] {
+                        let d = dir(p + az, s).to_f32();
+                        let dot = d.x * g.axis.x + d.y * g.axis.y + d.z * g.axis.z;
+                        assert!(dot >= g.cos_half, "az {az}: {d:?} outside the cone of region ({x},{y})");
+                        for k in 0..3 {
+                            let v = [d.x, d.y, d.z][k];
+                            assert!([g.dir_min.x, g.dir_min.y, g.dir_min.z][k] <= v
+                                && v <= [g.dir_max.x, g.dir_max.y, g.dir_max.z][k], "az {az}: outside the box");
+                        }
+                    }
+                }
+            }
+            for _ in 0..200 {
+                let u = [rng.f() as f32, rng.f() as f32, rng.f() as f32];
+                let (d, pdf, rad) = m.sample(g, u).expect("a sample");
+                assert_eq!(m.pdf(g, d), pdf);
+                assert_eq!(m.radiance(d), rad);
+                let (c, r) = m.pixel(d).unwrap();
+                assert!((g.x0..g.x1).contains(&c) && (g.y0..g.y1).contains(&r));
+                // The same pixel's pdf as in the unturned map (its power over the region's).
+                let ((p0, p1), (s0, s1)) = pixel_bounds(w, h, c, r);
+                assert_eq!(plain.pdf(q, dir(0.5 * (p0 + p1), 0.5 * (s0 + s1)).to_f32()), pdf);
+            }
+        }
+    }
+    assert!(test_map(4, 2, 1).0.with_azimuth(f64::NAN).is_err());
+}

@@ -47,6 +47,7 @@ class EmitterExport:
     counts: dict = field(default_factory=dict)  # Blender light type -> (sources, emitters)
     warnings: list = field(default_factory=list)
     env: np.ndarray = None  # (h, w, 3) float32 equirectangular radiance, row 0 = top, or None
+    env_azimuth: float = 0.0  # radians the map is turned about +Z (world.WorldExport.azimuth)
 
     def __len__(self):
         return len(self.shape)
@@ -63,7 +64,8 @@ class EmitterExport:
         kw = {} if touching is None else {"touching": np.ascontiguousarray(touching, bool)}
         return core.Emitters(self.shape, self.position, self.normal, self.radiance, self.p, self.scalar,
                              self.spot_cos_half, self.spot_smooth_inv, self.cast_shadow, group=self.group,
-                             uv=self.uv, texture=self.texture, textures=tex, env=env, env_tile=ENV_TILE, **kw)
+                             uv=self.uv, texture=self.texture, textures=tex, env=env, env_tile=ENV_TILE,
+                             env_azimuth=float(self.env_azimuth), **kw)
 
 
 class _Rows:
@@ -141,8 +143,9 @@ def concatenate(parts):
     out.source = np.concatenate(src).astype(np.int32)
     out.texture = np.concatenate(tex).astype(np.int32)
     out.source_names, out.textures = names, textures
-    envs = [p.env for p in parts if p.env is not None]
-    out.env = envs[0] if envs else None
+    envs = [p for p in parts if p.env is not None]
+    if envs:
+        out.env, out.env_azimuth = envs[0].env, envs[0].env_azimuth
     return out
 
 
@@ -318,7 +321,7 @@ def world_emitters(world):
     patch = getattr(world, "patch", None)
     if patch is not None:
         from .world import pixel_directions
-        dirs, _ = pixel_directions(*env.shape[:2])
+        dirs, _ = pixel_directions(*env.shape[:2], world.azimuth)
         env = np.where(patch.covers(dirs)[..., None], 0.0, env).astype(np.float32)
         pdirs, pomega = patch.directions_and_solid_angles()
         irr = patch.radiance * pomega[..., None]
@@ -332,6 +335,7 @@ def world_emitters(world):
             b.add(SUN, d, (0.0, 0.0, 0.0), e, scalar=cos_half, contact=False, name=name)
     out = b.finish()
     out.env = np.ascontiguousarray(env)
+    out.env_azimuth = float(world.azimuth)
     out.counts = {'WORLD': (1, len(out))}
     out.source_names = out.source_names or [name]
     return out

@@ -15,7 +15,12 @@ rays miss the geometry.
   (a sun disc) get many small regions and dim sky few large ones.
 
 Equirectangular convention (Blender's): u = 0.5 - atan2(y, x) / (2 pi), v = 0.5 + elevation / pi;
-map row 0 is the top (v = 1).
+map row 0 is the top (v = 1). A map may be turned about +Z by `azimuth` radians (every pixel's
+azimuth plus it): an Environment Texture rotated about Z by a Mapping node (the usual way to turn an
+HDRI) is baked on a grid turned with it, so that map pixels fall on the image's texels
+(`texel_azimuth`); on Blender's grid the map would point-sample the image's bilinear interpolant
+between texels and the background's bilinear look-up would interpolate it again, a blur of every
+edge (hdri_objects, turned 60 degrees: 22% of the defaults' squared error against Cycles).
 """
 import json
 import math
@@ -47,6 +52,7 @@ class WorldExport:
     cached: bool = False
     name: str = ""  # the Blender world's name (messages)
     patch: object = None  # Patch: the zoomed render of the map's hot spot (a sun disc), or None
+    azimuth: float = 0.0  # radians env_map is turned about +Z (module docstring)
 
     def radiance(self, directions):
         """Background radiance seen along unit `directions` (n, 3)."""
@@ -55,7 +61,7 @@ class WorldExport:
             return np.zeros((n, 3), np.float32)
         if self.kind == 'CONSTANT':
             return np.broadcast_to(self.constant.astype(np.float32), (n, 3)).copy()
-        out = lookup(self.env_map, directions)
+        out = lookup(self.env_map, directions, self.azimuth)
         if self.patch is not None:
             # The hot spot (a sun disc) at the resolution of its zoomed render, not the map's.
             d = np.asarray(directions, np.float64)
@@ -108,8 +114,10 @@ _BAKE_SCRIPT = r'''
 import json, math, sys, bpy
 import numpy as np
 from mathutils import Vector
-src, name, out_dir, w, h, samples, frame, patch_res, patch_fov, space, point = sys.argv[sys.argv.index("--") + 1:]
-w, h, samples, patch_res, patch_fov = int(w), int(h), int(samples), int(patch_res), float(patch_fov)
+src, name, out_dir, w, h, samples, frame, patch_res, patch_fov, space, point, azimuth = \
+    sys.argv[sys.argv.index("--") + 1:]
+w, h, samples, patch_res, patch_fov, azimuth = int(w), int(h), int(samples), int(patch_res), float(patch_fov), \
+    float(azimuth)
 point = point == "1"
 bpy.ops.wm.read_factory_settings(use_empty=True)
 if hasattr(bpy.data, "colorspace") and bpy.data.colorspace.working_space != space:
@@ -146,7 +154,8 @@ def render(path, rx, ry, spp, point):
 
 cam.type = 'PANO'
 cam.panorama_type = 'EQUIRECTANGULAR'
-ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)  # Blender's equirectangular convention
+# Blender's equirectangular convention, turned about +Z by the map's azimuth (texel_azimuth).
+ob.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2 + azimuth)
 # A world made of an image (an Environment Texture): map pixels are point samples at the pixel
 # centres (a 0.01-pixel filter, one sample: the world has no noise to average). Baked at the
 # image's own width, a pixel centre falls on a texel centre and the map holds the texels
@@ -163,8 +172,8 @@ np.save(out_dir + "/env.npy", np.ascontiguousarray(env, np.float32))
 lum = env.sum(-1)
 r, col = np.unravel_index(int(np.argmax(lum)), lum.shape)
 el = (0.5 - (r + 0.5) / h) * math.pi
-phi = 2 * math.pi * (0.5 - (col + 0.5) / w)
-info = {"patch": False}
+phi = 2 * math.pi * (0.5 - (col + 0.5) / w) + azimuth
+info = {"patch": False, "azimuth": azimuth}
 if lum[r, col] > 100.0 * max(float(np.median(lum)), 1e-12):
     d = Vector((math.cos(el) * math.cos(phi), math.cos(el) * math.sin(phi), math.sin(el)))
     cam.type = 'PERSP'
@@ -175,7 +184,8 @@ if lum[r, col] > 100.0 * max(float(np.median(lum)), 1e-12):
     # The hot spot's pixels keep a 1-pixel box: a sun disc's edge pixels then carry its exact area.
     np.save(out_dir + "/patch.npy", np.ascontiguousarray(render(out_dir + "/patch.exr", patch_res, patch_res,
                                                                max(samples, 16), False), np.float32))
-    info = {"patch": True, "fov": math.radians(patch_fov), "matrix": [list(v) for v in ob.matrix_world.to_3x3()]}
+    info = {"patch": True, "fov": math.radians(patch_fov), "matrix": [list(v) for v in ob.matrix_world.to_3x3()],
+            "azimuth": azimuth}
 with open(out_dir + "/info.json", "w") as f:
     json.dump(info, f)
 '''
@@ -230,8 +240,9 @@ class Patch:
 
 #: Changes when the bake cache's files change (2: the maps as .npy beside the EXRs; 3: box-filtered
 #: map pixels instead of Cycles' default 1.5-pixel Blackman-Harris filter; 4: point-sampled map pixels
-#: where the world uses an Environment Texture, the texels of an image baked at its width).
-BAKE_FORMAT = 4
+#: where the world uses an Environment Texture, the texels of an image baked at its width; 5: the
+#: grid turned with a Mapping node's rotation about Z, `azimuth` in info.json).
+BAKE_FORMAT = 5
 
 
 class BakeJob:
@@ -246,6 +257,7 @@ class BakeJob:
         """`prepare=False`: only look the bake up in the cache (`run` then does nothing)."""
         import bpy
         self.point = uses_environment_texture(world)
+        azimuth = texel_azimuth(world, width) if self.point else 0.0
         key = world_cache_key(world, frame, width, height, samples, patch_res, patch_fov, BAKE_FORMAT, self.point)
         self.cache = pathlib.Path(cache_dir or os.path.join(tempfile.gettempdir(), "lightcuts-world-cache")) / key
         self.name = world.name
@@ -261,7 +273,8 @@ class BakeJob:
             os.makedirs(os.path.join(self._tmp, "out"))
             self._cmd = _blender_command(script, [src, world.name, os.path.join(self._tmp, "out"), str(width),
                                                   str(height), str(samples), str(frame), str(patch_res),
-                                                  str(patch_fov), working_space(), "1" if self.point else "0"])
+                                                  str(patch_fov), working_space(), "1" if self.point else "0",
+                                                  repr(azimuth)])
 
     @property
     def cached(self):
@@ -296,19 +309,19 @@ class BakeJob:
             self._tmp, self._cmd = None, None
 
     def load(self):
-        """(equirectangular map (h, w, 3) row 0 = top, Patch or None) from the cache (the child's
-        arrays: no EXR reader in Blender's process, see _BAKE_SCRIPT)."""
+        """(equirectangular map (h, w, 3) row 0 = top, Patch or None, azimuth the map is turned by)
+        from the cache (the child's arrays: no EXR reader in Blender's process, see _BAKE_SCRIPT)."""
         env_map = np.load(self.cache / "env.npy")
         info = json.loads((self.cache / "info.json").read_text())
         patch = None
         if info.get("patch"):
             patch = Patch(np.load(self.cache / "patch.npy"), np.array(info["matrix"], np.float64), float(info["fov"]))
-        return env_map, patch
+        return env_map, patch, float(info.get("azimuth", 0.0))
 
 
 def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, patch_fov=3.0, cache_dir=None):
-    """(equirectangular radiance map (h, w, 3) row 0 = top, Patch or None, seconds, cached)
-    of `world` as rendered by Cycles.
+    """(equirectangular radiance map (h, w, 3) row 0 = top, Patch or None, seconds, cached,
+    azimuth the map is turned by) of `world` as rendered by Cycles.
 
     Runs Blender in a child process (a render cannot start inside a render); the result is
     cached under `cache_dir` by what the map depends on (world_key.py: the frame only for an
@@ -318,16 +331,16 @@ def bake_world(world, frame, width=1024, height=512, samples=8, patch_res=96, pa
     job = BakeJob(world, frame, width, height, samples, patch_res, patch_fov, cache_dir)
     cached = job.cached
     job.run()
-    env_map, patch = job.load()
-    return env_map, patch, time.perf_counter() - t0, cached
+    env_map, patch, azimuth = job.load()
+    return env_map, patch, time.perf_counter() - t0, cached, azimuth
 
 
-def pixel_directions(h, w):
-    """Unit direction (h, w, 3) and solid angle (h,) of each map pixel."""
+def pixel_directions(h, w, azimuth=0.0):
+    """Unit direction (h, w, 3) and solid angle (h,) of each pixel of a map turned by `azimuth`."""
     v = 1.0 - (np.arange(h) + 0.5) / h
     u = (np.arange(w) + 0.5) / w
     el = (v - 0.5) * math.pi
-    phi = 2.0 * math.pi * (0.5 - u)
+    phi = 2.0 * math.pi * (0.5 - u) + azimuth
     ce = np.cos(el)[:, None]
     d = np.stack([ce * np.cos(phi)[None, :], ce * np.sin(phi)[None, :],
                   np.broadcast_to(np.sin(el)[:, None], (h, w))], axis=-1)
@@ -338,11 +351,11 @@ def pixel_directions(h, w):
     return d, omega
 
 
-def lookup(env_map, directions):
-    """Bilinear radiance of the map along unit directions (wraps in longitude)."""
+def lookup(env_map, directions, azimuth=0.0):
+    """Bilinear radiance of the map (turned by `azimuth`) along unit directions (wraps in longitude)."""
     h, w, _ = env_map.shape
     d = np.asarray(directions, np.float64)
-    u = 0.5 - np.arctan2(d[:, 1], d[:, 0]) / (2 * math.pi)
+    u = 0.5 - (np.arctan2(d[:, 1], d[:, 0]) - azimuth) / (2 * math.pi)
     v = 0.5 + np.arcsin(np.clip(d[:, 2], -1, 1)) / math.pi
     x = u * w - 0.5
     y = (1.0 - v) * h - 0.5
@@ -358,17 +371,17 @@ def lookup(env_map, directions):
     return out.astype(np.float32)
 
 
-def median_cut(env_map, n, dirs=None, omega=None):
+def median_cut(env_map, n, dirs=None, omega=None, azimuth=0.0):
     """Split the map into `n` (a power of two) regions of equal power; per region the
     power-weighted mean direction and the irradiance it carries (RGB, W/m^2 at normal
     incidence). Level-synchronous: every level splits all regions at once (numpy).
 
-    Without `dirs`/`omega` the map is equirectangular; otherwise they give each pixel's
-    direction (h, w, 3) and solid angle (h, w) (a perspective patch)."""
+    Without `dirs`/`omega` the map is equirectangular (turned by `azimuth`); otherwise they give
+    each pixel's direction (h, w, 3) and solid angle (h, w) (a perspective patch)."""
     h, w, _ = env_map.shape
     equirect = dirs is None
     if equirect:
-        dirs, omega = pixel_directions(h, w)
+        dirs, omega = pixel_directions(h, w, azimuth)
         omega = np.broadcast_to(omega[:, None], (h, w))
     rad = np.maximum(env_map.astype(np.float64), 0.0)
     flux = rad * omega[:, :, None]  # irradiance contribution of each pixel, RGB
@@ -448,6 +461,58 @@ def directional_lights(directions, irradiance, cast_shadow=True, label='WORLD', 
     )
 
 
+def linked_from(sock):
+    """(node, output socket) feeding the input `sock` through any reroutes, or None when unlinked."""
+    if not sock.is_linked:
+        return None
+    link = sock.links[0]
+    while link.from_node.bl_idname == 'NodeReroute' and link.from_node.inputs[0].is_linked:
+        link = link.from_node.inputs[0].links[0]
+    return link.from_node, link.from_socket
+
+
+def texel_azimuth(world, width):
+    """The azimuth (radians) to turn a map `width` pixels wide by so that its pixel centres fall on
+    the texel centres of the world's Environment Texture (module docstring), or 0 where no turn
+    can: more than one image, a width that is not a multiple of the image's, or a vector that is
+    not the view direction turned about Z (a Mapping node of rotation (0, 0, z), scale x = y > 0,
+    no location for the Point and Texture types, from Texture Coordinate's Generated output or
+    nothing). The turn is taken modulo a map pixel: a whole pixel is only a relabelling."""
+    tree = compat.shader_tree(world)
+    if tree is None:
+        return 0.0
+    envs = [n for n in tree.nodes if n.bl_idname == 'ShaderNodeTexEnvironment' and getattr(n, "image", None)]
+    if len(envs) != 1 or envs[0].projection != 'EQUIRECTANGULAR':
+        return 0.0
+    env = envs[0]
+    img_w = int(env.image.size[0])
+    if img_w <= 0 or width <= 0 or width % img_w:
+        return 0.0
+    turn = 0.0  # the texture's azimuth minus the view direction's
+    src = linked_from(env.inputs['Vector'])
+    if src is not None:
+        mapping = src[0]
+        if mapping.bl_idname != 'ShaderNodeMapping' or mapping.vector_type not in ('POINT', 'VECTOR', 'TEXTURE') \
+                or any(s.is_linked for s in mapping.inputs if s.name != 'Vector'):
+            return 0.0
+        rx, ry, rz = mapping.inputs['Rotation'].default_value[:3]
+        sx, sy = mapping.inputs['Scale'].default_value[:2]
+        loc = mapping.inputs['Location'].default_value[:3] if 'Location' in mapping.inputs else (0.0, 0.0, 0.0)
+        if rx != 0.0 or ry != 0.0 or not (sx == sy and sx > 0.0) or not math.isfinite(rz) \
+                or (mapping.vector_type != 'VECTOR' and any(v != 0.0 for v in loc)):
+            return 0.0
+        src = linked_from(mapping.inputs['Vector'])
+        if src is None or not (src[0].bl_idname == 'ShaderNodeTexCoord' and src[1].identifier == 'Generated'):
+            return 0.0
+        # Point and Vector turn the vector by +z; Texture is their inverse.
+        turn = -rz if mapping.vector_type == 'TEXTURE' else rz
+    # Texel 0's centre, seen from the world, against map pixel 0's on Blender's grid.
+    step = 2.0 * math.pi / width
+    delta = 2.0 * math.pi * (0.5 / width - 0.5 / img_w) - turn
+    delta = math.remainder(delta, step)
+    return 0.0 if abs(delta) < 1e-12 else delta
+
+
 def uses_environment_texture(world):
     """Whether the world's node graph has an Environment Texture with an image (its map is then
     point-sampled at the image's texels, see _BAKE_SCRIPT)."""
@@ -492,13 +557,15 @@ def export_world(world, frame, n_lights, bake_width=1024, cache_dir=None, bake=N
         return (WorldExport('CONSTANT', constant=np.asarray(constant, np.float32), description=what, name=world.name),
                 directional_lights(d, irr, name=f"world '{world.name}'"))
     bake_width = environment_width(world, bake_width)
-    env, patch, secs, cached = (bake or bake_world)(world, frame, bake_width, bake_width // 2, cache_dir=cache_dir)
-    return map_world(env, patch, n_lights, what, bake_width, world.name, secs, cached)
+    env, patch, secs, cached, azimuth = (bake or bake_world)(world, frame, bake_width, bake_width // 2,
+                                                             cache_dir=cache_dir)
+    return map_world(env, patch, n_lights, what, bake_width, world.name, secs, cached, azimuth)
 
 
-def map_world(env, patch, n_lights, what, bake_width, world_name, secs=0.0, cached=False):
-    """(WorldExport, LightExport) of a world evaluated into the equirectangular map `env` (and the
-    zoomed `patch` of its hot spot, or None). No bpy: the viewport runs it on its bake thread."""
+def map_world(env, patch, n_lights, what, bake_width, world_name, secs=0.0, cached=False, azimuth=0.0):
+    """(WorldExport, LightExport) of a world evaluated into the equirectangular map `env` (turned by
+    `azimuth`, and the zoomed `patch` of its hot spot, or None). No bpy: the viewport runs it on its
+    bake thread."""
     n = 1 << max(0, int(round(math.log2(max(1, n_lights)))))
     # A node graph can evaluate to NaN or infinity somewhere (a division, a NaN input): no light there.
     env = np.nan_to_num(env, nan=0.0, posinf=0.0, neginf=0.0)
@@ -506,19 +573,19 @@ def map_world(env, patch, n_lights, what, bake_width, world_name, secs=0.0, cach
         patch.radiance = np.nan_to_num(patch.radiance, nan=0.0, posinf=0.0, neginf=0.0)
     note = ""
     if patch is None:
-        d, irr = median_cut(env, n)
+        d, irr = median_cut(env, n, azimuth=azimuth)
     else:
         # The hot spot comes from the zoomed render; the map loses what the patch covers.
         pdirs, pomega = patch.directions_and_solid_angles()
-        dirs, _ = pixel_directions(*env.shape[:2])
+        dirs, _ = pixel_directions(*env.shape[:2], azimuth)
         coarse = np.where(patch.covers(dirs)[..., None], 0.0, env)
         n_patch = max(16, n // 8)
-        d1, i1 = median_cut(coarse, max(1, n - n_patch))
+        d1, i1 = median_cut(coarse, max(1, n - n_patch), azimuth=azimuth)
         d2, i2 = median_cut(patch.radiance, n_patch, pdirs, pomega)
         d, irr = np.concatenate([d1, d2]), np.concatenate([i1, i2])
         note = f", its hot spot (a sun) from a {math.degrees(patch.fov):.0f} degree zoomed render"
     we = WorldExport('MAP', env_map=env, description=what, bake_seconds=secs, cached=cached, name=world_name,
-                     patch=patch,
+                     patch=patch, azimuth=float(azimuth),
                      warnings=[f"world ({what}) evaluated by Cycles into a {bake_width}x{bake_width // 2} "
                                f"equirectangular map{note}, split into {len(d)} directional lights"])
     return we, directional_lights(d, irr, name=f"world '{world_name}'")

@@ -24,18 +24,10 @@ from .. import compat
 from ..settings import DEFAULTS
 from .textures import image_texture
 from .world import BakeJob
+from .world import linked_from as _linked
 
 #: Images read for quick bakes, by (name, file path, size): thumbnails of one world reuse them.
 _IMAGES = {}
-
-
-def _linked(sock):
-    if not sock.is_linked:
-        return None
-    node = sock.links[0].from_node
-    while node.bl_idname == 'NodeReroute' and node.inputs[0].is_linked:
-        node = node.inputs[0].links[0].from_node
-    return node, sock.links[0].from_socket
 
 
 def _euler_matrix(rx, ry, rz):
@@ -151,7 +143,7 @@ def _directions(h, w, ox, oy):
 
 
 def cached_bake(world, frame, width, height):
-    """The Cycles bake of `world` from the bake cache, (map, patch), or None (nothing is baked)."""
+    """The Cycles bake of `world` from the bake cache, (map, patch, azimuth), or None (nothing is baked)."""
     for w in dict.fromkeys((width, DEFAULTS.environment_resolution)):
         job = BakeJob(world, frame, w, w // 2, prepare=False)
         if job.cached:
@@ -160,20 +152,21 @@ def cached_bake(world, frame, width, height):
 
 
 def quick_bake(world, frame, width=1024, height=512, cache_dir=None, max_width=512, samples=4, look_up=True):
-    """`world.bake_world` without a child process (module docstring): (map, patch, seconds, cached).
+    """`world.bake_world` without a child process (module docstring): (map, patch, seconds, cached,
+    azimuth: 0 but for a map from the bake cache).
     The map is at most `max_width` wide (plenty for the median cut and a small image's background).
     `look_up=False`: the caller knows the bake cache misses (its key hashes every image the world
     reads: a tenth of a second for a packed 2k HDRI)."""
     t0 = time.perf_counter()
     hit = cached_bake(world, frame, width, height) if look_up else None
     if hit is not None:
-        return hit[0], hit[1], time.perf_counter() - t0, True
+        return hit[0], hit[1], time.perf_counter() - t0, True, hit[2]
     w = min(int(width), int(max_width))
     env, _why = environment_map(world, w, w // 2, samples)
     if env is None:
         rgb = np.nan_to_num(np.array(world.color[:3], np.float32), nan=0.0)
         env = np.broadcast_to(np.maximum(rgb, 0.0), (w // 2, w, 3)).copy()
-    return env, None, time.perf_counter() - t0, False
+    return env, None, time.perf_counter() - t0, False, 0.0
 
 
 def describe(world, frame, width, look_up=True):

@@ -288,9 +288,9 @@ class SceneSync:
     def world_from_bake(self, job):
         """(WorldExport, LightExport) of the world `job` baked, as export_world makes them from the
         cache (numpy only: the bake thread calls it, so the median cut stays off the main thread)."""
-        env, patch = job.load()
+        env, patch, azimuth = job.load()
         n_lights, what, width, name = self._world_args
-        return world_mod.map_world(env, patch, n_lights, what, width, name)
+        return world_mod.map_world(env, patch, n_lights, what, width, name, azimuth=azimuth)
 
     def world_baked(self, job, result):
         """Install a finished bake's `world_from_bake`; False when the world changed meanwhile."""

@@ -93,10 +93,12 @@ impl Emitters {
     /// Keywords: group (n,) uint8 (1 = indirect), touching (n,) bool, uv (n,3,2) float32,
     /// texture (n,) int32 (-1 = none) into `textures` [(pixels (h,w,3) float32, 'Linear' |
     /// 'Closest', 'REPEAT' | 'EXTEND' | 'CLIP' | 'MIRROR')], env (h,w,3) float32 radiance of
-    /// an equirectangular world (row 0 = top) split into regions of `env_tile` pixels.
+    /// an equirectangular world (row 0 = top) split into regions of `env_tile` pixels, turned
+    /// about +Z by `env_azimuth` radians (a bake aligned with a rotated image's texels).
     #[new]
     #[pyo3(signature = (shape, position, normal, radiance, p, scalar, spot_cos_half, spot_smooth_inv, cast_shadow, *,
-                        group=None, touching=None, uv=None, texture=None, textures=Vec::new(), env=None, env_tile=16))]
+                        group=None, touching=None, uv=None, texture=None, textures=Vec::new(), env=None, env_tile=16,
+                        env_azimuth=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>, shape: PyReadonlyArray1<u8>, position: PyReadonlyArray2<f32>, normal: PyReadonlyArray2<f32>,
@@ -105,7 +107,7 @@ impl Emitters {
         cast_shadow: PyReadonlyArray1<bool>, group: Option<PyReadonlyArray1<u8>>,
         touching: Option<PyReadonlyArray1<bool>>, uv: Option<PyReadonlyArray3<f32>>,
         texture: Option<PyReadonlyArray1<i32>>, textures: Vec<Bound<'_, PyAny>>, env: Option<PyReadonlyArray3<f32>>,
-        env_tile: u32,
+        env_tile: u32, env_azimuth: f64,
     ) -> PyResult<Self> {
         let n = shape.len();
         check_rows("position", &position, n, 3)?;
@@ -237,7 +239,9 @@ impl Emitters {
             }
             let px: Vec<[f32; 3]> = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
             let (w, h) = (s[1] as u32, s[0] as u32);
-            let map = py.detach(|| EnvMap::new(w, h, px)).map_err(|e| PyValueError::new_err(format!("env: {e}")))?;
+            let map = py
+                .detach(|| EnvMap::new(w, h, px).and_then(|m| m.with_azimuth(env_azimuth)))
+                .map_err(|e| PyValueError::new_err(format!("env: {e}")))?;
             set.env_regions = map.regions(env_tile.max(1));
             set.env = Some(map);
             if !set.groups.is_empty() {

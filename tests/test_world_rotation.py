@@ -1,0 +1,96 @@
+"""An HDRI turned about Z by a Mapping node (the usual way to turn a world): the bake's grid turns
+with it, so that map pixels are the image's texels and the background's bilinear look-up is Cycles'
+own (export/world.py, `texel_azimuth`). On Blender's grid the map point-sampled the bilinear
+interpolant between texels and the look-up interpolated it again: every edge of the background
+blurred (hdri_objects, turned 60 degrees: 22% of its squared error against Cycles).
+
+Checked against the image's texels themselves (the bake must reproduce them), against a rotation the
+turn cannot follow (X rotation: no turn, still a valid map), and through the engine against Cycles'
+background."""
+import importlib
+import math
+import pathlib
+
+import blender_env
+import bpy
+import numpy as np
+import pytest
+import scenes as S
+
+COURTYARD = pathlib.Path(bpy.utils.system_resource('DATAFILES')) / "studiolights" / "world" / "courtyard.exr"
+
+
+@pytest.fixture
+def world_mod(addon):
+    return importlib.import_module(addon.__name__ + ".export.world")
+
+
+def turned_world(rotation, vector_type='POINT', strength=1.0):
+    """Background <- Environment Texture (courtyard.exr) <- Mapping(rotation) <- Generated."""
+    world = bpy.data.worlds.new("Turned")
+    nt = blender_env.compat.ensure_shader_tree(world)
+    env = nt.nodes.new('ShaderNodeTexEnvironment')
+    env.image = bpy.data.images.load(str(COURTYARD), check_existing=True)
+    mapping = nt.nodes.new('ShaderNodeMapping')
+    mapping.vector_type = vector_type
+    mapping.inputs['Rotation'].default_value = rotation
+    coord = nt.nodes.new('ShaderNodeTexCoord')
+    nt.links.new(coord.outputs['Generated'], mapping.inputs['Vector'])
+    nt.links.new(mapping.outputs['Vector'], env.inputs['Vector'])
+    nt.links.new(env.outputs['Color'], nt.nodes["Background"].inputs['Color'])
+    nt.nodes["Background"].inputs['Strength'].default_value = strength
+    bpy.context.scene.world = world
+    return world, env.image
+
+
+def texels(image):
+    w, h = image.size
+    px = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(px)
+    return px.reshape(h, w, 4)[::-1, :, :3]  # row 0 = top, as the maps
+
+
+@pytest.mark.parametrize("vector_type, z_degrees", [('POINT', 60.0), ('TEXTURE', -25.0), ('VECTOR', 200.0),
+                                                    ('POINT', 0.0)])
+def test_a_turned_hdri_bakes_to_its_own_texels(empty_scene, world_mod, tmp_path, vector_type, z_degrees):
+    world, image = turned_world((0.0, 0.0, math.radians(z_degrees)), vector_type, strength=1.5)
+    w, h = image.size
+    env, _patch, _secs, _cached, azimuth = world_mod.bake_world(world, 1, w, h, samples=1, cache_dir=str(tmp_path))
+    assert env.shape == (h, w, 3)
+    assert abs(azimuth) <= math.pi / w + 1e-12  # within half a map pixel of Blender's grid
+    # Map column c looks at the texture's azimuth of texel c - shift (Texture type: the inverse turn).
+    turn = -math.radians(z_degrees) if vector_type == 'TEXTURE' else math.radians(z_degrees)
+    shift = (azimuth + turn) * w / (2 * math.pi)
+    assert abs(shift - round(shift)) < 1e-4, "pixel centres must fall on texel centres"  # rotation is float32
+    want = 1.5 * np.roll(texels(image), int(round(shift)), axis=1)
+    scale = float(want.max())
+    diff = np.abs(env - want) / scale
+    print(f"{vector_type} {z_degrees}: azimuth {azimuth:.6f}, max |map - texels| / max {diff.max():.2e}")
+    # Exact to the float rounding of the bake camera's directions (bilinear weights ~1e-5 off).
+    assert np.quantile(diff, 0.999) < 1e-4 and diff.max() < 2e-3
+
+
+def test_a_rotation_the_grid_cannot_follow_keeps_blenders_grid(empty_scene, world_mod):
+    world, image = turned_world((0.2, 0.0, 1.0))
+    assert world_mod.texel_azimuth(world, image.size[0]) == 0.0
+    world, image = turned_world((0.0, 0.0, 1.0))
+    assert world_mod.texel_azimuth(world, image.size[0]) != 0.0
+    assert world_mod.texel_azimuth(world, image.size[0] + 3) == 0.0  # not a multiple of the image's width
+    assert world_mod.texel_azimuth(world, 2 * image.size[0]) != 0.0
+
+
+def test_the_background_of_a_turned_hdri_matches_cycles(empty_scene):
+    """Only the world in view, magnified (about 2.5 pixels a texel) where the courtyard has sharp
+    edges: the pixel means of Lightcuts' eye samples against Cycles' 1-pixel box. Before the turned
+    bake: 8.4% relative RMSE here, this
+    one 1.0%, Cycles' own seed-to-seed noise 0.3% (measured 2026-12-25)."""
+    sc = S.new_scene((96, 64))
+    turned_world((0.0, 0.0, math.radians(60.0)))
+    S.add_camera((0.0, 0.0, 0.0), (1.0, -0.55, 0.12), lens=110.0)
+    ours = S.rgb(S.render_lightcuts(sc, 'STOCHASTIC', samples=16, adaptive_threshold=0.0))
+    ref = S.rgb(S.render_cycles(sc, samples=64, box_filter=True))
+    rel = np.sqrt(np.mean((ours - ref) ** 2)) / ref.mean()
+    print(f"background: relative RMSE {rel:.4f}, mean ratio {ours.mean() / ref.mean():.4f}, "
+          f"contrast {ref.mean(-1).max() / ref.mean():.1f}")
+    assert ref.mean(-1).max() > 3 * ref.mean(), "the view must hold edges for the test to mean anything"
+    assert rel < 0.015
