@@ -303,9 +303,13 @@ fn a_turned_map_is_the_same_map_turned() {
                     let d = dir(rng.range(p0, p1) + az, rng.range(s0, s1)).to_f32();
                     if let Some((cc, rr)) = m.pixel(d) {
                         // f32 rounding may move a direction on a pixel's edge to its neighbour.
-                        assert!((cc == c || (cc as i64 - c as i64).rem_euclid(w as i64) <= 1
-                            || (c as i64 - cc as i64).rem_euclid(w as i64) <= 1) && rr.abs_diff(r) <= 1,
-                            "az {az}: ({c},{r}) -> ({cc},{rr})");
+                        assert!(
+                            (cc == c
+                                || (cc as i64 - c as i64).rem_euclid(w as i64) <= 1
+                                || (c as i64 - cc as i64).rem_euclid(w as i64) <= 1)
+                                && rr.abs_diff(r) <= 1,
+                            "az {az}: ({c},{r}) -> ({cc},{rr})"
+                        );
                     }
                 }
                 let centre = dir(0.5 * (p0 + p1) + az, 0.5 * (s0 + s1)).to_f32();
@@ -326,8 +330,11 @@ fn a_turned_map_is_the_same_map_turned() {
                         assert!(dot >= g.cos_half, "az {az}: {d:?} outside the cone of region ({x},{y})");
                         for k in 0..3 {
                             let v = [d.x, d.y, d.z][k];
-                            assert!([g.dir_min.x, g.dir_min.y, g.dir_min.z][k] <= v
-                                && v <= [g.dir_max.x, g.dir_max.y, g.dir_max.z][k], "az {az}: outside the box");
+                            assert!(
+                                [g.dir_min.x, g.dir_min.y, g.dir_min.z][k] <= v
+                                    && v <= [g.dir_max.x, g.dir_max.y, g.dir_max.z][k],
+                                "az {az}: outside the box"
+                            );
                         }
                     }
                 }
