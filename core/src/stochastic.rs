@@ -35,8 +35,9 @@
 //! inverse square taken at the distance to the box centre, clamped to half the box diagonal,
 //! instead of the distance to the box (the bound would give a huge weight to every box the
 //! point is near or inside). The walks weigh children by a cheaper importance over the node's
-//! bounding sphere (`walk_importance`: on an emissive mesh the box bounds were three quarters
-//! of the core's time). Both weigh the material as a Lambertian surface (`steer_of`: a glossy
+//! bounding sphere, or for suns and the world's regions over the sphere of their box of
+//! directions (`walk_importance`: on an emissive mesh the box bounds were three quarters of the
+//! core's time). Both weigh the material as a Lambertian surface (`steer_of`: a glossy
 //! lobe is left to the BSDF samples, as in Cycles' and pbrt-v4's light trees). Both are zero
 //! only where no light of the node can reach the point, so no light that contributes is ever
 //! skipped.
@@ -270,30 +271,45 @@ fn cos_reduced(cos_a: f64, sin_a: f64, cos_b: f64, sin_b: f64) -> f64 {
 /// Zero only where no light of the node reaches the point: every light lies in the sphere, so
 /// every direction from the point to one is within the subtended angle of the centre's, and
 /// every emitter normal within the cone. A spot's cone only zeroes the points outside it
-/// (its falloff is not weighed). `None` where the sphere form does not apply (directional
-/// nodes): the caller takes the bound's importance.
+/// (its falloff is not weighed).
+///
+/// Directional nodes (suns, the world's regions: a box of unit directions) are weighed the
+/// same way without distance: the intensity times the largest receiver cosine over the cone
+/// from the origin that holds the box's bounding sphere, where the box bound cost a tenth of an
+/// HDRI scene's core time in the walk (`cos_bound_box_frame`). The sphere holds the box, so this
+/// is never below the box's largest cosine: zero only where every direction of the node is
+/// below the horizon.
 #[inline]
 fn walk_importance(
     t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, albedo: Rgb, prm: &ShadingParams,
-) -> Option<f64> {
-    if t.kind == LightKind::Directional {
-        return None;
-    }
+) -> f64 {
     let w = albedo[0] as f64 * n.intensity[0] as f64
         + albedo[1] as f64 * n.intensity[1] as f64
         + albedo[2] as f64 * n.intensity[2] as f64;
     let normal = match pf.normal() {
         Some(v) if w > 0.0 => v,
-        _ => return Some(0.0),
+        _ => return 0.0,
     };
     let c = DVec3::from(n.bbox.center());
     let r = 0.5 * (n.bbox.diagonal_squared() as f64).sqrt() * (1.0 + SPHERE_SLACK) + 1e-7;
+    if t.kind == LightKind::Directional {
+        let lc2 = c.dot(c);
+        if lc2 <= r * r {
+            return w; // the sphere holds the origin: directions all around
+        }
+        let lc = lc2.sqrt();
+        let (sin_u, cos_u) = (r / lc, (1.0 - r * r / lc2).max(0.0).sqrt());
+        let cos_i = normal.dot(c) / lc;
+        let ci = cos_reduced(cos_i, (1.0 - cos_i * cos_i).max(0.0).sqrt(), cos_u, sin_u);
+        let imp = w * ci;
+        return if imp.is_finite() { imp } else { f64::MAX };
+    }
     let to_c = c - DVec3::from(sp.position);
     let d2 = to_c.dot(to_c);
     let md = prm.min_distance as f64;
     let falloff = w / d2.max(r * r).max(md * md);
     if d2 <= r * r {
-        return Some(falloff); // inside the sphere: lights in every direction
+        return falloff; // inside the sphere: lights in every direction
     }
     let d = d2.sqrt();
     let (sin_u, cos_u) = (r / d, (1.0 - r * r / d2).max(0.0).sqrt());
@@ -301,7 +317,7 @@ fn walk_importance(
     let cos_i = normal.dot(to_c) / d;
     let ci = cos_reduced(cos_i, (1.0 - cos_i * cos_i).max(0.0).sqrt(), cos_u, sin_u);
     if !(ci > 0.0) {
-        return Some(0.0);
+        return 0.0;
     }
     // Emitter: the cone's normals against the directions from the sphere to the point.
     let ce = if n.cone.is_full() {
@@ -330,14 +346,11 @@ fn walk_importance(
         }
     };
     let imp = falloff * ci * ce;
-    Some(if imp.is_finite() { imp } else { f64::MAX })
-}
-
-/// What the walk weighs a child by: `walk_importance`, or the bound's importance.
-#[inline]
-fn walk_weight(t: &TreeInfo, n: &Node, sp: &ShadingPoint, pf: &PointFrame, steer: Rgb, prm: &ShadingParams) -> f64 {
-    walk_importance(t, n, sp, pf, steer, prm)
-        .unwrap_or_else(|| steered_bound_and_importance(t, n, sp, pf, steer, prm).1)
+    if imp.is_finite() {
+        imp
+    } else {
+        f64::MAX
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -441,8 +454,8 @@ fn choose_leaf(
         if n.is_leaf() {
             return Some((node, p, u));
         }
-        let ia = walk_weight(t, &tree.nodes[n.left as usize], sp, pf, steer, prm);
-        let ib = walk_weight(t, &tree.nodes[n.right as usize], sp, pf, steer, prm);
+        let ia = walk_importance(t, &tree.nodes[n.left as usize], sp, pf, steer, prm);
+        let ib = walk_importance(t, &tree.nodes[n.right as usize], sp, pf, steer, prm);
         let s = ia + ib;
         if !(s > 0.0) {
             return None;
@@ -642,8 +655,8 @@ fn leaf_probability(
     let mut node = top;
     for &child in path.iter().rev() {
         let n = &tree.nodes[node as usize];
-        let ia = walk_weight(t, &tree.nodes[n.left as usize], sp, pf, steer, prm);
-        let ib = walk_weight(t, &tree.nodes[n.right as usize], sp, pf, steer, prm);
+        let ia = walk_importance(t, &tree.nodes[n.left as usize], sp, pf, steer, prm);
+        let ib = walk_importance(t, &tree.nodes[n.right as usize], sp, pf, steer, prm);
         let s = ia + ib;
         if !(s > 0.0) {
             return 0.0;
@@ -1258,7 +1271,7 @@ mod tests {
     }
 
     /// `walk_importance` is zero only where no light of the node reaches the point: over random
-    /// triangles, rectangles, spheres and spot lights (up to a few millimetres from the
+    /// triangles, rectangles, spheres, spot lights and suns (up to a few millimetres from the
     /// points, some grazing), for every node and point whose walk weight is zero, no sample of
     /// any emitter below the node lights the point (`Emitter::sample`, 256 stratified points
     /// each, receiver cosine included). And it is positive for a node of lights that do.
@@ -1294,8 +1307,15 @@ mod tests {
             }
             set.emitters.push(e);
         }
+        // Suns, delta and with a cone: a directional tree, weighed over its boxes' spheres of directions.
+        for i in 0..24 {
+            let d = v(2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0, 2.0 * rnd() - 1.0).normalized();
+            let cos_half = if i % 3 == 0 { 1.0 } else { (0.005 + 0.5 * rnd()).cos() };
+            set.emitters.push(emitter(Shape::Sun { cos_half }, d, d, [1.0, 1.0 + rnd(), 1.0]));
+        }
         let tree = tree_of(&set);
         let infos = tree_infos(&set, &tree);
+        assert!(infos.iter().any(|t| t.kind == LightKind::Directional));
         let prm = ShadingParams::default();
         let mut leaves_below = vec![Vec::new(); tree.nodes.len()];
         fn collect(tree: &LightTree, node: u32, out: &mut Vec<u32>) {
@@ -1336,7 +1356,7 @@ mod tests {
             let pf = PointFrame::new(&sp);
             for (k, node) in tree.nodes.iter().enumerate() {
                 let t = &infos[tree_index[k]];
-                let w = walk_importance(t, node, &sp, &pf, [1.0; 3], &prm).unwrap();
+                let w = walk_importance(t, node, &sp, &pf, [1.0; 3], &prm);
                 assert!(w >= 0.0 && w.is_finite());
                 let lit = leaves_below[k].iter().any(|&e| {
                     (0..256u32).any(|j| {
