@@ -17,13 +17,18 @@
 //! row (8 bytes a pixel), which serves the importance sampling of any block of any size: a
 //! row by the block's row sums (a scan of its rows), a pixel by binary search in the row. In
 //! f64, a dim pixel next to the sun in the same row keeps its probability (in f32 it could
-//! round to 0 and never be sampled).
+//! round to 0 and never be sampled). A block of up to `CACHED_ROWS` rows keeps its row sums
+//! and their total in its `EnvRegion` (the same values): summing them from the running sums
+//! touched two cache lines per row of a 4 MB array, per sample, most of `sample`'s time.
 //!
 //! Layer 2 (see `lib.rs`): uses `vec3` only.
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use crate::vec3::{rgb_sum, DVec3, Rgb, Vec3};
+
+/// Rows of a block whose sums an `EnvRegion` keeps (the exporter's blocks are 16 pixels).
+pub const CACHED_ROWS: usize = 16;
 
 /// One block of the map: pixels [x0, x1) x [y0, y1) (row 0 at the top).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,6 +45,20 @@ pub struct EnvRegion {
     /// An axis-aligned box holding every unit direction of the block.
     pub dir_min: Vec3,
     pub dir_max: Vec3,
+    /// The power of each row of the block (`sum(rgb) * solid angle` of its pixels, from the
+    /// running sums) and their sum in row order, as `EnvMap::regions` made them for the block
+    /// `cached_for` (x0, y0, x1, y1) of at most `CACHED_ROWS` rows; a region whose bounds are not
+    /// those (edited, or taller) sums them from the map on each use.
+    pub row_power: [f64; CACHED_ROWS],
+    pub power: f64,
+    pub cached_for: [u32; 4],
+}
+
+impl EnvRegion {
+    #[inline]
+    fn cached(&self) -> bool {
+        self.cached_for == [self.x0, self.y0, self.x1, self.y1] && (self.y1 - self.y0) as usize <= CACHED_ROWS
+    }
 }
 
 /// An equirectangular environment map ready for sampling.
@@ -193,7 +212,20 @@ impl EnvMap {
 
     /// The region's power, its rows summed in order (the same sum in `sample` and `pdf`).
     fn region_power(&self, r: &EnvRegion) -> f64 {
+        if r.cached() {
+            return r.power;
+        }
         (r.y0..r.y1).map(|y| self.row_power(y, r.x0, r.x1)).sum()
+    }
+
+    /// The power of row y of region r (the block's pixels of that row).
+    #[inline]
+    fn region_row_power(&self, r: &EnvRegion, y: u32) -> f64 {
+        if r.cached() {
+            r.row_power[(y - r.y0) as usize]
+        } else {
+            self.row_power(y, r.x0, r.x1)
+        }
     }
 
     fn valid(&self, r: &EnvRegion) -> bool {
@@ -242,6 +274,15 @@ impl EnvMap {
                 }
                 let (axis, cos_half) = self.block_cone(x0, x1, y0, y1);
                 let (dir_min, dir_max) = self.block_box(x0, x1, y0, y1);
+                let mut row_power = [0.0; CACHED_ROWS];
+                let (mut power, mut cached_for) = (0.0, [0; 4]);
+                if (y1 - y0) as usize <= CACHED_ROWS {
+                    for (k, y) in (y0..y1).enumerate() {
+                        row_power[k] = self.row_power(y, x0, x1);
+                    }
+                    power = row_power[..(y1 - y0) as usize].iter().sum();
+                    cached_for = [x0, y0, x1, y1];
+                }
                 out.push(EnvRegion {
                     x0,
                     y0,
@@ -252,6 +293,9 @@ impl EnvMap {
                     cos_half,
                     dir_min,
                     dir_max,
+                    row_power,
+                    power,
+                    cached_for,
                 });
             }
         }
@@ -331,7 +375,7 @@ impl EnvMap {
         let target = unit(u[0]) * total;
         let (mut acc, mut row, mut rest) = (0.0f64, None, 0.0);
         for y in r.y0..r.y1 {
-            let p = self.row_power(y, r.x0, r.x1);
+            let p = self.region_row_power(r, y);
             if p > 0.0 {
                 row = Some(y);
                 rest = (target - acc).min(p);

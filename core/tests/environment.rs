@@ -354,3 +354,24 @@ fn a_turned_map_is_the_same_map_turned() {
     }
     assert!(test_map(4, 2, 1).0.with_azimuth(f64::NAN).is_err());
 }
+
+#[test]
+fn a_region_moved_to_other_pixels_samples_those() {
+    // A region keeps its rows' powers for its own block (`cached_for`); moved to another block,
+    // it must sample and weigh that block's pixels, as the region made for it does.
+    let (w, h) = (48u32, 24u32);
+    let (m, _) = test_map(w, h, 5);
+    let regions = m.regions(8);
+    let (a, b) = (regions[0], regions[regions.len() / 2]);
+    let moved = EnvRegion { x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, ..a };
+    let mut rng = Rng(8);
+    for _ in 0..500 {
+        let u = [rng.f() as f32, rng.f() as f32, rng.f() as f32];
+        assert_eq!(m.sample(&moved, u), m.sample(&b, u));
+    }
+    // Tall blocks (more rows than a region keeps) sum their rows from the map.
+    for g in m.regions(24) {
+        let (d, pdf, _) = m.sample(&g, [0.3, 0.6, 0.2]).unwrap();
+        assert_eq!(m.pdf(&g, d), pdf);
+    }
+}
