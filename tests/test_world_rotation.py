@@ -94,3 +94,23 @@ def test_the_background_of_a_turned_hdri_matches_cycles(empty_scene):
           f"contrast {ref.mean(-1).max() / ref.mean():.1f}")
     assert ref.mean(-1).max() > 3 * ref.mean(), "the view must hold edges for the test to mean anything"
     assert rel < 0.015
+
+
+def test_a_turned_maps_lookups_and_directions_agree(world_mod):
+    """The numpy side of a turned map: each pixel's centre direction looks up that pixel exactly,
+    the median cut's lights keep the map's power, and a turn by one whole pixel is a relabelling."""
+    rng = np.random.default_rng(3)
+    h, w = 16, 32
+    env = rng.random((h, w, 3)).astype(np.float32)
+    for az in (0.0, 0.37, -1.9, 2 * math.pi / w):
+        dirs, omega = world_mod.pixel_directions(h, w, az)
+        got = world_mod.lookup(env, dirs.reshape(-1, 3), az).reshape(h, w, 3)
+        np.testing.assert_allclose(got, env, rtol=1e-5, atol=1e-6)
+        d, irr = world_mod.median_cut(env, 64, azimuth=az)
+        np.testing.assert_allclose(irr.sum(0), (env * omega[:, None, None]).sum((0, 1)), rtol=1e-6)
+        # Every light's direction lies in the turned map where its power is: looked up turned, never black.
+        assert (world_mod.lookup(env, d, az).sum(-1) > 0).all()
+    # Turned by one pixel: column c of the turned map looks where column c - 1 of Blender's grid does.
+    turned, _ = world_mod.pixel_directions(h, w, 2 * math.pi / w)
+    plain, _ = world_mod.pixel_directions(h, w)
+    np.testing.assert_allclose(turned[:, 1:], plain[:, :-1], atol=1e-12)
