@@ -79,21 +79,28 @@ def test_a_rotation_the_grid_cannot_follow_keeps_blenders_grid(empty_scene, worl
     assert world_mod.texel_azimuth(world, 2 * image.size[0]) != 0.0
 
 
-def test_the_background_of_a_turned_hdri_matches_cycles(empty_scene):
+def test_the_background_of_a_turned_hdri_matches_cycles(empty_scene, world_mod, monkeypatch):
     """Only the world in view, magnified (about 2.5 pixels a texel) where the courtyard has sharp
-    edges: the pixel means of Lightcuts' eye samples against Cycles' 1-pixel box. Before the turned
-    bake: 8.4% relative RMSE here, this
-    one 1.0%, Cycles' own seed-to-seed noise 0.3% (measured 2026-12-25)."""
+    edges: the pixel means of Lightcuts' eye samples against Cycles' 1-pixel box, with the turned
+    bake and, for contrast, with the bake kept on Blender's grid (the turn forced to 0, a world of
+    another strength so that the bake cache misses). Measured 2026-12-25: 1.0% against 8.4%;
+    Cycles' own seed-to-seed noise here is 0.3%."""
     sc = S.new_scene((96, 64))
-    turned_world((0.0, 0.0, math.radians(60.0)))
     S.add_camera((0.0, 0.0, 0.0), (1.0, -0.55, 0.12), lens=110.0)
-    ours = S.rgb(S.render_lightcuts(sc, 'STOCHASTIC', samples=16, adaptive_threshold=0.0))
+    turned_world((0.0, 0.0, math.radians(60.0)))
     ref = S.rgb(S.render_cycles(sc, samples=64, box_filter=True))
-    rel = np.sqrt(np.mean((ours - ref) ** 2)) / ref.mean()
-    print(f"background: relative RMSE {rel:.4f}, mean ratio {ours.mean() / ref.mean():.4f}, "
-          f"contrast {ref.mean(-1).max() / ref.mean():.1f}")
     assert ref.mean(-1).max() > 3 * ref.mean(), "the view must hold edges for the test to mean anything"
-    assert rel < 0.015
+
+    def error():
+        ours = S.rgb(S.render_lightcuts(sc, 'STOCHASTIC', samples=16, adaptive_threshold=0.0))
+        return np.sqrt(np.mean((ours - ref) ** 2)) / ref.mean(), ours.mean() / ref.mean()
+
+    rel, ratio = error()
+    monkeypatch.setattr(world_mod, "texel_azimuth", lambda world, width: 0.0)
+    sc.world.node_tree.nodes["Background"].inputs['Strength'].default_value = 1.0 + 1e-6
+    rel_grid, _ = error()
+    print(f"background: relative RMSE {rel:.4f} (Blender's grid: {rel_grid:.4f}), mean ratio {ratio:.4f}")
+    assert rel < 0.015 and rel_grid > 3 * rel
 
 
 def test_a_turned_maps_lookups_and_directions_agree(world_mod):
