@@ -168,7 +168,7 @@ impl EnvMap {
         if !azimuth.is_finite() {
             return Err(format!("environment map azimuth must be finite, got {azimuth}"));
         }
-        // Within one turn: the ranges of `cos_range` stay within [-3 pi, 3 pi].
+        // Within half a turn either way: the azimuth ranges stay within [-2 pi, 2 pi] (`cos_range`).
         self.azimuth = azimuth.rem_euclid(TAU);
         if self.azimuth > PI {
             self.azimuth -= TAU;
